@@ -1,0 +1,50 @@
+"""Input validation shared by every module: clear ``ValueError``s instead of asserts."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+__all__ = ["UnknownKeywordError", "check_kwargs", "as_batch", "check_positive_int", "check_finite"]
+
+
+def check_kwargs(given: Mapping[str, object], allowed: Iterable[str], where: str) -> None:
+    """Reject unknown keyword arguments with a "did you mean" hint."""
+    allowed = list(allowed)
+    for name in given:
+        if name not in allowed:
+            close = difflib.get_close_matches(name, allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; allowed: {', '.join(sorted(allowed))}"
+            raise UnknownKeywordError(f"{where}: unknown keyword argument {name!r}{hint}")
+
+
+class UnknownKeywordError(ValueError, TypeError):
+    """Unknown keyword argument: both a ``ValueError`` and a ``TypeError``."""
+
+
+def as_batch(a, width: int, name: str, *, allow_single: bool = True) -> np.ndarray:
+    """Return ``a`` as a finite float array of shape (n, width).
+
+    A 1-D array of length ``width`` is accepted as a batch of one when ``allow_single``.
+    """
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim == 1 and allow_single and arr.shape[0] == width:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ValueError(f"{name} must have shape (n, {width}); got {np.shape(a)}")
+    check_finite(arr, name)
+    return arr
+
+
+def check_finite(arr: np.ndarray, name: str) -> None:
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(np.atleast_1d(arr)))[0]
+        raise ValueError(f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad)})")
+
+
+def check_positive_int(value, name: str, *, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return int(value)

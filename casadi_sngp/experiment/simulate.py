@@ -1,0 +1,67 @@
+"""Closed-loop simulation of many initial states at once, and the seeded initial-state sampler."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._checks import check_positive_int
+from ..plants.plant import Plant
+from ..policy.base import Policy
+
+__all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps"]
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectories:
+    #: states, shape (n, T + 1, n_x); states[:, 0] are the initial states
+    states: np.ndarray
+    #: actions, shape (n, T, n_u)
+    actions: np.ndarray
+    #: rewards r_k = r(x_k, u_k, x_{k+1}), shape (n, T)
+    rewards: np.ndarray
+    ts: float
+
+    @property
+    def returns(self) -> np.ndarray:
+        """Σ_k r_k per run (undiscounted, as in the paper's tables), shape (n,)."""
+        return self.rewards.sum(axis=1)
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.arange(self.states.shape[1]) * self.ts
+
+
+def horizon_steps(plant: Plant, horizon: float | None = None) -> int:
+    """Number of sampling periods in ``horizon`` seconds (default: the plant's evaluation horizon)."""
+    horizon = float(plant.defaults.get("horizon", 1.0) if horizon is None else horizon)
+    if not horizon > 0:
+        raise ValueError(f"horizon must be positive; got {horizon}")
+    return int(round(horizon / plant.ts))
+
+
+def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, horizon: float | None = None) -> Trajectories:
+    """Run ``policy`` in closed loop from every row of X0 for ``steps`` periods (or ``horizon`` seconds)."""
+    X = plant.check_states(X0, "X0")
+    T = check_positive_int(steps, "steps") if steps is not None else horizon_steps(plant, horizon)
+    n = X.shape[0]
+    states = np.empty((n, T + 1, plant.n_states))
+    actions = np.empty((n, T, plant.n_actions))
+    rewards = np.empty((n, T))
+    states[:, 0] = X
+    for k in range(T):
+        U = np.asarray(policy.act(X), dtype=float).reshape(n, plant.n_actions)
+        Xn = plant.step_unchecked(X, U)
+        rewards[:, k] = plant.reward_unchecked(X, U, Xn)
+        actions[:, k] = U
+        states[:, k + 1] = Xn
+        X = Xn
+    return Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
+
+
+def sample_initial_states(plant: Plant, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` states drawn uniformly over the plant's domain with a seeded generator, shape (n, n_x)."""
+    n = check_positive_int(n, "n")
+    rng = np.random.default_rng(seed)
+    return plant.state_lower + rng.random((n, plant.n_states)) * plant.span

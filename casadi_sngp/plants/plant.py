@@ -1,0 +1,296 @@
+"""The `Plant`: a CasADi ODE, its discrete transition with wrap/clip rules, the reward and the action set.
+
+A plant is a frozen description (names, bounds, parameters) plus CasADi functions built once from SX
+symbols:
+
+* ``ode``: ẋ = F(x, u), a ``casadi.Function``;
+* ``transition``: x' = f(x, u) over one sampling period — fixed-step RK4 with ``substeps`` finite
+  elements, expanded to SX, with the boundary rules applied (wrap, clip, or clip-and-stop);
+* ``reward_function``: r(x, u, x') — both benchmarks use the next state only, but the signature leaves
+  room for rewards that penalise the input.
+
+``step(X, U)`` evaluates the transition on a batch, through ``Function.map`` cached per batch size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .._checks import as_batch
+
+__all__ = ["Plant", "BOUNDARY_RULES", "make_plant", "rk4_transition"]
+
+#: boundary rules per state dimension: wrap into [lo, hi); clip to [lo, hi]; clip and set a velocity to 0
+BOUNDARY_RULES = ("wrap", "clip", "stop")
+
+#: relative slack when checking that actions lie inside their bounds
+_ACTION_TOL = 1e-9
+
+
+def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
+    """Fixed-step RK4 over ``ts`` with ``substeps`` equal steps, as an SX ``casadi.Function`` (x, u) -> x'.
+
+    Equivalent to ``casadi.integrator(..., 'rk', ...)`` with ``number_of_finite_elements=substeps``,
+    written out so the result is a plain SX expression graph (fast to map, easy to differentiate).
+    """
+    nx = ode.size1_in(0)
+    nu = ode.size1_in(1)
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    h = ts / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = ode(xk, u)
+        k2 = ode(xk + h / 2 * k1, u)
+        k3 = ode(xk + h / 2 * k2, u)
+        k4 = ode(xk + h * k3, u)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4", [x, u], [xk], ["x", "u"], ["x_next"])
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """A benchmark or user plant. Build one with :func:`make_plant` (or the factories ``pendulum()``,
+    ``magman()``)."""
+
+    name: str
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    state_lower: np.ndarray
+    state_upper: np.ndarray
+    boundary: tuple[str, ...]
+    #: for each "stop" dimension, the index of the state set to 0 when the bound is hit (else -1)
+    stop_velocity: tuple[int, ...]
+    action_lower: np.ndarray
+    action_upper: np.ndarray
+    #: the discrete action set U, shape (M, n_u)
+    actions: np.ndarray
+    goal: np.ndarray
+    ts: float
+    substeps: int
+    ode: ca.Function
+    raw_transition: ca.Function
+    transition: ca.Function
+    reward_function: ca.Function
+    #: physical parameters (for provenance: saved with every artifact)
+    params: Mapping[str, float]
+    #: defaults of later pipeline stages for this plant (V-iteration gamma, grid, epsilon, horizon ...)
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    _maps: dict = field(default_factory=dict, repr=False, compare=False)
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def span(self) -> np.ndarray:
+        return self.state_upper - self.state_lower
+
+    # ----------------------------------------------------------------- batched evaluation
+    def _mapped(self, fn: ca.Function, n: int) -> ca.Function:
+        key = (fn.name(), n)
+        mapped = self._maps.get(key)
+        if mapped is None:
+            mapped = fn.map(n, "serial") if n > 1 else fn
+            self._maps[key] = mapped
+        return mapped
+
+    def check_states(self, X, name: str = "X") -> np.ndarray:
+        return as_batch(X, self.n_states, name)
+
+    def check_actions(self, U, name: str = "U") -> np.ndarray:
+        U = as_batch(U, self.n_actions, name)
+        slack = _ACTION_TOL * np.maximum(1.0, np.abs(self.action_upper - self.action_lower))
+        below = U < self.action_lower - slack
+        above = U > self.action_upper + slack
+        if below.any() or above.any():
+            i, j = np.argwhere(below | above)[0]
+            raise ValueError(
+                f"{name}[{i}, {j}] = {U[i, j]:g} is outside the bounds of action "
+                f"{self.action_names[j]!r}: [{self.action_lower[j]:g}, {self.action_upper[j]:g}]"
+            )
+        return U
+
+    def _pair(self, X, U):
+        X = self.check_states(X)
+        U = self.check_actions(U)
+        if X.shape[0] != U.shape[0]:
+            if U.shape[0] == 1:
+                U = np.repeat(U, X.shape[0], axis=0)
+            else:
+                raise ValueError(f"X and U must have the same number of rows; got {X.shape[0]} and {U.shape[0]}")
+        return X, U
+
+    def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """``step`` without input validation, for inner loops that already hold valid arrays."""
+        n = X.shape[0]
+        out = self._mapped(self.transition, n)(X.T, U.T)
+        return np.asarray(out).reshape(self.n_states, n).T
+
+    def step(self, X, U) -> np.ndarray:
+        """Next states f(X, U) (wrapped/clipped) for X of shape (n, n_x) and U of shape (n, n_u)."""
+        X, U = self._pair(X, U)
+        return self.step_unchecked(X, U)
+
+    def reward_unchecked(self, X: np.ndarray, U: np.ndarray, X_next: np.ndarray) -> np.ndarray:
+        n = X.shape[0]
+        out = self._mapped(self.reward_function, n)(X.T, U.T, X_next.T)
+        return np.asarray(out).reshape(n)
+
+    def reward(self, X, U, X_next=None) -> np.ndarray:
+        """r(x, u, x') for a batch; x' = f(x, u) when not given."""
+        X, U = self._pair(X, U)
+        X_next = self.step_unchecked(X, U) if X_next is None else self.check_states(X_next, "X_next")
+        return self.reward_unchecked(X, U, X_next)
+
+    def project(self, X) -> np.ndarray:
+        """Apply the boundary rules (wrap/clip/stop) to states, in NumPy (mirrors the CasADi transition)."""
+        X = np.array(X, dtype=float, copy=True)
+        for j, rule in enumerate(self.boundary):
+            lo, hi = self.state_lower[j], self.state_upper[j]
+            if rule == "wrap":
+                X[..., j] = lo + np.mod(X[..., j] - lo, hi - lo)
+            else:
+                hit = (X[..., j] < lo) | (X[..., j] > hi)
+                X[..., j] = np.clip(X[..., j], lo, hi)
+                if rule == "stop":
+                    X[..., self.stop_velocity[j]] = np.where(hit, 0.0, X[..., self.stop_velocity[j]])
+        return X
+
+    def __repr__(self) -> str:
+        return (
+            f"Plant({self.name!r}, states={self.state_names}, actions={self.action_names}, "
+            f"Ts={self.ts:g}, |U|={len(self.actions)})"
+        )
+
+
+def _project_casadi(x: ca.SX, lower, upper, boundary, stop_velocity) -> ca.SX:
+    comps = [x[j] for j in range(x.shape[0])]
+    out = list(comps)
+    # velocities are zeroed based on the raw position, so compute all hits first
+    for j, rule in enumerate(boundary):
+        lo, hi = float(lower[j]), float(upper[j])
+        if rule == "wrap":
+            period = hi - lo
+            out[j] = comps[j] - period * ca.floor((comps[j] - lo) / period)
+        else:
+            out[j] = ca.fmin(ca.fmax(comps[j], lo), hi)
+    for j, rule in enumerate(boundary):
+        if rule == "stop":
+            lo, hi = float(lower[j]), float(upper[j])
+            hit = ca.logic_or(comps[j] < lo, comps[j] > hi)
+            v = stop_velocity[j]
+            out[v] = ca.if_else(hit, 0.0, out[v])
+    return ca.vertcat(*out)
+
+
+def make_plant(
+    *,
+    name: str,
+    ode: Callable[[ca.SX, ca.SX], ca.SX] | ca.Function,
+    state_names: Sequence[str],
+    action_names: Sequence[str],
+    state_bounds: Sequence[tuple[float, float]],
+    action_bounds: Sequence[tuple[float, float]],
+    actions: Sequence[Sequence[float]] | np.ndarray,
+    goal: Sequence[float],
+    ts: float,
+    reward: Callable[[ca.SX, ca.SX, ca.SX], ca.SX] | ca.Function,
+    boundary: Sequence[str] | None = None,
+    stop_velocity: Mapping[int, int] | None = None,
+    substeps: int = 10,
+    params: Mapping[str, float] | None = None,
+    defaults: Mapping[str, Any] | None = None,
+) -> Plant:
+    """Build a :class:`Plant` from an ODE written with CasADi operations.
+
+    ``ode(x, u)`` and ``reward(x, u, x_next)`` receive SX column vectors and return SX expressions
+    (or are ready ``casadi.Function``s with those inputs). ``boundary`` gives per state dimension
+    "wrap", "clip" (default) or "stop"; a "stop" dimension needs ``stop_velocity[j]``, the state that is
+    set to 0 when the bound is hit (a ball at a rail end).
+    """
+    state_names = tuple(state_names)
+    action_names = tuple(action_names)
+    nx, nu = len(state_names), len(action_names)
+    if nx == 0 or nu == 0:
+        raise ValueError("a plant needs at least one state and one action")
+    sb = np.asarray(state_bounds, dtype=float)
+    ab = np.asarray(action_bounds, dtype=float)
+    if sb.shape != (nx, 2):
+        raise ValueError(f"state_bounds must be {nx} pairs (lo, hi); got shape {sb.shape}")
+    if ab.shape != (nu, 2):
+        raise ValueError(f"action_bounds must be {nu} pairs (lo, hi); got shape {ab.shape}")
+    for what, b, names in (("state", sb, state_names), ("action", ab, action_names)):
+        if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+            raise ValueError(f"{what} bounds must be finite with lo < hi; got {dict(zip(names, b.tolist()))}")
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts must be a positive sampling period; got {ts!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
+    boundary = tuple(boundary) if boundary is not None else ("clip",) * nx
+    if len(boundary) != nx or any(b not in BOUNDARY_RULES for b in boundary):
+        raise ValueError(f"boundary must give one of {BOUNDARY_RULES} for each of the {nx} states; got {boundary}")
+    stop_velocity = dict(stop_velocity or {})
+    stop = []
+    for j, rule in enumerate(boundary):
+        if rule == "stop":
+            v = stop_velocity.get(j)
+            if v is None or not 0 <= v < nx or v == j:
+                raise ValueError(f"state {state_names[j]!r} has boundary 'stop' but no valid stop_velocity index")
+            stop.append(int(v))
+        else:
+            stop.append(-1)
+    U = np.atleast_2d(np.asarray(actions, dtype=float))
+    if U.ndim != 2 or U.shape[1] != nu or U.shape[0] < 1:
+        raise ValueError(f"actions must have shape (M, {nu}); got {np.shape(actions)}")
+    if np.any(U < ab[:, 0] - 1e-12) or np.any(U > ab[:, 1] + 1e-12):
+        raise ValueError("every action of the discrete set must lie inside the action bounds")
+    goal = np.asarray(goal, dtype=float)
+    if goal.shape != (nx,):
+        raise ValueError(f"goal must have {nx} entries; got shape {goal.shape}")
+
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    xn = ca.SX.sym("x_next", nx)
+    xdot = ode(x, u)
+    ode_fn = ca.Function("ode", [x, u], [xdot], ["x", "u"], ["xdot"])
+    if ode_fn.size1_out(0) != nx or ode_fn.size2_out(0) != 1:
+        raise ValueError(f"ode must return a column of {nx} derivatives; got {ode_fn.size_out(0)}")
+    raw = rk4_transition(ode_fn, float(ts), int(substeps))
+    x_next = _project_casadi(raw(x, u), sb[:, 0], sb[:, 1], boundary, stop)
+    transition = ca.Function("transition", [x, u], [x_next], ["x", "u"], ["x_next"])
+    r = reward(x, u, xn)
+    reward_fn = ca.Function("reward", [x, u, xn], [r], ["x", "u", "x_next"], ["r"])
+    if reward_fn.numel_out(0) != 1:
+        raise ValueError("reward must return a scalar")
+    return Plant(
+        name=name,
+        state_names=state_names,
+        action_names=action_names,
+        state_lower=sb[:, 0].copy(),
+        state_upper=sb[:, 1].copy(),
+        boundary=boundary,
+        stop_velocity=tuple(stop),
+        action_lower=ab[:, 0].copy(),
+        action_upper=ab[:, 1].copy(),
+        actions=U.copy(),
+        goal=goal.copy(),
+        ts=float(ts),
+        substeps=int(substeps),
+        ode=ode_fn,
+        raw_transition=raw,
+        transition=transition,
+        reward_function=reward_fn,
+        params=dict(params or {}),
+        defaults=dict(defaults or {}),
+    )

@@ -1,0 +1,87 @@
+"""Equidistant grid and the normalised triangular (multilinear) basis of fuzzy V-iteration (SPEC §3)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["Grid", "make_grid"]
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """An equidistant grid over a box; points are ordered C-style (the last dimension varies fastest)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    counts: tuple[int, ...]
+    #: per dimension, True when the dimension wraps (values are brought into [lo, hi) first)
+    wrap: tuple[bool, ...]
+
+    @property
+    def n_dims(self) -> int:
+        return len(self.counts)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.prod(self.counts))
+
+    @property
+    def axes(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.linspace(lo, hi, b) for lo, hi, b in zip(self.lower, self.upper, self.counts))
+
+    @property
+    def points(self) -> np.ndarray:
+        """All grid points, shape (n_points, n_dims)."""
+        mesh = np.meshgrid(*self.axes, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+    def bring_inside(self, X: np.ndarray) -> np.ndarray:
+        X = np.array(X, dtype=float, copy=True)
+        for j in range(self.n_dims):
+            lo, hi = self.lower[j], self.upper[j]
+            if self.wrap[j]:
+                X[:, j] = lo + np.mod(X[:, j] - lo, hi - lo)
+            X[:, j] = np.clip(X[:, j], lo, hi)
+        return X
+
+    def basis(self, X) -> sp.csr_matrix:
+        """φ(X): sparse (n, n_points) matrix of normalised triangular memberships (rows sum to 1).
+
+        Each row has at most 2^n non-zeros: per dimension the two neighbouring centres share the weight
+        linearly, and the n-D membership is their product (multilinear interpolation).
+        """
+        X = self.bring_inside(np.atleast_2d(X))
+        n = X.shape[0]
+        idx = np.zeros((n, 1), dtype=np.int64)
+        w = np.ones((n, 1))
+        for j, (lo, hi, b) in enumerate(zip(self.lower, self.upper, self.counts)):
+            pos = (X[:, j] - lo) / (hi - lo) * (b - 1)
+            k = np.clip(np.floor(pos).astype(np.int64), 0, b - 2)
+            t = pos - k
+            # combine with the previous dimensions: (n, 2^j) x (n, 2) -> (n, 2^(j+1))
+            idx = np.concatenate([idx * b + k[:, None], idx * b + k[:, None] + 1], axis=1)
+            w = np.concatenate([w * (1 - t)[:, None], w * t[:, None]], axis=1)
+        rows = np.repeat(np.arange(n), idx.shape[1])
+        mat = sp.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(n, self.n_points))
+        mat.sum_duplicates()
+        mat.eliminate_zeros()
+        return mat
+
+
+def make_grid(lower: Sequence[float], upper: Sequence[float], counts: Sequence[int], wrap: Sequence[bool] | None = None) -> Grid:
+    counts = tuple(int(c) if not isinstance(c, bool) else -1 for c in counts)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if len(counts) != lower.shape[0] or lower.shape != upper.shape:
+        raise ValueError(f"grid needs one point count per dimension ({lower.shape[0]}); got {len(counts)}")
+    for j, c in enumerate(counts):
+        if c < 2:
+            raise ValueError(f"grid dimension {j} needs at least 2 points; got {c}")
+    if np.any(upper <= lower) or not np.all(np.isfinite(np.r_[lower, upper])):
+        raise ValueError("grid bounds must be finite with lower < upper")
+    wrap = tuple(bool(w) for w in (wrap if wrap is not None else [False] * len(counts)))
+    return Grid(lower=lower, upper=upper, counts=counts, wrap=wrap)

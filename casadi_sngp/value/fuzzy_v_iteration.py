@@ -1,0 +1,187 @@
+"""Fuzzy V-iteration (Busoniu et al. 2010; SPEC §3) and a policy-iteration accelerator."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .._checks import check_kwargs, check_positive_int
+from ..plants.plant import Plant
+from .basis import Grid, make_grid
+from .value_function import ValueFunction
+
+__all__ = ["fuzzy_v_iteration", "GridTransitions", "grid_transitions", "ConvergenceWarning", "METHODS"]
+
+METHODS = ("plain", "policy")
+
+
+class ConvergenceWarning(UserWarning):
+    """V-iteration stopped at max_iter before reaching the tolerance."""
+
+
+@dataclass(eq=False)
+class GridTransitions:
+    """Everything V-iteration needs from the plant, computed once: per grid state and action the reward
+    and the basis of the next state."""
+
+    grid: Grid
+    #: rewards r(s^i, u^j), shape (N, M)
+    rewards: np.ndarray
+    #: next states f(s^i, u^j), shape (N, M, n_x)
+    next_states: np.ndarray
+    #: φ(f(s^i, u^j)) for each action j, each a CSR (N, N) matrix
+    phi_next: list[sp.csr_matrix]
+    seconds: float
+
+    def q_values(self, theta: np.ndarray, gamma: float) -> np.ndarray:
+        """r(s^i, u^j) + γ θᵀφ(f(s^i, u^j)), shape (N, M)."""
+        return self.rewards + gamma * np.column_stack([phi @ theta for phi in self.phi_next])
+
+
+def _plant_grid(plant: Plant, counts: Sequence[int]) -> Grid:
+    return make_grid(plant.state_lower, plant.state_upper, counts, [b == "wrap" for b in plant.boundary])
+
+
+def grid_transitions(plant: Plant, grid: Grid) -> GridTransitions:
+    t0 = time.perf_counter()
+    S = grid.points
+    N, M = S.shape[0], plant.actions.shape[0]
+    X = np.repeat(S, M, axis=0)
+    U = np.tile(plant.actions, (N, 1))
+    Xn = plant.step_unchecked(X, U)
+    R = plant.reward_unchecked(X, U, Xn).reshape(N, M)
+    Xn = Xn.reshape(N, M, -1)
+    phi = [grid.basis(Xn[:, j, :]) for j in range(M)]
+    return GridTransitions(grid=grid, rewards=R, next_states=Xn, phi_next=phi, seconds=time.perf_counter() - t0)
+
+
+def _plain(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):
+    theta = theta0.copy()
+    residuals = []
+    for _ in range(max_iter):
+        new = tr.q_values(theta, gamma).max(axis=1)
+        res = float(np.max(np.abs(new - theta)))
+        theta = new
+        residuals.append(res)
+        if res <= epsilon:
+            return theta, residuals, True
+    return theta, residuals, False
+
+
+def _policy(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):
+    """Policy iteration: exact evaluation (I − γ Φ_π) θ = r_π by sparse LU, greedy improvement.
+
+    Stops when the Bellman residual ‖Tθ − θ‖∞ ≤ ε (the plain method's criterion, so both stop inside the
+    same tolerance of the same fixed point) or the greedy policy repeats.
+    """
+    N = tr.grid.n_points
+    theta = theta0.copy()
+    residuals = []
+    policy = None
+    eye = sp.identity(N, format="csr")
+    rows = np.arange(N)
+    for _ in range(max_iter):
+        q = tr.q_values(theta, gamma)
+        res = float(np.max(np.abs(q.max(axis=1) - theta)))
+        residuals.append(res)
+        if res <= epsilon:
+            return theta, residuals, True
+        new_policy = q.argmax(axis=1)
+        if policy is not None:
+            # keep the old action where it is still (numerically) greedy: avoids cycling between ties
+            keep = q[rows, policy] >= q[rows, new_policy] - 1e-12 * (1 + np.abs(q[rows, new_policy]))
+            new_policy = np.where(keep, policy, new_policy)
+            if np.array_equal(new_policy, policy):
+                # policy is stable: the remaining residual is round-off; finish with plain sweeps
+                theta, more, ok = _plain(tr, gamma, epsilon, max_iter, theta)
+                residuals.extend(more)
+                return theta, residuals, ok
+        policy = new_policy
+        # rows of Φ_π: row i of the matrix of action policy[i]
+        phi_pi = _select_rows(tr.phi_next, policy)
+        r_pi = tr.rewards[rows, policy]
+        theta = spla.spsolve((eye - gamma * phi_pi).tocsc(), r_pi)
+    return theta, residuals, False
+
+
+def _select_rows(mats: list[sp.csr_matrix], choice: np.ndarray) -> sp.csr_matrix:
+    out = mats[0].copy().tolil()
+    for j in range(1, len(mats)):
+        sel = np.flatnonzero(choice == j)
+        if sel.size:
+            out[sel] = mats[j][sel]
+    return out.tocsr()
+
+
+_SOLVERS = {"plain": _plain, "policy": _policy}
+
+
+def fuzzy_v_iteration(
+    plant: Plant,
+    *,
+    grid: Sequence[int] | None = None,
+    gamma: float | None = None,
+    epsilon: float | None = None,
+    max_iter: int = 100_000,
+    method: str = "plain",
+    transitions: GridTransitions | None = None,
+    warn: bool = True,
+    **unknown,
+) -> ValueFunction:
+    """Compute V̂ by fuzzy V-iteration on an equidistant grid (defaults per plant from SPEC §3).
+
+    ``method="plain"`` is the synchronous update θ ← max_u [r + γ θᵀφ(f)] until ‖θ − θ⁻‖∞ ≤ ε (the
+    paper's algorithm); ``method="policy"`` reaches the same fixed point by policy iteration with sparse
+    direct solves, in far fewer sweeps. Not converged within ``max_iter``: a ``ConvergenceWarning`` and
+    ``converged=False``.
+    """
+    check_kwargs(unknown, ["grid", "gamma", "epsilon", "max_iter", "method", "transitions", "warn"], "fuzzy_v_iteration()")
+    if method not in _SOLVERS:
+        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
+    d = plant.defaults
+    counts = tuple(grid if grid is not None else d.get("grid", (21,) * plant.n_states))
+    gamma = float(d.get("gamma", 0.99) if gamma is None else gamma)
+    epsilon = float(d.get("epsilon", 1e-6) if epsilon is None else epsilon)
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must lie in (0, 1); got {gamma}")
+    if not epsilon > 0.0:
+        raise ValueError(f"epsilon must be positive; got {epsilon}")
+    max_iter = check_positive_int(max_iter, "max_iter")
+    g = _plant_grid(plant, counts)
+    if transitions is None:
+        transitions = grid_transitions(plant, g)
+    elif transitions.grid.counts != g.counts:
+        raise ValueError(f"transitions were computed on grid {transitions.grid.counts}, not {g.counts}")
+    t0 = time.perf_counter()
+    theta, residuals, ok = _SOLVERS[method](transitions, gamma, epsilon, max_iter, np.zeros(g.n_points))
+    seconds = time.perf_counter() - t0
+    if not ok and warn:
+        warnings.warn(
+            f"fuzzy V-iteration ({method}) on {plant.name} did not reach epsilon={epsilon:g} in {max_iter} "
+            f"iterations (last residual {residuals[-1]:.3g})",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return ValueFunction(
+        theta=theta,
+        grid=g,
+        plant_name=plant.name,
+        gamma=gamma,
+        epsilon=epsilon,
+        iterations=len(residuals),
+        converged=ok,
+        residuals=np.asarray(residuals),
+        method=method,
+        metadata={
+            "params": dict(plant.params),
+            "actions": plant.actions.tolist(),
+            "seconds_transitions": transitions.seconds,
+            "seconds_solve": seconds,
+        },
+    )

@@ -1,0 +1,129 @@
+"""`ValueFunction`: V̂(x) = θᵀφ(x) on an equidistant grid, with CasADi export and a versioned NPZ file."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .basis import Grid, make_grid
+
+__all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "casadi_sngp.value_function"
+FORMAT_VERSION = 1
+
+
+@dataclass(eq=False)
+class ValueFunction:
+    theta: np.ndarray
+    grid: Grid
+    plant_name: str
+    gamma: float
+    epsilon: float
+    iterations: int
+    converged: bool
+    #: ‖θ − θ⁻‖∞ after every sweep (plain) or Bellman residual after every policy step (accelerated)
+    residuals: np.ndarray
+    method: str = "plain"
+    #: the plant's physical parameters and anything else worth keeping with the file
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __call__(self, X) -> np.ndarray:
+        """V̂ at a batch of states (n, n_x) → (n,). States outside the grid are wrapped/clipped first."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1 and X.shape[0] == self.grid.n_dims:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != self.grid.n_dims:
+            raise ValueError(f"X must have shape (n, {self.grid.n_dims}); got {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X contains NaN or inf")
+        return self.grid.basis(X) @ self.theta
+
+    @property
+    def theta_grid(self) -> np.ndarray:
+        """θ reshaped to the grid, shape ``grid.counts``."""
+        return self.theta.reshape(self.grid.counts)
+
+    def to_casadi(self, name: str = "V"):
+        """A ``casadi.Function`` x ↦ θᵀφ(x) (MX, linear interpolant) that wraps/clips like ``__call__``."""
+        import casadi as ca
+
+        interp = ca.interpolant(
+            f"{name}_table", "linear", [list(a) for a in self.grid.axes], self.theta_grid.ravel(order="F").tolist()
+        )
+        x = ca.MX.sym("x", self.grid.n_dims)
+        comps = []
+        for j in range(self.grid.n_dims):
+            lo, hi = float(self.grid.lower[j]), float(self.grid.upper[j])
+            xj = x[j]
+            if self.grid.wrap[j]:
+                xj = xj - (hi - lo) * ca.floor((xj - lo) / (hi - lo))
+            comps.append(ca.fmin(ca.fmax(xj, lo), hi))
+        return ca.Function(name, [x], [interp(ca.vertcat(*comps))], ["x"], ["V"])
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> Path:
+        path = Path(path)
+        meta = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "plant": self.plant_name,
+            "gamma": self.gamma,
+            "epsilon": self.epsilon,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "method": self.method,
+            "grid": {
+                "lower": self.grid.lower.tolist(),
+                "upper": self.grid.upper.tolist(),
+                "counts": list(self.grid.counts),
+                "wrap": list(self.grid.wrap),
+            },
+            "metadata": self.metadata,
+        }
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, theta=self.theta, residuals=self.residuals, meta=np.array(json.dumps(meta)))
+        return path
+
+    @classmethod
+    def load(cls, path) -> "ValueFunction":
+        try:
+            with np.load(Path(path), allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                theta = np.asarray(data["theta"], dtype=float)
+                residuals = np.asarray(data["residuals"], dtype=float)
+        except (KeyError, ValueError, OSError) as exc:
+            raise ValueError(f"{path}: not a casadi_sngp value-function file ({exc})") from exc
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{path}: format is {meta.get('format')!r}, expected {FORMAT!r}")
+        if meta.get("version") != FORMAT_VERSION:
+            raise ValueError(f"{path}: unsupported version {meta.get('version')!r} (this is version {FORMAT_VERSION})")
+        try:
+            g = meta["grid"]
+            grid = make_grid(g["lower"], g["upper"], g["counts"], g["wrap"])
+            if theta.shape != (grid.n_points,):
+                raise ValueError(f"theta has shape {theta.shape}, grid has {grid.n_points} points")
+            return cls(
+                theta=theta,
+                grid=grid,
+                plant_name=str(meta["plant"]),
+                gamma=float(meta["gamma"]),
+                epsilon=float(meta["epsilon"]),
+                iterations=int(meta["iterations"]),
+                converged=bool(meta["converged"]),
+                residuals=residuals,
+                method=str(meta["method"]),
+                metadata=dict(meta.get("metadata", {})),
+            )
+        except KeyError as exc:
+            raise ValueError(f"{path}: missing field {exc}") from exc
+
+    def __repr__(self) -> str:
+        return (
+            f"ValueFunction({self.plant_name!r}, grid={self.grid.counts}, gamma={self.gamma}, "
+            f"method={self.method!r}, iterations={self.iterations}, converged={self.converged})"
+        )
