@@ -14,6 +14,8 @@ symbols:
 
 from __future__ import annotations
 
+import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +32,64 @@ BOUNDARY_RULES = ("wrap", "clip", "stop")
 
 #: relative slack when checking that actions lie inside their bounds
 _ACTION_TOL = 1e-9
+
+#: JIT-compile the batched transition with the system C compiler (CasADi ``jit``, "shell" compiler):
+#: "auto" (default) compiles once a plant has pushed JIT_AFTER transitions through CasADi's virtual
+#: machine (so one-off evaluations such as V-iteration's grid never pay the ~0.2 s compile, long runs get
+#: the ~3x faster code) and silently keeps the virtual machine if compilation fails; "1" compiles at
+#: once and lets errors propagate; "0" never compiles. Set through the environment variable
+#: CASADI_SNGP_JIT or by assigning this attribute.
+JIT = os.environ.get("CASADI_SNGP_JIT", "auto")
+JIT_AFTER = 100_000
+JIT_FLAGS = ("-O2",)
+#: compiled functions shared by every plant in the process, keyed by the serialised CasADi function
+_JIT_CACHE: dict[str, ca.Function] = {}
+
+
+def _jit_mode() -> str:
+    mode = str(JIT).strip().lower()
+    if mode in ("0", "off", "false", "no", "never", ""):
+        return "never"
+    return "auto" if mode == "auto" else "always"
+
+
+def _jit_compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` JIT-compiled (cached per distinct function); ``fn`` itself if compilation fails under "auto"."""
+    key = fn.serialize()
+    compiled = _JIT_CACHE.get(key)
+    if compiled is None:
+        try:
+            ins = fn.sx_in()
+            compiled = ca.Function(
+                fn.name(), ins, fn.call(ins), fn.name_in(), fn.name_out(),
+                {"jit": True, "compiler": "shell", "jit_options": {"flags": list(JIT_FLAGS), "verbose": False}},
+            )
+        except Exception:
+            if _jit_mode() != "auto":
+                raise
+            compiled = fn
+        _JIT_CACHE[key] = compiled
+    return compiled
+
+
+class _BufferedCall:
+    """A CasADi Function evaluated in place on NumPy memory (``Function.buffer``). Rebuilt on unpickling;
+    a lock keeps concurrent callers from sharing the buffer."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._buf, self._eval = fn.buffer()
+        self._lock = threading.Lock()
+
+    def __call__(self, out: np.ndarray, *args: np.ndarray) -> None:
+        with self._lock:
+            for i, a in enumerate(args):
+                self._buf.set_arg(i, memoryview(a))
+            self._buf.set_res(0, memoryview(out))
+            self._eval()
+
+    def __reduce__(self):
+        return (_BufferedCall, (self.fn,))
 
 
 def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
@@ -97,11 +157,12 @@ class Plant:
         return self.state_upper - self.state_lower
 
     # ----------------------------------------------------------------- batched evaluation
-    def _mapped(self, fn: ca.Function, n: int) -> ca.Function:
-        key = (fn.name(), n)
+    def _mapped(self, fn: ca.Function, n: int, *, jit: bool = False) -> ca.Function:
+        key = (fn.name(), n, jit)
         mapped = self._maps.get(key)
         if mapped is None:
-            mapped = fn.map(n, "serial") if n > 1 else fn
+            base = _jit_compiled(fn) if jit else fn
+            mapped = base.map(n, "serial") if n > 1 else base
             self._maps[key] = mapped
         return mapped
 
@@ -132,10 +193,34 @@ class Plant:
         return X, U
 
     def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``step`` without input validation, for inner loops that already hold valid arrays."""
+        """``step`` without input validation, for inner loops that already hold valid arrays.
+
+        Evaluates the mapped transition through a reusable zero-copy buffer (no NumPy -> DM -> NumPy
+        conversions) and, when :data:`JIT` allows it, JIT-compiled with the system C compiler.
+        """
         n = X.shape[0]
-        out = self._mapped(self.transition, n)(X.T, U.T)
-        return np.asarray(out).reshape(self.n_states, n).T
+        X = np.ascontiguousarray(X, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        if X.shape != (n, self.n_states) or U.shape != (n, self.n_actions):
+            # unusual shapes (e.g. one action row for all states): let CasADi broadcast or complain
+            out = self._mapped(self.transition, n)(X.T, U.T)
+            return np.asarray(out).reshape(self.n_states, n).T
+        mode = _jit_mode()
+        jit = mode == "always"
+        if mode == "auto":
+            done = self._maps.get("vm_transitions", 0)
+            jit = done >= JIT_AFTER
+            if not jit:
+                self._maps["vm_transitions"] = done + n
+        key = ("buffer", self.transition.name(), n, jit)
+        fast = self._maps.get(key)
+        if fast is None:
+            fast = _BufferedCall(self._mapped(self.transition, n, jit=jit))
+            self._maps[key] = fast
+        out = np.empty((n, self.n_states))
+        # CasADi reads buffers column-major: a C-ordered (n, n_x) array is the (n_x, n) matrix it expects
+        fast(out, X, U)
+        return out
 
     def step(self, X, U) -> np.ndarray:
         """Next states f(X, U) (wrapped/clipped) for X of shape (n, n_x) and U of shape (n, n_u)."""
@@ -151,6 +236,8 @@ class Plant:
         """r(x, u, x') for a batch; x' = f(x, u) when not given."""
         X, U = self._pair(X, U)
         X_next = self.step_unchecked(X, U) if X_next is None else self.check_states(X_next, "X_next")
+        if X_next.shape[0] != X.shape[0]:
+            raise ValueError(f"X and X_next must have the same number of rows; got {X.shape[0]} and {X_next.shape[0]}")
         return self.reward_unchecked(X, U, X_next)
 
     def project(self, X) -> np.ndarray:

@@ -1,0 +1,99 @@
+"""Command line: ``casadi-sngp reproduce {pendulum,magman} [...]`` and ``casadi-sngp value ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main"]
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
+    return v
+
+
+def _nonneg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .plants import PLANTS
+
+    p = argparse.ArgumentParser(prog="casadi-sngp", description="Symbolic proxies of value functions (CDC 2016 method).")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)")
+    r.add_argument("benchmark", choices=sorted(PLANTS))
+    r.add_argument("--proxies", type=_positive, help="number of proxies to evolve (default 10)")
+    r.add_argument("--iterations", type=_positive, help="SNGP iterations per proxy (default 5000)")
+    r.add_argument("--sims", type=_positive, help="initial states per evaluation set (default 50)")
+    r.add_argument("--seed", type=_nonneg, default=0, help="master seed (default 0)")
+    r.add_argument("--jobs", type=_positive, help="parallel workers for the evolution (default 1)")
+    r.add_argument("--time-limit", type=float, help="seconds per SNGP run (default 300)")
+    r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
+    r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
+    r.add_argument("--no-progress", action="store_true", help="no progress output")
+    v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
+    v.add_argument("benchmark", choices=sorted(PLANTS))
+    v.add_argument("--method", choices=["plain", "policy"], default="plain")
+    v.add_argument("--out", default=None, help="NPZ file (default <benchmark>_value.npz)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "reproduce":
+            return _reproduce(args)
+        return _value(args)
+    except ValueError as exc:
+        print(f"casadi-sngp: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _reproduce(args) -> int:
+    from .experiment.reproduce import reproduce
+    from .experiment.report import format_table
+
+    out = args.out or f"runs/{args.benchmark}"
+    run = reproduce(
+        args.benchmark,
+        quick=args.quick,
+        proxies=args.proxies,
+        iterations=args.iterations,
+        sims=args.sims,
+        seed=args.seed,
+        jobs=args.jobs,
+        time_limit=args.time_limit,
+        out=out,
+        progress=not args.no_progress,
+    )
+    print(format_table(run.results))
+    print(f"artifacts in {out}/")
+    return 0
+
+
+def _value(args) -> int:
+    from .plants import get_plant
+    from .value import fuzzy_v_iteration
+
+    plant = get_plant(args.benchmark)
+    vf = fuzzy_v_iteration(plant, method=args.method)
+    path = vf.save(args.out or f"{args.benchmark}_value.npz")
+    print(f"{vf!r}\nsaved {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

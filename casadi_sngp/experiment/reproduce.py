@@ -1,0 +1,277 @@
+"""Reproduce Tables III/IV of the paper: evolve K proxies, evaluate Baseline/Raw/Hybrid/HybridGrid.
+
+Everything is a pure function of the seed: proxy k uses ``proxy_seed(seed, k)``; the two evaluation
+sets are uniform over the domain from fixed streams of the same seed. Proxies evolve in parallel with
+joblib when ``jobs > 1`` — same results for any number of workers.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import check_positive_int
+from ..plants import PLANTS, get_plant
+from ..policy.baseline import BaselinePolicy
+from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
+from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
+from ..proxy.training import make_training_set
+from ..value.fuzzy_v_iteration import fuzzy_v_iteration
+from .evaluate import evaluate_policy
+from .simulate import sample_initial_states
+
+__all__ = ["ReproduceConfig", "reproduce", "PAPER_RESULTS", "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION"]
+
+RESULTS_FORMAT = "casadi_sngp.reproduce"
+RESULTS_VERSION = 1
+METHODS = ("Raw", "Hybrid", "HybridGrid")
+
+#: Tables III and IV of Alibekov, Kubalík & Babuška (CDC 2016): the best of several proxies
+PAPER_RESULTS = {
+    "pendulum": {
+        "Baseline": {"average_return": -642.09, "average_pr": 1.0},
+        "Raw": {"average_return": -2452.10, "average_pr": 0.3152},
+        "Hybrid": {"average_return": -601.83, "average_pr": 1.1475},
+        "HybridGrid": {"average_return": -588.45, "average_pr": 1.1764},
+        "coverage": 0.888,
+    },
+    "magman": {
+        "Baseline": {"average_return": -106.61, "average_pr": 1.0},
+        "Raw": {"average_return": -79.86, "average_pr": 1.6247},
+        "Hybrid": {"average_return": -77.98, "average_pr": 1.6391},
+        "HybridGrid": {"average_return": -71.02, "average_pr": 1.9381},
+        "coverage": 0.897,
+    },
+}
+
+#: `--quick`: first contact and smoke tests, well under a minute
+QUICK = {"proxies": 2, "iterations": 300}
+
+# stream tags for the two evaluation sets (kept apart from the proxy seeds, which use small indices)
+_EVAL_STREAM = 1_000_001
+_HELDOUT_STREAM = 1_000_002
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    benchmark: str
+    proxies: int = 10
+    iterations: int = 5000
+    sims: int = 50
+    seed: int = 0
+    time_limit: float = 300.0
+    population_size: int = 200
+    grid_points: int = 11
+    jobs: int = 1
+    out: str | None = None
+    quick: bool = False
+    progress: bool = True
+
+    def validated(self) -> "ReproduceConfig":
+        """Check everything that can fail before any long computation starts."""
+        if self.benchmark not in PLANTS:
+            get_plant(self.benchmark)  # raises ValueError with a did-you-mean hint
+        for name in ("proxies", "iterations", "sims", "population_size", "jobs"):
+            check_positive_int(getattr(self, name), name)
+        check_positive_int(self.grid_points, "grid_points", minimum=2)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if not (self.time_limit > 0):
+            raise ValueError(f"time_limit must be positive; got {self.time_limit!r}")
+        if self.out is not None:
+            _check_writable(Path(self.out))
+        return self
+
+    @classmethod
+    def make(cls, benchmark: str, *, quick: bool = False, **kwargs) -> "ReproduceConfig":
+        """Defaults, then `--quick` budgets, then explicit arguments (None means "not given")."""
+        given = {k: v for k, v in kwargs.items() if v is not None}
+        base = {**(QUICK if quick else {}), **given}
+        return cls(benchmark=benchmark, quick=quick, **base)
+
+
+def _check_writable(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"output directory {str(out)!r} cannot be written: {exc.strerror or exc}") from exc
+
+
+def _log(cfg: ReproduceConfig, msg: str) -> None:
+    if cfg.progress:
+        print(f"[{cfg.benchmark}] {msg}", file=sys.stderr, flush=True)
+
+
+def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
+    return evolve_proxy(
+        training_set,
+        seed=seed,
+        iterations=cfg.iterations,
+        time_limit=cfg.time_limit,
+        population_size=cfg.population_size,
+    )
+
+
+def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> list[EvolvedProxy]:
+    if cfg.jobs == 1 or len(seeds) == 1:
+        out = []
+        bar = _bar(cfg, len(seeds), "evolving proxies")
+        for s in seeds:
+            out.append(_evolve_one(training_set, s, cfg))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(coverage=f"{out[-1].coverage:.3f}")
+        if bar is not None:
+            bar.close()
+        return out
+    from joblib import Parallel, delayed
+
+    _log(cfg, f"evolving {len(seeds)} proxies on {cfg.jobs} workers")
+    return Parallel(n_jobs=cfg.jobs, verbose=5 if cfg.progress else 0)(
+        delayed(_evolve_one)(training_set, s, cfg) for s in seeds
+    )
+
+
+def _bar(cfg, total, desc):
+    if not cfg.progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, file=sys.stderr)
+
+
+@dataclass
+class ReproduceResult:
+    config: ReproduceConfig
+    results: dict
+    plant: object = field(repr=False)
+    value_function: object = field(repr=False)
+    training_set: object = field(repr=False)
+    evolved: list = field(repr=False)
+    evaluation_states: np.ndarray = field(repr=False)
+    heldout_states: np.ndarray = field(repr=False)
+
+
+def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwargs) -> ReproduceResult:
+    """Run the paper's experiment for one benchmark; see :class:`ReproduceConfig` for the arguments."""
+    cfg = ReproduceConfig.make(benchmark, quick=quick, **kwargs).validated()
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+
+    plant = get_plant(cfg.benchmark)
+    t0 = time.perf_counter()
+    vf = fuzzy_v_iteration(plant)
+    timings["value_iteration"] = time.perf_counter() - t0
+    _log(cfg, f"V-iteration: {vf.iterations} sweeps, converged={vf.converged} ({timings['value_iteration']:.2f} s)")
+
+    t0 = time.perf_counter()
+    ts = make_training_set(plant, vf)
+    timings["training_set"] = time.perf_counter() - t0
+
+    seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]
+    t0 = time.perf_counter()
+    evolved = _evolve_all(ts, seeds, cfg)
+    timings["evolution"] = time.perf_counter() - t0
+
+    X_eval = sample_initial_states(plant, cfg.sims, seed=[cfg.seed, _EVAL_STREAM])
+    X_held = sample_initial_states(plant, cfg.sims, seed=[cfg.seed, _HELDOUT_STREAM])
+    X_all = np.vstack([X_eval, X_held])
+    split = cfg.sims
+
+    t0 = time.perf_counter()
+    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all)
+    fine = action_grid(plant, cfg.grid_points)
+    proxies_out = []
+    bar = _bar(cfg, len(evolved), "evaluating")
+    for ev in evolved:
+        policies = {
+            "Raw": RawPolicy(plant, ev.proxy),
+            "Hybrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted),
+            "HybridGrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted, actions=fine),
+        }
+        evals = {m: evaluate_policy(plant, p, X_all, base.returns) for m, p in policies.items()}
+        proxies_out.append(_proxy_record(ev, evals, split))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    timings["evaluation"] = time.perf_counter() - t0
+
+    best = int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in proxies_out]))
+    timings["total"] = time.perf_counter() - t_start
+    results = {
+        "format": RESULTS_FORMAT,
+        "version": RESULTS_VERSION,
+        "benchmark": cfg.benchmark,
+        "state_names": list(plant.state_names),
+        "action_names": list(plant.action_names),
+        "n_sims": cfg.sims,
+        "config": asdict(cfg),
+        "plant_params": dict(plant.params),
+        "value_function": {
+            "iterations": vf.iterations,
+            "converged": vf.converged,
+            "gamma": vf.gamma,
+            "epsilon": vf.epsilon,
+            "grid": list(vf.grid.counts),
+        },
+        "initial_states": X_eval.tolist(),
+        "heldout_initial_states": X_held.tolist(),
+        "baseline": _split_summary(base.returns, base.pr, split),
+        "proxies": proxies_out,
+        "best": best,
+        "median": _median_summary(proxies_out),
+        "paper": PAPER_RESULTS[cfg.benchmark],
+        "timings": timings,
+    }
+    out = ReproduceResult(cfg, results, plant, vf, ts, evolved, X_eval, X_held)
+    if write and cfg.out is not None:
+        from .report import write_report
+
+        write_report(out, Path(cfg.out))
+        _log(cfg, f"wrote {cfg.out}")
+    return out
+
+
+def _split_summary(returns: np.ndarray, pr: np.ndarray, split: int) -> dict:
+    ev = {"average_return": float(np.mean(returns[:split])), "average_pr": float(np.mean(pr[:split])),
+          "returns": returns[:split].tolist(), "pr": pr[:split].tolist()}
+    ev["heldout"] = {"average_return": float(np.mean(returns[split:])), "average_pr": float(np.mean(pr[split:])),
+                     "returns": returns[split:].tolist(), "pr": pr[split:].tolist()}
+    return ev
+
+
+def _proxy_record(ev: EvolvedProxy, evals: dict, split: int) -> dict:
+    from ..export.sympy import to_sympy
+
+    return {
+        "seed": ev.seed,
+        "expression": str(to_sympy(ev.proxy.expression)),
+        "expression_graph": ev.proxy.to_dict(),
+        "coverage": ev.coverage,
+        "fitness": ev.fitness,
+        "iterations": ev.iterations,
+        "stopped_by": ev.stopped_by,
+        "seconds": ev.seconds,
+        "methods": {m: _split_summary(e.returns, e.pr, split) for m, e in evals.items()},
+    }
+
+
+def _median_summary(proxies: list[dict]) -> dict:
+    out = {"coverage": float(np.median([p["coverage"] for p in proxies]))}
+    for m in METHODS:
+        out[m] = {
+            key: float(np.median([p["methods"][m][key] for p in proxies])) for key in ("average_return", "average_pr")
+        }
+        out[m]["heldout"] = {
+            key: float(np.median([p["methods"][m]["heldout"][key] for p in proxies]))
+            for key in ("average_return", "average_pr")
+        }
+    return out

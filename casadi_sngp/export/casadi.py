@@ -1,0 +1,143 @@
+"""CasADi export of an SNGP :class:`Expression`: a differentiable SX/MX graph.
+
+:func:`casadi_expression` builds the expression on caller-given CasADi symbols or expressions (so a proxy
+``P`` can be composed with a plant transition, ``P(f(x, u))``); :func:`to_casadi` wraps it in a
+``casadi.Function`` with one input ``x`` (column vector of ``len(expr.variables)``) and one scalar
+output ``y``.
+
+Every op is built from the single table :data:`CASADI_OPS`, with the reference semantics of
+:mod:`casadi_sngp.sngp.primitives`, using only differentiable CasADi primitives:
+
+* ``div(a, b) = if_else(|b| > DIV_EPS, a / if_else(|b| > DIV_EPS, b, 1), 1)`` (the inner guard keeps the
+  unused branch, and its derivative, finite);
+* ``ln(a) = if_else(|a| > LN_EPS, log(if_else(|a| > LN_EPS, |a|, 1)), 0)``;
+* ``exp(a) = exp(fmin(a, EXP_MAX))``; ``sqrt(a) = sqrt(fabs(a))``;
+* head nodes are clamped with ``fmin(fmax(v, -HEAD_LIMIT), HEAD_LIMIT)``.
+
+Derivatives are those of the active branch (piecewise smooth). Non-smooth points: ``sqrt(|a|)`` has
+no derivative at ``a = 0`` (CasADi returns inf/NaN there: the derivative of ``sqrt`` at 0 times that of
+``fabs``), ``|.|`` at 0, and the switching points of the protected ops / the clamp / ``fmin``.
+
+Constant-valued sub-expressions are folded to their exact NumPy (reference) values before building.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Callable, Sequence
+
+import casadi
+import numpy as np
+
+from casadi_sngp.sngp.expression import Expression
+from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
+
+from .numpy import _check_expression, constant_values, reachable_nodes
+
+__all__ = ["to_casadi", "casadi_expression", "CASADI_OPS"]
+
+_SYMBOLIC = (casadi.SX, casadi.MX, casadi.DM)
+
+
+def _div(a, b):
+    if isinstance(b, float):  # folded constant divisor: decide the branch now (same test as NumPy)
+        return a / b if abs(b) > DIV_EPS else 1.0
+    ok = casadi.fabs(b) > DIV_EPS
+    return casadi.if_else(ok, a / casadi.if_else(ok, b, 1.0), 1.0)
+
+
+def _ln(a):
+    absa = casadi.fabs(a)
+    ok = absa > LN_EPS
+    return casadi.if_else(ok, casadi.log(casadi.if_else(ok, absa, 1.0)), 0.0)
+
+
+#: op name -> CasADi builder (works on SX, MX, DM and, for binary ops, a float operand)
+CASADI_OPS: dict[str, Callable] = {
+    "add": lambda a, b: a + b,
+    "sub": lambda a, b: a - b,
+    "mul": lambda a, b: a * b,
+    "div": _div,
+    "square": lambda a: a * a,
+    "cube": lambda a: a * a * a,
+    "sqrt": lambda a: casadi.sqrt(casadi.fabs(a)),
+    "exp": lambda a: casadi.exp(casadi.fmin(a, EXP_MAX)),
+    "sin": casadi.sin,
+    "ln": _ln,
+}
+
+
+def _clamp(v):
+    return casadi.fmin(casadi.fmax(v, -HEAD_LIMIT), HEAD_LIMIT)
+
+
+def _split_inputs(inputs, n: int) -> list:
+    if isinstance(inputs, _SYMBOLIC):
+        if inputs.numel() != n or (n > 0 and min(inputs.shape) != 1):
+            raise ValueError(f"inputs must be a vector of length {n}; got a {inputs.shape[0]}x{inputs.shape[1]} matrix")
+        return list(casadi.vertsplit(casadi.vec(inputs))) if n else []
+    if isinstance(inputs, np.ndarray):
+        inputs = list(inputs.reshape(-1)) if inputs.ndim <= 1 or 1 in inputs.shape else None
+        if inputs is None:
+            raise ValueError("inputs must be a vector or a sequence of scalars")
+    if not isinstance(inputs, Sequence) or isinstance(inputs, (str, bytes)):
+        raise ValueError(f"inputs must be a CasADi vector or a sequence of {n} scalars; got {type(inputs).__name__}")
+    if len(inputs) != n:
+        raise ValueError(f"inputs must have length {n} (one per variable); got {len(inputs)}")
+    out = []
+    for k, v in enumerate(inputs):
+        if isinstance(v, _SYMBOLIC):
+            if v.numel() != 1:
+                raise ValueError(f"inputs[{k}] must be a scalar; got shape {v.shape}")
+            out.append(v)
+        elif isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+            out.append(casadi.DM(float(v)))
+        else:
+            raise ValueError(f"inputs[{k}] must be a CasADi scalar or a number; got {type(v).__name__}")
+    return out
+
+
+def _like(value: float, elements: list):
+    kinds = [type(e) for e in elements]
+    for kind in (casadi.MX, casadi.SX):
+        if kind in kinds:
+            return kind(value)
+    return casadi.DM(value)
+
+
+def casadi_expression(expr: Expression, inputs):
+    """Build ``expr`` on CasADi ``inputs``: a vector (SX/MX/DM) of length ``len(expr.variables)`` or a
+    sequence of that many scalars (SX/MX/DM/numbers). Returns a 1x1 SX/MX/DM of the inputs' kind."""
+    _check_expression(expr)
+    elements = _split_inputs(inputs, len(expr.variables))
+    consts = constant_values(expr)
+    built: dict[int, object] = {}
+    for i in reachable_nodes(expr, consts):
+        node = expr.nodes[i]
+        if i in consts:
+            built[i] = consts[i]
+        elif node.op == "var":
+            built[i] = elements[node.var]
+        else:
+            v = CASADI_OPS[node.op](*(built[a] for a in node.args))
+            built[i] = _clamp(v) if node.head else v
+    result = built[expr.root]
+    if not isinstance(result, _SYMBOLIC):
+        result = _like(float(result), elements)
+    return result
+
+
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def to_casadi(expr: Expression, *, kind: str = "SX", name: str = "proxy") -> casadi.Function:
+    """``casadi.Function`` ``name(x) -> y``: input ``x`` a column of ``len(expr.variables)``, ``y`` scalar."""
+    _check_expression(expr)
+    kinds = {"SX": casadi.SX, "MX": casadi.MX}
+    if kind not in kinds:
+        raise ValueError(f"kind must be 'SX' or 'MX'; got {kind!r}")
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(f"name must be a valid CasADi function name (letter, then letters/digits/_); got {name!r}")
+    x = kinds[kind].sym("x", len(expr.variables))
+    y = casadi_expression(expr, x)
+    return casadi.Function(name, [x], [y], ["x"], ["y"])

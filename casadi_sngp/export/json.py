@@ -1,0 +1,179 @@
+"""JSON export/import of an SNGP :class:`Expression` (versioned schema, strict validating loader).
+
+Schema (version 1)::
+
+    {
+      "format": "casadi_sngp.expression",
+      "version": 1,
+      "variables": ["x0", "x1", ...],            # unique non-empty strings
+      "nodes": [                                  # topological order, root last
+        {"op": "const", "args": [], "value": 2.5, "var": null, "head": false},
+        {"op": "var",   "args": [], "value": null, "var": 0,  "head": false},
+        {"op": "mul",   "args": [0, 1], "value": null, "var": null, "head": false},
+        ...
+      ]
+    }
+
+Every node carries all five fields. ``op`` is 'const', 'var' or a primitive name; ``args`` are operand
+indices strictly lower than the node's own index (arity checked); ``value`` is a finite number for a
+'const' and null otherwise; ``var`` is an index into ``variables`` for a 'var' and null otherwise; ``head``
+is a boolean. Unknown keys are rejected. Floats are written with Python's shortest round-trip ``repr``,
+so a save/load round-trip is exact bit for bit. The loader only parses data (``json.loads`` with
+NaN/Infinity rejected): no ``eval``, no ``pickle``, no imports. Every violation raises ``ValueError``
+naming the field and the node.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any
+
+from casadi_sngp.sngp.expression import Expression, ExprNode
+from casadi_sngp.sngp.primitives import PRIMITIVES
+
+from .numpy import _check_expression
+
+__all__ = ["FORMAT", "VERSION", "SUPPORTED_VERSIONS", "to_json", "from_json", "save_json", "load_json"]
+
+FORMAT = "casadi_sngp.expression"
+VERSION = 1
+SUPPORTED_VERSIONS = (1,)
+_TOP_KEYS = ("format", "version", "variables", "nodes")
+_NODE_KEYS = ("op", "args", "value", "var", "head")
+
+
+def to_json(expr: Expression) -> dict:
+    """The JSON-ready dict of ``expr`` (all nodes, including ones the root does not use)."""
+    _check_expression(expr)
+    nodes = []
+    for node in expr.nodes:
+        nodes.append(
+            {
+                "op": node.op,
+                "args": [int(a) for a in node.args],
+                "value": None if node.value is None else float(node.value),
+                "var": None if node.var is None else int(node.var),
+                "head": bool(node.head),
+            }
+        )
+    return {"format": FORMAT, "version": VERSION, "variables": [str(v) for v in expr.variables], "nodes": nodes}
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"invalid JSON number {name!r}: constants must be finite")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_keys(obj: dict, keys: tuple[str, ...], where: str) -> None:
+    for k in keys:
+        if k not in obj:
+            raise ValueError(f"{where}: missing field {k!r}")
+    extra = [k for k in obj if k not in keys]
+    if extra:
+        raise ValueError(f"{where}: unknown field(s) {', '.join(repr(k) for k in extra)} (allowed: {', '.join(keys)})")
+
+
+def from_json(data: dict | str) -> Expression:
+    """Rebuild an :class:`Expression` from :func:`to_json` output (a dict or a JSON string), validating
+    every field; raises ``ValueError`` naming the offending field and node."""
+    if isinstance(data, (str, bytes, bytearray)):
+        try:
+            data = json.loads(data, parse_constant=_reject_constant)
+        except ValueError as exc:
+            raise ValueError(f"not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"expression JSON must be an object; got {type(data).__name__}")
+    _check_keys(data, _TOP_KEYS, "expression")
+    if data["format"] != FORMAT:
+        raise ValueError(f"field 'format' must be {FORMAT!r}; got {data['format']!r}")
+    version = data["version"]
+    if not _is_int(version) or version not in SUPPORTED_VERSIONS:
+        raise ValueError(f"field 'version': unsupported version {version!r} (supported: {list(SUPPORTED_VERSIONS)})")
+
+    variables = data["variables"]
+    if not isinstance(variables, list):
+        raise ValueError(f"field 'variables' must be a list of strings; got {type(variables).__name__}")
+    for k, v in enumerate(variables):
+        if not isinstance(v, str) or not v:
+            raise ValueError(f"variables[{k}] must be a non-empty string; got {v!r}")
+    if len(set(variables)) != len(variables):
+        dup = sorted({v for v in variables if variables.count(v) > 1})
+        raise ValueError(f"field 'variables': duplicated names {dup}")
+
+    raw_nodes = data["nodes"]
+    if not isinstance(raw_nodes, list):
+        raise ValueError(f"field 'nodes' must be a list; got {type(raw_nodes).__name__}")
+    if not raw_nodes:
+        raise ValueError("field 'nodes' must not be empty")
+    nodes = [_parse_node(i, raw, len(variables)) for i, raw in enumerate(raw_nodes)]
+    return Expression(nodes=tuple(nodes), variables=tuple(variables))
+
+
+def _parse_node(i: int, raw: Any, n_vars: int) -> ExprNode:
+    where = f"nodes[{i}]"
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where} must be an object; got {type(raw).__name__}")
+    _check_keys(raw, _NODE_KEYS, where)
+    op, args, value, var, head = (raw[k] for k in _NODE_KEYS)
+    if not isinstance(op, str):
+        raise ValueError(f"{where}.op must be a string; got {op!r}")
+    if not isinstance(args, list) or not all(_is_int(a) for a in args):
+        raise ValueError(f"{where}.args must be a list of integers; got {args!r}")
+    if not isinstance(head, bool):
+        raise ValueError(f"{where}.head must be true or false; got {head!r}")
+    if op == "const":
+        if args:
+            raise ValueError(f"{where}.args: a 'const' node takes no operands; got {args!r}")
+        if var is not None:
+            raise ValueError(f"{where}.var must be null for a 'const' node; got {var!r}")
+        if not (_is_int(value) or isinstance(value, float)):
+            raise ValueError(f"{where}.value must be a number for a 'const' node; got {value!r}")
+        try:
+            fvalue = float(value)
+        except OverflowError:
+            raise ValueError(f"{where}.value {value!r} is too large for a double") from None
+        if not math.isfinite(fvalue):
+            raise ValueError(f"{where}.value must be finite; got {value!r}")
+        return ExprNode("const", (), value=fvalue, var=None, head=head)
+    if op == "var":
+        if args:
+            raise ValueError(f"{where}.args: a 'var' node takes no operands; got {args!r}")
+        if value is not None:
+            raise ValueError(f"{where}.value must be null for a 'var' node; got {value!r}")
+        if not _is_int(var):
+            raise ValueError(f"{where}.var must be an integer variable index; got {var!r}")
+        if not 0 <= var < n_vars:
+            raise ValueError(f"{where}.var: variable index {var} out of range for {n_vars} variable(s)")
+        return ExprNode("var", (), value=None, var=var, head=head)
+    prim = PRIMITIVES.get(op)
+    if prim is None:
+        raise ValueError(f"{where}.op: unknown op {op!r} (known: const, var, {', '.join(PRIMITIVES)})")
+    if len(args) != prim.arity:
+        raise ValueError(f"{where}.args: {op!r} takes {prim.arity} operand(s), got {len(args)}")
+    for k, a in enumerate(args):
+        if not 0 <= a < i:
+            raise ValueError(f"{where}.args[{k}]: operand index {a} must be >= 0 and lower than the node index {i}")
+    if value is not None:
+        raise ValueError(f"{where}.value must be null for a {op!r} node; got {value!r}")
+    if var is not None:
+        raise ValueError(f"{where}.var must be null for a {op!r} node; got {var!r}")
+    return ExprNode(op, tuple(args), value=None, var=None, head=head)
+
+
+def save_json(expr: Expression, path: str | os.PathLike) -> None:
+    """Write ``to_json(expr)`` to ``path`` (UTF-8, indented)."""
+    text = json.dumps(to_json(expr), indent=1, allow_nan=False)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text + "\n")
+
+
+def load_json(path: str | os.PathLike) -> Expression:
+    """Read and validate an expression written by :func:`save_json`."""
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    return from_json(text)

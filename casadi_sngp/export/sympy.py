@@ -1,0 +1,133 @@
+"""SymPy export of an SNGP :class:`Expression`.
+
+* Variables become ``sympy.Symbol(name, real=True)``.
+* ``fold_constants=True`` (default): every constant-valued sub-expression (no variable below it) is
+  replaced by one ``sympy.Float`` holding exactly the double the NumPy reference computes for it
+  (``float(f) == value`` bit for bit), so the export is exact and readable.
+* Protected operators, when they act on a variable-dependent argument (or when not folded), are built
+  from the table :data:`SYMPY_OPS` with the reference semantics::
+
+      div(a, b) = Piecewise((a/b, |b| > DIV_EPS), (1, True))
+      ln(a)     = Piecewise((log|a|, |a| > LN_EPS), (0, True))
+      exp(a)    = exp(Min(a, EXP_MAX))
+      sqrt(a)   = sqrt(|a|)
+      head node = Min(Max(v, -HEAD_LIMIT), HEAD_LIMIT)
+
+* Simplification. Only SymPy's automatic canonicalisation is applied by default (flattening and
+  ordering of sums/products, collecting equal terms ``x + x -> 2*x``, ``x*x -> x**2``,
+  ``Abs(x**2) -> x**2`` for real x...). These are identities of real arithmetic, so the exported
+  expression has the same value as the graph; in floating point the evaluation order may differ, i.e.
+  results agree to rounding (tests: ~1e-12 relative). ``simplify=True`` additionally runs
+  ``sympy.simplify`` and keeps its result only if it agrees numerically with the unsimplified
+  expression at 256 random points (relative tolerance 1e-9); otherwise the unsimplified expression is
+  returned. ``sympy.simplify`` can be slow on large expressions.
+* Shared DAG nodes are built once (SymPy objects are immutable and shared). Printing a heavily shared
+  DAG as a tree can still be long; use ``sympy.cse`` / ``lambdify(..., cse=True)`` for such graphs.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import sympy
+
+from casadi_sngp.sngp.expression import Expression
+from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
+
+from .numpy import _check_expression, constant_values, reachable_nodes
+
+__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols"]
+
+
+def _div(a, b):
+    return sympy.Piecewise((a / b, sympy.Abs(b) > sympy.Float(DIV_EPS)), (sympy.S.One, True))
+
+
+def _ln(a):
+    return sympy.Piecewise((sympy.log(sympy.Abs(a)), sympy.Abs(a) > sympy.Float(LN_EPS)), (sympy.S.Zero, True))
+
+
+#: op name -> SymPy builder (reference semantics of casadi_sngp.sngp.primitives)
+SYMPY_OPS: dict[str, Callable[..., sympy.Expr]] = {
+    "add": lambda a, b: a + b,
+    "sub": lambda a, b: a - b,
+    "mul": lambda a, b: a * b,
+    "div": _div,
+    "square": lambda a: a**2,
+    "cube": lambda a: a**3,
+    "sqrt": lambda a: sympy.sqrt(sympy.Abs(a)),
+    "exp": lambda a: sympy.exp(sympy.Min(a, sympy.Float(EXP_MAX))),
+    "sin": sympy.sin,
+    "ln": _ln,
+}
+
+
+def _clamp(v):
+    return sympy.Min(sympy.Max(v, sympy.Float(-HEAD_LIMIT)), sympy.Float(HEAD_LIMIT))
+
+
+def sympy_symbols(expr: Expression) -> tuple[sympy.Symbol, ...]:
+    """The real SymPy symbols used for ``expr.variables`` (in order)."""
+    _check_expression(expr)
+    names = list(expr.variables)
+    for k, name in enumerate(names):
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"variables[{k}] must be a non-empty string; got {name!r}")
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"variable names must be unique; duplicated: {dup}")
+    return tuple(sympy.Symbol(name, real=True) for name in names)
+
+
+def to_sympy(expr: Expression, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:
+    """Build the SymPy expression of ``expr`` (see the module docstring for the exact semantics)."""
+    symbols = sympy_symbols(expr)
+    consts = constant_values(expr) if fold_constants else {}
+    built: dict[int, sympy.Expr] = {}
+    for i in reachable_nodes(expr, consts):
+        node = expr.nodes[i]
+        if i in consts:
+            built[i] = sympy.Float(consts[i])
+        elif node.op == "const":
+            built[i] = sympy.Float(float(node.value))
+        elif node.op == "var":
+            built[i] = symbols[node.var]
+        else:
+            v = SYMPY_OPS[node.op](*(built[a] for a in node.args))
+            built[i] = _clamp(v) if node.head else v
+    result = built[expr.root]
+    if simplify:
+        result = _verified_simplify(result, symbols)
+    return result
+
+
+def _verified_simplify(e: sympy.Expr, symbols) -> sympy.Expr:
+    try:
+        s = sympy.simplify(e)
+    except Exception:  # pragma: no cover - sympy internals
+        return e
+    if s == e:
+        return e
+    if not _numerically_equal(e, s, symbols):
+        return e
+    return s
+
+
+def _numerically_equal(a, b, symbols, *, n: int = 256, rtol: float = 1e-9) -> bool:
+    rng = np.random.default_rng(12345)
+    k = len(symbols)
+    scales = np.repeat([0.5, 2.0, 10.0, 100.0], n // 4)[:, None]
+    X = rng.uniform(-1.0, 1.0, size=(n, k)) * scales
+    try:
+        fa = sympy.lambdify(symbols, a, modules="numpy", cse=True)
+        fb = sympy.lambdify(symbols, b, modules="numpy", cse=True)
+        with np.errstate(all="ignore"):
+            ya = np.broadcast_to(np.asarray(fa(*X.T), dtype=float), (n,))
+            yb = np.broadcast_to(np.asarray(fb(*X.T), dtype=float), (n,))
+    except Exception:
+        return False
+    ok = np.isfinite(ya)
+    if not np.all(np.isfinite(yb[ok])):
+        return False
+    return bool(np.allclose(yb[ok], ya[ok], rtol=rtol, atol=rtol * (1.0 + np.max(np.abs(ya[ok]), initial=0.0))))

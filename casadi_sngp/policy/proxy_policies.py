@@ -1,0 +1,104 @@
+"""Policies derived from a symbolic proxy (SPEC §6): Raw, Hybrid and HybridGrid."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..plants.plant import Plant
+from ..value.value_function import ValueFunction
+from .base import ArgmaxPolicy, Policy
+from .baseline import BaselinePolicy
+
+__all__ = ["RawPolicy", "HybridPolicy", "action_grid", "raw_policy", "hybrid_policy", "hybrid_grid_policy"]
+
+
+def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
+    """The fine action grid Ū_1 × … × Ū_m: ``points`` equidistant values per action dimension."""
+    pts = (points,) * plant.n_actions if np.isscalar(points) else tuple(points)
+    if len(pts) != plant.n_actions or any(int(p) != p or p < 2 for p in pts):
+        raise ValueError(f"points must be an integer >= 2 per action dimension ({plant.n_actions}); got {points!r}")
+    axes = [np.linspace(lo, hi, int(p)) for lo, hi, p in zip(plant.action_lower, plant.action_upper, pts)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+class RawPolicy(ArgmaxPolicy):
+    """h(x) = argmax_u P(f(x, u)) (or P(x, u)) over a finite candidate set."""
+
+    def __init__(self, plant: Plant, proxy, actions: np.ndarray | None = None):
+        super().__init__(plant, actions)
+        proxy.check_plant(plant)
+        self.proxy = proxy
+
+    def scores(self, X: np.ndarray) -> np.ndarray:
+        return self.proxy.scores(self.plant, X, self.actions)
+
+    def __repr__(self) -> str:
+        return f"RawPolicy({self.plant.name!r}, |U|={len(self.actions)})"
+
+
+class HybridPolicy(Policy):
+    """Use the proxy where the nearest training state is fitted, the value function elsewhere.
+
+    The nearest training state is found with a k-d tree on states scaled to [0, 1] (periodic along
+    wrapping dimensions). Both parts choose among the same candidate actions.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        proxy,
+        value_function: ValueFunction,
+        training_states: np.ndarray,
+        fitted: np.ndarray,
+        actions: np.ndarray | None = None,
+    ):
+        training_states = plant.check_states(training_states, "training_states")
+        fitted = np.asarray(fitted)
+        if fitted.dtype != bool or fitted.shape != (training_states.shape[0],):
+            raise ValueError(f"fitted must be a boolean array of shape ({training_states.shape[0]},); got {fitted.dtype} {fitted.shape}")
+        self.plant = plant
+        self.raw = RawPolicy(plant, proxy, actions)
+        self.baseline = BaselinePolicy(plant, value_function, actions)
+        self.actions = self.raw.actions
+        self.fitted = fitted.copy()
+        self._wrap = np.array([b == "wrap" for b in plant.boundary])
+        # periodic box of size 1 on wrapping dimensions; 3 (> twice the data range) elsewhere = no wrap
+        self._box = np.where(self._wrap, 1.0, 3.0)
+        self._tree = cKDTree(self._scale(training_states), boxsize=self._box)
+
+    def _scale(self, X: np.ndarray) -> np.ndarray:
+        Z = (X - self.plant.state_lower) / self.plant.span
+        Z = np.where(self._wrap, np.mod(Z, 1.0), np.clip(Z, 0.0, 1.0))
+        return np.minimum(Z, np.nextafter(self._box, 0))
+
+    def use_proxy(self, X: np.ndarray) -> np.ndarray:
+        """True where the proxy decides (the nearest training state is fitted), shape (n,)."""
+        _, idx = self._tree.query(self._scale(X))
+        return self.fitted[idx]
+
+    def act(self, X: np.ndarray) -> np.ndarray:
+        mask = self.use_proxy(X)
+        U = np.empty((X.shape[0], self.plant.n_actions))
+        if mask.any():
+            U[mask] = self.raw.act(X[mask])
+        if (~mask).any():
+            U[~mask] = self.baseline.act(X[~mask])
+        return U
+
+    def __repr__(self) -> str:
+        return f"HybridPolicy({self.plant.name!r}, |U|={len(self.actions)}, fitted={self.fitted.mean():.1%})"
+
+
+def raw_policy(plant: Plant, proxy, actions=None) -> RawPolicy:
+    return RawPolicy(plant, proxy, actions)
+
+
+def hybrid_policy(plant, proxy, value_function, training_states, fitted, actions=None) -> HybridPolicy:
+    return HybridPolicy(plant, proxy, value_function, training_states, fitted, actions)
+
+
+def hybrid_grid_policy(plant, proxy, value_function, training_states, fitted, points=11) -> HybridPolicy:
+    """Hybrid over the fine action grid (``points`` per action dimension, SPEC §6)."""
+    return HybridPolicy(plant, proxy, value_function, training_states, fitted, action_grid(plant, points))
