@@ -67,6 +67,8 @@ class OrderClassFitness:
         M, N = self.shape
         P = np.asarray(outputs, dtype=float).reshape(-1, M, N)
         k = P.shape[0]
+        if k == 0:
+            return np.empty(0)
         with np.errstate(invalid="ignore", over="ignore"):
             pmax = P.max(axis=1)
             thr = pmax - TIE_RTOL * np.maximum(1.0, np.abs(pmax))
