@@ -96,7 +96,7 @@ def numpy_step(plant):
 
 # ----------------------------------------------------------------------------- helpers
 def median_time(fn, reps):
-    fn()  # warm-up (builds maps, triggers the JIT under "auto")
+    fn()  # warm-up (builds maps)
     ts = []
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -150,16 +150,41 @@ def bench_value_iteration(name, runs):
     return rows
 
 
+def paired_medians(fa, fb, reps):
+    """Median seconds of fa and fb, called alternately so both see the same load on a shared machine."""
+    fa(), fb()
+    ta, tb = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fa()
+        t1 = time.perf_counter()
+        fb()
+        t2 = time.perf_counter()
+        ta.append(t1 - t0)
+        tb.append(t2 - t1)
+    return statistics.median(ta), statistics.median(tb)
+
+
 def bench_throughput(name, reps):
-    plant = FACTORIES[name]()
-    np_step = numpy_step(plant)
+    """Per batch size: CasADi step in steady state (JIT as configured, after JIT_AFTER warm-up
+    transitions), CasADi step with JIT=0 (virtual machine), and the NumPy RK4, interleaved."""
     out = []
     for n in BATCHES:
+        plant = FACTORIES[name]()
+        np_step = numpy_step(plant)
         X, U = random_batch(plant, n)
-        t_ca = median_time(lambda: plant.step_unchecked(X, U), reps)
-        t_np = median_time(lambda: np_step(X, U), reps)
+        for _ in range(plant_module.JIT_AFTER // n + 2):  # what a long run does before it is measured
+            plant.step_unchecked(X, U)
+        t_ca, t_np = paired_medians(lambda: plant.step_unchecked(X, U), lambda: np_step(X, U), reps)
         diff = np.max(np.abs(plant.step_unchecked(X, U) - np_step(X, U)) / plant.span)
-        out.append((n, t_ca, t_np, diff))
+        saved = plant_module.JIT
+        plant_module.JIT = "0"
+        try:
+            vm_plant = FACTORIES[name]()
+            t_vm, t_np2 = paired_medians(lambda: vm_plant.step_unchecked(X, U), lambda: np_step(X, U), reps)
+        finally:
+            plant_module.JIT = saved
+        out.append((n, t_ca, t_np, diff, t_vm, t_np2))
     return out
 
 
@@ -220,12 +245,16 @@ def main(argv=None):
         print(f"{'':9s} grid {g.counts}: {g.n_points} states x {len(plant.actions)} actions = "
               f"{g.n_points * len(plant.actions)} transitions, built again with warm maps in {tr.seconds:.4f} s")
 
-    print(f"\n## Batched transition, transitions per second (median of {args.reps} calls, after warm-up)")
-    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'NumPy RK4 [/s]':>15s} {'ratio CasADi/NumPy':>19s} {'max |diff|/span':>16s}")
+    print(f"\n## Batched transition, transitions per second (median of {args.reps} calls, CasADi and NumPy interleaved)")
+    print("# 'CasADi step' = plant.step_unchecked in steady state (after JIT_AFTER warm-up transitions);")
+    print("# 'VM' = the same with CASADI_SNGP_JIT=0 (CasADi's virtual machine, zero-copy buffers)")
+    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'NumPy RK4 [/s]':>15s} {'ratio':>6s} "
+          f"{'VM [/s]':>10s} {'VM ratio':>9s} {'max |diff|/span':>16s}")
     for name in FACTORIES:
-        for n, t_ca, t_np, diff in bench_throughput(name, args.reps):
+        for n, t_ca, t_np, diff, t_vm, t_np2 in bench_throughput(name, args.reps):
             ratio = t_np / t_ca
-            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {n / t_np:15.3e} {ratio:19.2f} {diff:16.2e}")
+            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {n / t_np:15.3e} {ratio:6.2f} "
+                  f"{n / t_vm:10.3e} {t_np2 / t_vm:9.2f} {diff:16.2e}")
             if ratio < 1.0:
                 failed.append(f"{name} batch {n}: ratio {ratio:.2f} < 1")
 

@@ -105,12 +105,18 @@ def assert_agrees(got, expr, X, what, rtol=RTOL):
 
 
 def sympy_eval(expr, X, **kw):
+    """lambdify (modules='numpy') piece by piece after sympy.cse(order='none'): linear in the DAG size
+    (lambdify(cse=True) and tree printing are exponential on shared graphs)."""
     e = to_sympy(expr, **kw)
-    syms = sympy.symbols(list(expr.variables), real=True)
-    f = sympy.lambdify(syms, e, modules="numpy", cse=True)
+    env = {sympy.Symbol(v, real=True): X[:, k] for k, v in enumerate(expr.variables)}
+    replacements, (reduced,) = sympy.cse(e, order="none")
     with np.errstate(all="ignore"):
-        y = f(*X.T)
-    return np.broadcast_to(np.asarray(y, dtype=float), (X.shape[0],))
+        for sym, sub in list(replacements) + [(None, reduced)]:
+            args = sorted(sub.free_symbols, key=lambda s: s.name)
+            value = sympy.lambdify(args, sub, modules="numpy")(*(env[a] for a in args))
+            if sym is None:
+                return np.broadcast_to(np.asarray(value, dtype=float), (X.shape[0],))
+            env[sym] = value
 
 
 def casadi_eval(expr, X, kind):
@@ -789,7 +795,7 @@ def test_json_loader_never_evaluates(tmp_path):
 
     tree = ast.parse(open(mod.__file__).read())
     imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-    imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module and n.level == 0}
     assert imported <= {"__future__", "json", "math", "os", "typing", "casadi_sngp"}, imported
     called = {n.func.id for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
     assert not called & {"eval", "exec", "compile", "__import__", "getattr"}

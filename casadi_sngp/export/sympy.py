@@ -37,14 +37,18 @@ from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
 from .numpy import _check_expression, constant_values, reachable_nodes
 
-__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols"]
+__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable"]
 
 
 def _div(a, b):
+    if b.is_Number:  # numeric divisor (unfolded graphs): decide the branch now, never divide by 0
+        return a / b if abs(b) > DIV_EPS else sympy.S.One
     return sympy.Piecewise((a / b, sympy.Abs(b) > sympy.Float(DIV_EPS)), (sympy.S.One, True))
 
 
 def _ln(a):
+    if a.is_Number:
+        return sympy.log(abs(a)) if abs(a) > LN_EPS else sympy.S.Zero
     return sympy.Piecewise((sympy.log(sympy.Abs(a)), sympy.Abs(a) > sympy.Float(LN_EPS)), (sympy.S.Zero, True))
 
 
@@ -102,6 +106,32 @@ def to_sympy(expr: Expression, *, fold_constants: bool = True, simplify: bool = 
     return result
 
 
+def sympy_callable(e: sympy.Expr, symbols) -> Callable[[np.ndarray], np.ndarray]:
+    """NumPy callable ``f(X) -> (n,)`` of a SymPy expression over ``symbols`` (columns of X), safe for
+    heavily shared DAGs: common sub-expressions are extracted with ``sympy.cse(order='none')`` and
+    each piece is lambdified separately (``lambdify(..., cse=True)`` and tree printing are exponential
+    on such graphs)."""
+    symbols = tuple(symbols)
+    replacements, (reduced,) = sympy.cse(e, order="none")
+    steps = []
+    for sym, sub in list(replacements) + [(None, reduced)]:
+        args = sorted(sub.free_symbols, key=lambda s: s.name)
+        steps.append((sym, args, sympy.lambdify(args, sub, modules="numpy")))
+
+    def f(X) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        env = {s: X[:, k] for k, s in enumerate(symbols)}
+        with np.errstate(all="ignore"):
+            for sym, args, fn in steps:
+                value = fn(*(env[a] for a in args))
+                if sym is None:
+                    return np.array(np.broadcast_to(np.asarray(value, dtype=float), (X.shape[0],)))
+                env[sym] = value
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    return f
+
+
 def _verified_simplify(e: sympy.Expr, symbols) -> sympy.Expr:
     try:
         s = sympy.simplify(e)
@@ -120,11 +150,8 @@ def _numerically_equal(a, b, symbols, *, n: int = 256, rtol: float = 1e-9) -> bo
     scales = np.repeat([0.5, 2.0, 10.0, 100.0], n // 4)[:, None]
     X = rng.uniform(-1.0, 1.0, size=(n, k)) * scales
     try:
-        fa = sympy.lambdify(symbols, a, modules="numpy", cse=True)
-        fb = sympy.lambdify(symbols, b, modules="numpy", cse=True)
-        with np.errstate(all="ignore"):
-            ya = np.broadcast_to(np.asarray(fa(*X.T), dtype=float), (n,))
-            yb = np.broadcast_to(np.asarray(fb(*X.T), dtype=float), (n,))
+        ya = sympy_callable(a, symbols)(X)
+        yb = sympy_callable(b, symbols)(X)
     except Exception:
         return False
     ok = np.isfinite(ya)

@@ -23,10 +23,22 @@ and their fitness in one batched fitness call }; then hill climbing: keep the gr
 population's best fitness did not get worse, else undo them exactly (operands, user lists, cached
 outputs and fitness are restored bit for bit).
 
+Operands (init and smut): a head node draws uniformly from the constants and the lower head nodes; a
+tail node first draws a category uniformly among the non-empty ones of {variables, constant-valued
+(constant terminals + head), lower tail nodes}, then a node uniformly within it (uniform over all lower
+nodes would almost never pick one of the few variables). smut always picks an operand different from the
+current one when another exists. Functions are fixed at initialisation (smut changes operands only).
+
 Depthwise selection (Kubalík & Babuška 2015): a function node ``n`` is drawn uniformly; the
 best-fitness node whose expression contains ``n`` (``n`` or one of its dependents; ties → lowest
 position) is taken; the function nodes of that expression get their depth (longest path from the root,
 root = 0); two are drawn uniformly (with replacement) and the deeper one is mutated (tie → first draw).
+``selection="uniform"`` (any function node, as in Jackson's original SNGP) is available as an option.
+
+Evaluation shortcuts (none changes a result, all are covered by the from-scratch tests): nodes whose
+operands are all constant-valued — the head, and tail nodes that use no variable — are computed as
+Python scalars (bitwise equal to the NumPy row kernels) and broadcast into their rows; an unchanged
+constant does not propagate; a fitness may provide ``constant_fitness(values)`` for such nodes.
 
 ``move_best="left"|"right"`` (off by default): every ``move_interval`` iterations a compact copy of the
 best expression (its head nodes and its tail nodes, order kept) overwrites the first (left) or the last
@@ -68,6 +80,7 @@ DEFAULT_CONSTANTS: tuple[float, ...] = (-1.0, 0.1, 0.5, 1.0, 2.0, 3.0, 10.0)
 _CONST = -1
 _VAR = -2
 _MEMO_MAX = 1_000_000
+_MISSING = object()
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -75,14 +88,6 @@ _MEMO_MAX = 1_000_000
 # the output matrix in place. Both reproduce the NumPy reference semantics of ``PRIMITIVES`` bit for bit
 # (IEEE +,-,*,sqrt are exact in Python; sin/exp/log go through the same NumPy routines).
 # ----------------------------------------------------------------------------------------------------
-
-
-def _clamp(v: float) -> float:
-    if v > HEAD_LIMIT:
-        return HEAD_LIMIT
-    if v < -HEAD_LIMIT:
-        return -HEAD_LIMIT
-    return v
 
 
 def _h_div(a, b):
@@ -167,10 +172,10 @@ class _Staged:
     new: int
     dirty: list
     fitness: np.ndarray
-    newh: dict
-    nh: int  # dirty[:nh] are head nodes
-    kh: int  # staging rows [0, kh) hold head rows whose fitness was computed, [kh, k) the tail rows
-    k: int
+    #: new constant value (float) or None (row node) of every dirty node
+    newv: dict
+    #: dirty nodes computed as rows: staging rows [0, len(rows))
+    rows: list
 
 
 @dataclass
@@ -184,7 +189,7 @@ class Change:
     dirty: list[int]
     rows: np.ndarray
     fitness: np.ndarray
-    #: previous values of the head nodes that changed
+    #: previous constant values (float, or None for a row node) of the nodes that changed
     hval: dict
     #: for a move: full snapshot of (op, a0, a1, arity) instead of a single operand change
     structure: tuple | None = None
@@ -241,8 +246,10 @@ class Population:
         self._a1 = [0] * L  # unary nodes store a1 = a0 (kernels ignore it; keeps sweeps branch-free)
         self._ar = [0] * L
         self._users: list[list[int]] = [[] for _ in range(L)]
-        self._hval = [0.0] * L
-        self._hval[: self.n_constants] = list(self.constants)
+        #: constant value of every constant-valued node (constant terminals, head, tail nodes over
+        #: constants only), None for the nodes that depend on a variable
+        self._cv: list[float | None] = [None] * L
+        self._cv[: self.n_constants] = list(self.constants)
         self.outputs = np.empty((L, self.n_samples))
         self.fitness = np.full(L, np.inf)
         for i, c in enumerate(self.constants):
@@ -250,8 +257,6 @@ class Population:
         for k in range(self.n_variables):
             self.outputs[self.n_constants + k] = X[:, k]
         self._stage_buf = np.empty((L, self.n_samples))
-        #: operand kind: 0 = constant-valued (constant terminal or head), 1 = variable, 2 = tail
-        self._kind = [0] * self.n_constants + [1] * self.n_variables + [0] * n_head + [2] * n_tail
         #: fitness of head (constant) rows by value
         self._const_fit: dict[float, float] = {}
         #: a fitness that declares ``nonfinite_safe = True`` returns a non-finite value for every row
@@ -418,18 +423,28 @@ class Population:
 
     # ---------------------------------------------------------------- evaluation
     def _eval(self, nodes: Sequence[int]) -> None:
+        """Evaluate ``nodes`` (in position order) in place. A node whose operands are all
+        constant-valued (constant terminals, head, constant tail nodes) is computed as a scalar and
+        broadcast into its row (bitwise the same as the row computation); a head value is clamped."""
         out = self.outputs
-        op, a0, a1, hv = self._op, self._a0, self._a1, self._hval
+        op, a0, a1, cv = self._op, self._a0, self._a1, self._cv
         hk, tk = self._hk, self._tk
         ts = self.tail_start
         for j in nodes:
-            if j >= ts:
-                tk[op[j]](out[j], out[a0[j]], out[a1[j]])
-            else:
-                v = hk[op[j]](hv[a0[j]], hv[a1[j]])
+            p, q = a0[j], a1[j]
+            A, B = cv[p], cv[q]
+            if j < ts:
+                v = hk[op[j]](A, B)
                 v = HEAD_LIMIT if v > HEAD_LIMIT else (-HEAD_LIMIT if v < -HEAD_LIMIT else v)
-                hv[j] = v
+                cv[j] = v
                 out[j].fill(v)
+            elif A is not None and B is not None:
+                v = hk[op[j]](A, B)
+                cv[j] = v
+                out[j].fill(v)
+            else:
+                tk[op[j]](out[j], out[p] if A is None else A, out[q] if B is None else B)
+                cv[j] = None
         self.evaluations += len(nodes)
 
     def _fitness_of(self, rows: np.ndarray) -> np.ndarray:
@@ -448,10 +463,10 @@ class Population:
         return f
 
     def _constant_fitness(self, values: np.ndarray) -> np.ndarray:
-        f = np.array(self._cfit(values), dtype=float)
+        f = np.array(self._cfit(values), dtype=float).reshape(-1)
         if f.shape != values.shape:
             raise ValueError(f"constant_fitness returned shape {f.shape}; expected {values.shape}")
-        f[~np.isfinite(f)] = np.inf
+        f[~np.isfinite(f) | ~np.isfinite(values)] = np.inf
         return f
 
     def evaluate_all(self) -> None:
@@ -459,35 +474,39 @@ class Population:
         with np.errstate(all="ignore"):
             self._eval(range(self.head_start, self.size))
             self.fitness[:] = self._fitness_of(self.outputs)
-            if self._cfit is not None and self.tail_start > self.head_start:
-                hs, ts = self.head_start, self.tail_start
-                self.fitness[hs:ts] = self._constant_fitness(np.array(self._hval[hs:ts]))
-        for j in range(self.head_start, self.tail_start):
-            if len(self._const_fit) < _MEMO_MAX:
-                self._const_fit.setdefault(self._hval[j], float(self.fitness[j]))
+            consts = [j for j in range(self.size) if self._cv[j] is not None]
+            if self._cfit is not None and consts:
+                self.fitness[consts] = self._constant_fitness(np.array([self._cv[j] for j in consts]))
+        memo = self._const_fit
+        for j in consts:
+            v = self._cv[j]
+            if not math.isfinite(v):
+                self.fitness[j] = np.inf
+            elif len(memo) < _MEMO_MAX:
+                memo.setdefault(v, float(self.fitness[j]))
 
     def evaluate_from_scratch(self) -> tuple[np.ndarray, np.ndarray]:
         """Fresh ``(outputs, fitness)`` of every node, computed without touching the caches."""
-        saved = self.outputs.copy(), self.fitness.copy(), list(self._hval), self.evaluations
+        saved = self.outputs.copy(), self.fitness.copy(), list(self._cv), self.evaluations
         try:
             self.evaluate_all()
             return self.outputs.copy(), self.fitness.copy()
         finally:
             self.outputs[...] = saved[0]
             self.fitness[...] = saved[1]
-            self._hval = saved[2]
+            self._cv = saved[2]
             self.evaluations = saved[3]
 
     # ---------------------------------------------------------------- variation
     def _stage(self, node: int, slot: int, operand: int) -> "_Staged":
         """Change the operand and evaluate ``node`` and its dependents into the staging buffer.
 
-        The caches (``outputs``, ``fitness``, head values) are untouched: :meth:`_commit` copies the
-        staged results in, :meth:`_discard` restores the operand. Cheap paths, none of which changes a
-        result: a head node whose value did not change does not propagate (its dependents keep their
-        cached outputs); head values reach tail kernels as scalars (broadcast, bitwise the same as a
-        constant row); the fitness of a head node is looked up by value when that constant has been
-        seen before (a head row is fully determined by its value).
+        The caches (``outputs``, ``fitness``, constant values) are untouched: :meth:`_commit` copies
+        the staged results in, :meth:`_discard` restores the operand. Cheap paths, none of which
+        changes a result: a constant-valued node (head, or tail node over constants only) is computed
+        as a scalar and, if its value did not change, does not propagate; constant values reach row
+        kernels as scalars (broadcast); the fitness of a constant node comes from the fitness's
+        ``constant_fitness`` hook, or is looked up by value when that constant has been seen before.
         """
         if not 0 <= slot < self._ar[node]:
             raise ValueError(f"node {node} has no operand slot {slot}")
@@ -496,84 +515,105 @@ class Population:
         old = self._a0[node] if slot == 0 else self._a1[node]
         self._set_operand(node, slot, old, operand)
         out, S = self.outputs, self._stage_buf
-        op, a0, a1, hv, kind = self._op, self._a0, self._a1, self._hval, self._kind
+        op, a0, a1, cv = self._op, self._a0, self._a1, self._cv
         hk, tk = self._hk, self._tk
         memo = self._const_fit
         cfit = self._cfit
         ts, L = self.tail_start, self.size
+        missing = _MISSING
         mark = bytearray(L)
         pos: dict[int, int] = {}
-        newh: dict[int, float] = {}
+        newv: dict[int, float | None] = {}
         dirty: list[int] = []
-        hfit: list = []
-        unknown: list[tuple[int, int, float]] = []  # (index in hfit, row in S, value)
+        cidx: list[int] = []
+        cvals: list[float] = []
+        ridx: list[int] = []
         k = 0
         with np.errstate(all="ignore"):
             for j in range(node, L):
                 p, q = a0[j], a1[j]
                 if j != node and not (mark[p] or mark[q]):
                     continue
-                if j < ts:
-                    v = hk[op[j]](newh.get(p, hv[p]), newh.get(q, hv[q]))
-                    v = HEAD_LIMIT if v > HEAD_LIMIT else (-HEAD_LIMIT if v < -HEAD_LIMIT else v)
-                    if v == hv[j] and j != node:
+                A = newv.get(p, missing)
+                if A is missing:
+                    A = cv[p]
+                B = newv.get(q, missing)
+                if B is missing:
+                    B = cv[q]
+                if A is not None and B is not None:
+                    v = hk[op[j]](A, B)
+                    if j < ts:
+                        v = HEAD_LIMIT if v > HEAD_LIMIT else (-HEAD_LIMIT if v < -HEAD_LIMIT else v)
+                    if v == cv[j] and j != node:
                         continue  # unchanged constant: dependents need no re-evaluation
-                    newh[j] = v
-                    mark[j] = 1
-                    dirty.append(j)
-                    fv = None if cfit is not None else memo.get(v)
-                    if fv is None and cfit is None:
-                        S[k].fill(v)
-                        unknown.append((len(hfit), k, v))
-                        k += 1
-                    hfit.append(fv)
+                    newv[j] = v
+                    cidx.append(len(dirty))
+                    cvals.append(v)
                 else:
-                    kp = kind[p]
-                    A = newh.get(p, hv[p]) if kp == 0 else (S[pos[p]] if mark[p] else out[p])
-                    kq = kind[q]
-                    B = newh.get(q, hv[q]) if kq == 0 else (S[pos[q]] if mark[q] else out[q])
+                    if A is None:
+                        r = pos.get(p)
+                        A = out[p] if r is None else S[r]
+                    if B is None:
+                        r = pos.get(q)
+                        B = out[q] if r is None else S[r]
                     tk[op[j]](S[k], A, B)
-                    mark[j] = 1
+                    newv[j] = None
                     pos[j] = k
-                    dirty.append(j)
+                    ridx.append(len(dirty))
                     k += 1
+                mark[j] = 1
+                dirty.append(j)
+            nrow = k
             self.evaluations += len(dirty)
-            fit = self._fitness_of(S[:k])
-        kh = len(unknown)
-        if cfit is not None and newh:
-            hfit = list(self._constant_fitness(np.fromiter(newh.values(), float, len(newh))))
-        for i, r, v in unknown:
-            fv = float(fit[r])
-            hfit[i] = fv
-            if len(memo) < _MEMO_MAX:
-                memo[v] = fv
-        nh = len(hfit)
-        dfit = np.empty(len(dirty))
-        if nh:
-            dfit[:nh] = hfit
-        dfit[nh:] = fit[kh:]
-        return _Staged(node, slot, old, operand, dirty, dfit, newh, nh, kh, k)
+            dfit = np.empty(len(dirty))
+            cfv = None
+            miss: list[tuple[int, int, float]] = []
+            if cvals:
+                if cfit is not None:
+                    cfv = self._constant_fitness(np.array(cvals))
+                else:
+                    cfv = np.empty(len(cvals))
+                    for t, v in enumerate(cvals):
+                        fv = memo.get(v) if v - v == 0.0 else math.inf  # v - v != 0 for inf/nan
+                        if fv is None:
+                            S[k].fill(v)
+                            miss.append((t, k, v))
+                            k += 1
+                        else:
+                            cfv[t] = fv
+            if k:
+                fit = self._fitness_of(S[:k])
+                for t, r, v in miss:
+                    cfv[t] = fit[r]
+                    if len(memo) < _MEMO_MAX:
+                        memo[v] = float(fit[r])
+                if nrow:
+                    dfit[ridx] = fit[:nrow]
+            if cvals:
+                dfit[cidx] = cfv
+        return _Staged(node, slot, old, operand, dirty, dfit, newv, [dirty[i] for i in ridx])
 
     def _commit(self, st: "_Staged", save: bool) -> "Change | None":
         dirty = st.dirty
         out = self.outputs
+        cv = self._cv
         change = None
         if save:
             change = Change(
                 st.node, st.slot, st.old, st.new, dirty, out[dirty], self.fitness[dirty],
-                {j: self._hval[j] for j in st.newh},
+                {j: cv[j] for j in st.newv},
             )
-        hv = self._hval
-        for j, v in st.newh.items():
-            hv[j] = v
-            out[j].fill(v)
-        tail = dirty[st.nh :]
-        if tail:
-            rows = self._stage_buf[st.kh : st.k]
-            if len(tail) == tail[-1] - tail[0] + 1:
-                out[tail[0] : tail[-1] + 1] = rows
+        for j, v in st.newv.items():
+            cv[j] = v
+            if v is not None:
+                out[j].fill(v)
+        rows = st.rows
+        if rows:
+            n = len(rows)
+            if n == rows[-1] - rows[0] + 1:
+                out[rows[0] : rows[-1] + 1] = self._stage_buf[:n]
             else:
-                out[tail] = rows
+                out[rows] = self._stage_buf[:n]
         self.fitness[dirty] = st.fitness
         return change
 
@@ -606,7 +646,7 @@ class Population:
         self.outputs[change.dirty] = change.rows
         self.fitness[change.dirty] = change.fitness
         for j, v in change.hval.items():
-            self._hval[j] = v
+            self._cv[j] = v
 
     def _rebuild_users(self) -> None:
         users: list[list[int]] = [[] for _ in range(self.size)]
@@ -681,22 +721,27 @@ class Population:
                 return a
         return a
 
-    def propose(self, rng: np.random.Generator) -> tuple[int, int, int]:
-        """Depthwise selection + a random operand slot and a new operand: ``(node, slot, operand)``."""
-        m = self.select_node(rng)
+    def propose(self, rng: np.random.Generator, selection: str = "depthwise") -> tuple[int, int, int]:
+        """Node selection + a random operand slot and a new operand: ``(node, slot, operand)``.
+
+        ``selection="depthwise"`` (SPEC §5) or ``"uniform"`` (any function node, Jackson's SNGP)."""
+        if selection == "uniform":
+            m = self.head_start + int(rng.integers(self.size - self.head_start))
+        else:
+            m = self.select_node(rng)
         ar = self._ar[m]
         slot = int(rng.integers(ar)) if ar > 1 else 0
         old = self._a0[m] if slot == 0 else self._a1[m]
         return m, slot, self.random_operand(m, rng, old)
 
-    def random_smut(self, rng: np.random.Generator) -> Change:
+    def random_smut(self, rng: np.random.Generator, selection: str = "depthwise") -> Change:
         """:meth:`propose` + :meth:`smut`."""
-        return self.smut(*self.propose(rng))
+        return self.smut(*self.propose(rng, selection))
 
-    def hill_climb_step(self, rng: np.random.Generator, best: float) -> float:
+    def hill_climb_step(self, rng: np.random.Generator, best: float, selection: str = "depthwise") -> float:
         """One single-mutation iteration without undo records: stage, accept iff the population's best
         does not get worse, commit or discard. Returns the (new) best fitness."""
-        st = self._stage(*self.propose(rng))
+        st = self._stage(*self.propose(rng, selection))
         f = self.fitness.copy()
         f[st.dirty] = st.fitness
         nb = f.min()
@@ -732,10 +777,9 @@ class Population:
             return None
         snap = [(self._op[j], self._ar[j], self._a0[j], self._a1[j]) for j in H + T]
         structure = (list(self._op), list(self._a0), list(self._a1), list(self._ar))
-        start = min(pos)
-        dirty = list(range(start, self.size))
+        dirty = list(range(self.head_start, self.size))
         change = Change(
-            -1, -1, -1, -1, dirty, self.outputs[dirty], self.fitness[dirty], dict(enumerate(self._hval)), structure
+            -1, -1, -1, -1, dirty, self.outputs[dirty], self.fitness[dirty], dict(enumerate(self._cv)), structure
         )
         for (c, ar, a0, a1), p in zip(snap, pos):
             self._op[p] = c
@@ -743,9 +787,7 @@ class Population:
             self._a0[p] = new.get(a0, a0)
             self._a1[p] = new.get(a1, a1)
         self._rebuild_users()
-        with np.errstate(all="ignore"):
-            self._eval(dirty)
-            self.fitness[dirty] = self._fitness_of(self.outputs[dirty])
+        self.evaluate_all()
         return change
 
 
@@ -789,6 +831,7 @@ _ENGINE_KWARGS = (
     "mutations_per_iteration",
     "move_best",
     "move_interval",
+    "selection",
     "random_state",
     "callback",
     "progress",
@@ -818,7 +861,8 @@ class SNGP:
     ``head_fraction`` (share of the function nodes in the head, default 0.5), ``head_functions``,
     ``tail_functions``, ``constants``, ``max_iterations`` (5000), ``time_limit`` (seconds, 300),
     ``target_fitness`` (stop when best ≤ it), ``mutations_per_iteration`` (1), ``move_best``
-    (None | "left" | "right"), ``move_interval`` (iterations between moves, 50), ``random_state``,
+    (None | "left" | "right"), ``move_interval`` (iterations between moves, 50), ``selection``
+    ("depthwise" as in SPEC §5, or "uniform" over all function nodes), ``random_state``,
     ``callback(iteration, best_fitness)`` (1-based iteration; returning True stops), ``progress``
     (tqdm bar).
     """
@@ -857,6 +901,10 @@ class SNGP:
             raise ValueError(f"move_best must be None, 'left' or 'right'; got {mb!r}")
         self.move_best = mb
         self.move_interval = check_positive_int(kwargs.get("move_interval", 50), "move_interval")
+        sel = kwargs.get("selection", "depthwise")
+        if sel not in ("depthwise", "uniform"):
+            raise ValueError(f"selection must be 'depthwise' or 'uniform'; got {sel!r}")
+        self.selection = sel
         self.random_state = kwargs.get("random_state", None)
         cb = kwargs.get("callback", None)
         if cb is not None and not callable(cb):
@@ -950,6 +998,7 @@ class SNGP:
         cb = self.callback
         move = self.move_best
         move_every = self.move_interval
+        sel = self.selection
         bar = None
         if self.progress:
             from tqdm.auto import tqdm
@@ -967,9 +1016,9 @@ class SNGP:
                         stopped = "time"
                         break
                     if k_mut == 1:
-                        best = pop.hill_climb_step(rng, best)
+                        best = pop.hill_climb_step(rng, best, sel)
                     else:
-                        changes = [pop.random_smut(rng) for _ in range(k_mut)]
+                        changes = [pop.random_smut(rng, sel) for _ in range(k_mut)]
                         nb = pop.fitness.min()
                         if nb <= best:
                             best = nb

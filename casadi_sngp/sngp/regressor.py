@@ -1,0 +1,236 @@
+"""``SNGPRegressor``: symbolic regression with the SNGP engine, scikit-learn style.
+
+The fitness is the MSE, by default with linear scaling (Keijzer): the engine evolves the *shape* P and
+the regressor's model is ``a + b·P`` with the closed-form least-squares ``a, b`` of the best node;
+``expression_`` contains that scaling as ``const``/``mul``/``add`` nodes, so every export of
+``expression_`` is the complete model.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .._checks import check_finite, check_kwargs
+from .engine import SNGP, SNGPResult
+from .expression import Expression, ExprNode
+from .fitness import MSEFitness
+from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS, get_primitive
+
+__all__ = ["SNGPRegressor"]
+
+
+class SNGPRegressor:
+    """Symbolic regressor (``fit``/``predict``/``score``) on top of :class:`~casadi_sngp.sngp.SNGP`.
+
+    Parameters (keyword-only; stored as given, validated in :meth:`fit`):
+    ``population_size`` (L, every node incl. terminals), ``head_fraction``, ``max_iterations``,
+    ``time_limit`` (s), ``target_fitness`` (stop when the training (scaled) MSE ≤ it), ``linear_scaling``,
+    ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
+    ``head_functions`` (None → SPEC F_e), ``mutations_per_iteration``, ``move_best``, ``selection``,
+    ``random_state``, ``progress``, ``callback``.
+
+    Fitted attributes: ``expression_``, ``fitness_`` (training MSE), ``history_``, ``n_features_in_``,
+    ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling).
+    """
+
+    def __init__(
+        self,
+        *,
+        population_size: int = 200,
+        head_fraction: float = 0.5,
+        max_iterations: int = 5000,
+        time_limit: float | None = 300.0,
+        target_fitness: float | None = None,
+        linear_scaling: bool = True,
+        constants: Sequence[float] | None = None,
+        functions: Sequence[str] | None = None,
+        head_functions: Sequence[str] | None = None,
+        mutations_per_iteration: int = 1,
+        move_best: str | None = None,
+        selection: str = "depthwise",
+        random_state: int | None = None,
+        progress: bool = False,
+        callback: Callable[[int, float], bool] | None = None,
+        **unknown,
+    ):
+        check_kwargs(unknown, self._PARAMS, "SNGPRegressor")  # did-you-mean for misspelt parameters
+        self.population_size = population_size
+        self.head_fraction = head_fraction
+        self.max_iterations = max_iterations
+        self.time_limit = time_limit
+        self.target_fitness = target_fitness
+        self.linear_scaling = linear_scaling
+        self.constants = constants
+        self.functions = functions
+        self.head_functions = head_functions
+        self.mutations_per_iteration = mutations_per_iteration
+        self.move_best = move_best
+        self.selection = selection
+        self.random_state = random_state
+        self.progress = progress
+        self.callback = callback
+
+    _PARAMS = (
+        "population_size", "head_fraction", "max_iterations", "time_limit", "target_fitness",
+        "linear_scaling", "constants", "functions", "head_functions", "mutations_per_iteration",
+        "move_best", "selection", "random_state", "progress", "callback",
+    )
+
+    # scikit-learn compatibility (no sklearn import needed)
+    def get_params(self, deep: bool = True) -> dict:
+        return {k: getattr(self, k) for k in self._PARAMS}
+
+    def set_params(self, **params) -> "SNGPRegressor":
+        check_kwargs(params, self._PARAMS, "SNGPRegressor.set_params")
+        for k, v in params.items():
+            setattr(self, k, v)
+        return self
+
+    def __repr__(self) -> str:
+        changed = {k: v for k, v in self.get_params().items() if v != type(self)().get_params()[k]}
+        return f"SNGPRegressor({', '.join(f'{k}={v!r}' for k, v in changed.items())})"
+
+    # ------------------------------------------------------------------------------------------------
+    @staticmethod
+    def _check_X(X, n_features: int | None = None) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise ValueError(
+                f"X must be a 2-D array (n_samples, n_features); got shape {X.shape}"
+                + (" — reshape a single feature with X.reshape(-1, 1)" if X.ndim == 1 else "")
+            )
+        if X.shape[0] < 1 or X.shape[1] < 1:
+            raise ValueError(f"X must have at least one sample and one feature; got shape {X.shape}")
+        if n_features is not None and X.shape[1] != n_features:
+            raise ValueError(f"X has {X.shape[1]} features, but the regressor was fitted with {n_features}")
+        check_finite(X, "X")
+        return X
+
+    def _engine(self) -> SNGP:
+        tail = TAIL_FUNCTIONS if self.functions is None else self.functions
+        head = HEAD_FUNCTIONS if self.head_functions is None else self.head_functions
+        for what, funcs in (("functions", tail), ("head_functions", head)):
+            if isinstance(funcs, str):
+                raise ValueError(f"{what} must be a sequence of names, not the string {funcs!r}")
+            funcs = list(funcs)
+            for f in funcs:
+                get_primitive(f)  # unknown names -> ValueError with a did-you-mean hint
+        if len(list(tail)) == 0:
+            raise ValueError("functions is empty: the tail needs at least one function")
+        kw = dict(
+            population_size=self.population_size,
+            head_fraction=self.head_fraction,
+            head_functions=tuple(head),
+            tail_functions=tuple(tail),
+            max_iterations=self.max_iterations,
+            time_limit=self.time_limit,
+            target_fitness=self.target_fitness,
+            mutations_per_iteration=self.mutations_per_iteration,
+            move_best=self.move_best,
+            selection=self.selection,
+            random_state=self.random_state,
+            callback=self.callback,
+            progress=self.progress,
+        )
+        if self.constants is not None:
+            kw["constants"] = tuple(self.constants)
+        return SNGP(**kw)
+
+    def fit(self, X, y) -> "SNGPRegressor":
+        X = self._check_X(X)
+        y = np.asarray(y, dtype=float)
+        if y.ndim == 2 and y.shape[1] == 1:
+            y = y[:, 0]
+        if y.ndim != 1:
+            raise ValueError(f"y must be 1-D (n_samples,); got shape {y.shape}")
+        if y.shape[0] != X.shape[0]:
+            raise ValueError(f"X and y have different numbers of samples: {X.shape[0]} vs {y.shape[0]}")
+        check_finite(y, "y")
+        if not isinstance(self.linear_scaling, (bool, np.bool_)):
+            raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
+        engine = self._engine()
+        engine.sizes(X.shape[1])  # L too small for the terminals -> ValueError before any work
+        fitness = MSEFitness(y, linear_scaling=bool(self.linear_scaling))
+        result = engine.run(X, fitness)
+        best_out = result.population.outputs[result.best_index]
+        if self.linear_scaling:
+            a, b = fitness.scaling(best_out[None, :])
+            a, b = float(a[0]), float(b[0])
+        else:
+            a, b = 0.0, 1.0
+        self.result_: SNGPResult = result
+        self.scaling_ = (a, b)
+        self.expression_: Expression = _scaled(result.best_expression, a, b)
+        self.fitness_ = float(result.best_fitness)
+        self.history_ = result.history
+        self.n_features_in_ = X.shape[1]
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "expression_"):
+            raise ValueError("this SNGPRegressor is not fitted yet: call fit(X, y) first")
+
+    def predict(self, X) -> np.ndarray:
+        self._check_fitted()
+        X = self._check_X(X, self.n_features_in_)
+        return self.expression_.evaluate(X)
+
+    def score(self, X, y) -> float:
+        """Coefficient of determination R² of ``predict(X)`` against ``y``."""
+        y = np.asarray(y, dtype=float).ravel()
+        p = self.predict(X)
+        if y.shape != p.shape:
+            raise ValueError(f"y must have {p.shape[0]} values; got shape {y.shape}")
+        ss_res = float(np.sum((y - p) ** 2))
+        ss_tot = float(np.sum((y - y.mean()) ** 2))
+        if ss_tot == 0.0:
+            return 1.0 if ss_res == 0.0 else 0.0
+        return 1.0 - ss_res / ss_tot
+
+    # ------------------------------------------------------------------------------------------------
+    def sympy(self):
+        """The fitted model as a SymPy expression."""
+        self._check_fitted()
+        from casadi_sngp.export.sympy import to_sympy
+
+        return to_sympy(self.expression_)
+
+    def latex(self) -> str:
+        self._check_fitted()
+        from casadi_sngp.export.latex import to_latex
+
+        return to_latex(self.expression_)
+
+    def to_c(self, *, name: str = "proxy") -> str:
+        """Self-contained C source of ``double name(...)`` computing the fitted model."""
+        self._check_fitted()
+        from casadi_sngp.export.c import to_c
+
+        return to_c(self.expression_, name=name)
+
+    def to_casadi(self, *, kind: str = "SX", name: str = "proxy"):
+        """The fitted model as a CasADi Function (differentiable)."""
+        self._check_fitted()
+        from casadi_sngp.export.casadi import to_casadi
+
+        return to_casadi(self.expression_, kind=kind, name=name)
+
+
+def _scaled(expr: Expression, a: float, b: float) -> Expression:
+    """``a + b·expr`` as an Expression (no extra nodes when a = 0 and b = 1)."""
+    if a == 0.0 and b == 1.0:
+        return expr
+    nodes = list(expr.nodes)
+    root = len(nodes) - 1
+    if b == 0.0:
+        return Expression((ExprNode("const", value=a),), expr.variables)
+    if b != 1.0:
+        nodes.append(ExprNode("const", value=b))
+        nodes.append(ExprNode("mul", (len(nodes) - 1, root)))
+        root = len(nodes) - 1
+    if a != 0.0:
+        nodes.append(ExprNode("const", value=a))
+        nodes.append(ExprNode("add", (root, len(nodes) - 1)))
+    return Expression(tuple(nodes), expr.variables)

@@ -1,0 +1,134 @@
+"""SNGPRegressor: recovery of simple targets, scikit-learn conventions, bad input, export delegation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from casadi_sngp.sngp import Expression, SNGPRegressor
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (200, 2))
+    y = X[:, 0] ** 2 + X[:, 1]
+    Xt = rng.uniform(-1, 1, (300, 2))
+    return X, y, Xt, Xt[:, 0] ** 2 + Xt[:, 1]
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    X, y, _, _ = data
+    return SNGPRegressor(max_iterations=3000, random_state=0).fit(X, y)
+
+
+def test_recovers_simple_target(fitted, data):
+    X, y, Xt, yt = data
+    assert fitted.score(X, y) > 0.999
+    assert fitted.score(Xt, yt) > 0.999
+    assert fitted.n_features_in_ == 2
+    assert isinstance(fitted.expression_, Expression)
+    p = fitted.predict(Xt)
+    assert p.shape == (300,)
+    np.testing.assert_allclose(p, fitted.expression_.evaluate(Xt))
+    # linear scaling is part of expression_: a + b*P
+    a, b = fitted.scaling_
+    P = fitted.result_.best_expression.evaluate(X)
+    np.testing.assert_allclose(fitted.predict(X), a + b * P, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fitted.fitness_, np.mean((y - fitted.predict(X)) ** 2), rtol=1e-6, atol=1e-20)
+    assert fitted.history_.shape == (fitted.result_.iterations,)
+    assert np.all(np.diff(fitted.history_) <= 0)
+
+
+def test_without_linear_scaling_and_determinism():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1, 1, (100, 2))
+    y = X[:, 0] * X[:, 1] + X[:, 0]
+    kw = dict(max_iterations=1500, linear_scaling=False, random_state=3, population_size=120)
+    r1 = SNGPRegressor(**kw).fit(X, y)
+    r2 = SNGPRegressor(**kw).fit(X, y)
+    assert r1.scaling_ == (0.0, 1.0)
+    assert r1.expression_ == r2.expression_ and np.array_equal(r1.history_, r2.history_)
+    assert r1.score(X, y) > 0.99
+    assert r1.fitness_ == pytest.approx(np.mean((y - r1.predict(X)) ** 2), rel=1e-9, abs=1e-20)
+
+
+def test_params_stored_unvalidated_and_sklearn_api():
+    r = SNGPRegressor(population_size=-3, functions=("nope",))  # stored as given; fit validates
+    assert r.get_params()["population_size"] == -3
+    r.set_params(population_size=50)
+    assert r.population_size == 50
+    with pytest.raises(ValueError, match="did you mean 'max_iterations'"):
+        r.set_params(max_iteration=3)
+    assert "population_size=50" in repr(r)
+
+
+def test_unknown_kwargs_did_you_mean():
+    with pytest.raises(ValueError, match="did you mean 'population_size'"):
+        SNGPRegressor(populaton_size=10)
+    with pytest.raises(TypeError, match="did you mean 'random_state'"):
+        SNGPRegressor(random_sate=1)
+
+
+_X = np.random.default_rng(0).uniform(size=(20, 2))
+_Y = _X[:, 0]
+
+
+@pytest.mark.parametrize(
+    "params, X, y, match",
+    [
+        ({}, _X, _Y[:10], "different numbers of samples"),
+        ({}, _X[:, 0], _Y, "X must be a 2-D array"),
+        ({}, _X, np.c_[_Y, _Y], "y must be 1-D"),
+        ({}, np.where(_X > 0.5, np.nan, _X), _Y, "X contains NaN"),
+        ({}, _X, np.where(_Y > 0.5, np.inf, _Y), "y contains NaN or inf"),
+        ({}, np.zeros((0, 2)), np.zeros(0), "at least one sample"),
+        ({"functions": ()}, _X, _Y, "functions is empty"),
+        ({"functions": ("add", "sine")}, _X, _Y, "unknown function 'sine'; did you mean 'sin'"),
+        ({"head_functions": ("lnn",)}, _X, _Y, "did you mean 'ln'"),
+        ({"functions": "add"}, _X, _Y, "sequence of names"),
+        ({"population_size": 8}, _X, _Y, "too small for the 9 terminals"),
+        ({"population_size": 0}, _X, _Y, "population_size must be an integer"),
+        ({"constants": ()}, _X, _Y, "at least one constant"),
+        ({"linear_scaling": "yes"}, _X, _Y, "linear_scaling"),
+        ({"max_iterations": -1}, _X, _Y, "max_iterations"),
+    ],
+)
+def test_bad_input(params, X, y, match):
+    with pytest.raises(ValueError, match=match):
+        SNGPRegressor(**{"max_iterations": 5, **params}).fit(X, y)
+
+
+def test_predict_checks(fitted):
+    with pytest.raises(ValueError, match="not fitted"):
+        SNGPRegressor().predict(_X)
+    with pytest.raises(ValueError, match="3 features, but the regressor was fitted with 2"):
+        fitted.predict(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="X contains NaN"):
+        fitted.predict(np.array([[np.nan, 0.0]]))
+
+
+def test_export_delegation(fitted, data):
+    import casadi
+
+    _, _, Xt, _ = data
+    P = Xt[:50]
+    ref = fitted.predict(P)
+    e = fitted.sympy()
+    import sympy
+
+    syms = sorted(e.free_symbols, key=lambda s: s.name)
+    assert [s.name for s in syms] == ["x0", "x1"]
+    f = sympy.lambdify(syms, e, "numpy")
+    np.testing.assert_allclose(np.broadcast_to(f(P[:, 0], P[:, 1]), ref.shape), ref, rtol=1e-9, atol=1e-12)
+    tex = fitted.latex()
+    assert isinstance(tex, str) and "x" in tex
+    src = fitted.to_c(name="model")
+    assert "double" in src and "model" in src
+    F = fitted.to_casadi()
+    assert isinstance(F, casadi.Function)
+    got = np.array([float(F(p)) for p in P])
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+    F = fitted.to_casadi(kind="MX", name="m")
+    assert F.name() == "m"
