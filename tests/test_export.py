@@ -280,7 +280,7 @@ def points_for(expr, seed=0, n=N_POINTS):
     X = rng.uniform(-2.0, 2.0, size=(n, k))
     if k:  # edge rows: exact zeros, tiny values around the protection thresholds, large values
         edge = np.array([0.0, 1e-11, -1e-11, DIV_EPS, 2e-10, 25.0, -25.0, 1.0, -1.0, 1e3])
-        m = min(len(edge) ** k, 100)
+        m = min(len(edge) ** k, 100, n // 2)
         rows = rng.choice(edge, size=(m, k))
         rows[: len(edge), 0] = edge
         X[:m] = rows
@@ -396,8 +396,10 @@ def test_head_edge_values():
         "div 3/2e-10": ([C(3.0), C(2e-10), F("div", 0, 1, head=True)], HEAD_LIMIT),
         "ln 0": ([C(0.0), F("ln", 0, head=True)], 0.0),
         "ln -e": ([C(-math.e), F("ln", 0, head=True)], 1.0),
-        "exp 50": ([C(50.0), F("exp", 0, head=True)], math.exp(EXP_MAX)),
-        "exp 1e300": ([C(1e300), F("exp", 0, head=True)], math.exp(EXP_MAX)),
+        "exp 13": ([C(13.0), F("exp", 0, head=True)], math.exp(13.0)),
+        "exp 50": ([C(50.0), F("exp", 0, head=True)], min(math.exp(EXP_MAX), HEAD_LIMIT)),
+        "exp 50 tail": ([C(50.0), F("exp", 0)], math.exp(EXP_MAX)),
+        "exp 1e300": ([C(1e300), F("exp", 0, head=True)], HEAD_LIMIT),
         "exp -800": ([C(-800.0), F("exp", 0, head=True)], 0.0),
         "cube clamp": ([C(1e3), F("cube", 0, head=True)], HEAD_LIMIT),
         "neg clamp": ([C(-3e3), F("square", 0, head=True), F("sub", 0, 1, head=True)], -HEAD_LIMIT),
@@ -417,28 +419,32 @@ def test_head_edge_values():
 
 
 def test_folded_constants_are_exact():
-    expr = HAND["head_edges"]
-    s = to_sympy(expr)
-    ref = node_values(expr, np.zeros((1, 1)))[:, 0]
-    floats = {float(f) for f in s.atoms(sympy.Float)}
-    # every head value that feeds the tail appears bit for bit
-    heads = [i for i, n in enumerate(expr.nodes) if n.head]
+    """A folded head sub-expression becomes one Float / one C literal equal to the NumPy value bit for bit."""
+    x = sympy.Symbol("x", real=True)
+    base = HAND["head_edges"]
+    heads = [i for i, n in enumerate(base.nodes) if n.head]
+    checked = 0
     for i in heads:
-        v = ref[i]
-        if v not in (0.0, 1.0):  # 0 and 1 may be absorbed by SymPy (x + 0, 1 * x)
-            assert v in floats, (i, v, floats)
-    # C literals round-trip: parse them back
-    src = to_c(expr)
-    for i in heads:
-        assert ("%.17g" % ref[i]) in src or ref[i] in (0.0, 1.0) or float.is_integer(ref[i])
+        nodes = base.nodes[: i + 1] + (F("mul", 0, i),)
+        expr = Expression(nodes, ("x",))
+        v = node_values(expr, np.zeros((1, 1)))[i, 0]
+        if v in (0.0, 1.0):  # absorbed by SymPy (0*x -> 0, 1*x -> x)
+            continue
+        s = to_sympy(expr)
+        coeff, rest = s.as_coeff_Mul()
+        assert rest == x and float(coeff).hex() == float(v).hex(), (i, s, v)
+        assert f"= {'%.17g' % v}" in to_c(expr).replace(".0;", ";") or f"= {'%.17g' % v}" in to_c(expr)
+        checked += 1
+    assert checked >= 8
 
 
 def test_sympy_symbols_and_shared_dag_is_small():
     e = to_sympy(HAND["shared_dag"])
-    assert {str(s) for s in e.free_symbols} == {"x", "y"}
-    assert all(s.is_real for s in e.free_symbols)
+    # (e.free_symbols would walk the 2^40-leaf tree: SymPy does not memoise it)
+    distinct = _distinct_subexpressions(e)
+    symbols = {s for s in distinct if s.is_Symbol}
+    assert {str(s) for s in symbols} == {"x", "y"} and all(s.is_real for s in symbols)
     # built once per node: the number of distinct sub-expressions stays linear in the graph size
-    distinct = set(sympy.preorder_traversal(e)) if False else _distinct_subexpressions(e)
     assert len(distinct) < 20 * len(HAND["shared_dag"].nodes)
 
 
@@ -544,7 +550,7 @@ def smooth_mask(expr, X, margin=1e-3):
     ok = np.ones(X.shape[0], dtype=bool)
     for i in reachable(expr):
         node = expr.nodes[i]
-        if node.op in ("const", "var"):
+        if node.op in ("const", "var") or expr.is_constant(i):  # constants have no derivative to break
             continue
         a = [vals[k] for k in node.args]
         if node.op == "sqrt":
@@ -626,7 +632,7 @@ def test_c_single_call_and_executable(tmp_path):
     proc = subprocess.run([CC, *CFLAGS, str(tmp_path / "m.c"), "-o", str(exe), "-lm"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     X = points_for(expr, n=200)
-    stdin = "\n".join(f"{a!r} {b!r}" for a, b in X)
+    stdin = "\n".join(f"{float(a)!r} {float(b)!r}" for a, b in X)
     out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True).stdout.split()
     assert_agrees(np.array([float(v) for v in out]), expr, X, "C executable")
 
@@ -649,6 +655,11 @@ def test_numpy_is_vectorised_fast():
     t0 = time.perf_counter()
     f(X)
     assert time.perf_counter() - t0 < 2.0  # ~240 kernels over 2e5 rows; per-row Python would take minutes
+
+
+def test_sympy_rejects_duplicate_variable_names():
+    with pytest.raises(ValueError, match="unique"):
+        to_sympy(Expression((V(0), V(1), F("add", 0, 1)), ("x", "x")))
 
 
 def test_rejects_non_expression():

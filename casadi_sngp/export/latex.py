@@ -4,6 +4,9 @@ The displayed numbers are *rounded* to ``precision`` significant digits for read
 ``sympy.Float`` of the expression, including the thresholds inside protected operators); the LaTeX string
 is therefore a display format, not an exact one. Use :func:`casadi_sngp.export.to_json`,
 :func:`to_c` or :func:`to_sympy` for exact values.
+
+Printing is a tree walk: a heavily shared DAG (a sub-expression used many times, nested) prints with
+every use expanded, so the string (and the time to build it) can grow exponentially with the nesting.
 """
 
 from __future__ import annotations

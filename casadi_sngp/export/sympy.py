@@ -21,8 +21,15 @@
   ``sympy.simplify`` and keeps its result only if it agrees numerically with the unsimplified
   expression at 256 random points (relative tolerance 1e-9); otherwise the unsimplified expression is
   returned. ``sympy.simplify`` can be slow on large expressions.
-* Shared DAG nodes are built once (SymPy objects are immutable and shared). Printing a heavily shared
-  DAG as a tree can still be long; use ``sympy.cse`` / ``lambdify(..., cse=True)`` for such graphs.
+* Shared DAG nodes are built once (SymPy objects are immutable and shared), so building is linear in
+  the graph size. But many SymPy operations walk the expression as a *tree* without memoisation
+  (printing, ``free_symbols``, ``atoms``, ``xreplace``, ``lambdify``, even ``lambdify(..., cse=True)``,
+  whose canonical ordering is exponential), so on a heavily shared graph they can take exponential
+  time. :func:`sympy_callable` gives a DAG-safe NumPy callable (``sympy.cse(order='none')`` then one
+  small ``lambdify`` per common sub-expression).
+* SymPy folds a Piecewise that appears inside another Piecewise's condition into an ``ITE``
+  condition; the builders rewrite such an ``ITE(c, t, f)`` into the equivalent ``(c & t) | (~c & f)``
+  because SymPy's NumPy printer would otherwise call ``simplify_logic`` on it (which fails on log(0)).
 """
 
 from __future__ import annotations
@@ -40,16 +47,33 @@ from .numpy import _check_expression, constant_values, reachable_nodes
 __all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable"]
 
 
+def _ite_to_and_or(e):
+    c, t, f = e.args
+    return sympy.Or(sympy.And(c, t), sympy.And(sympy.Not(c), f))
+
+
+def _guarded(value, cond, otherwise):
+    """Piecewise((value, cond), (otherwise, True)). When ``cond`` contains a Piecewise (a protected op
+    below this one), SymPy folds it into an ``ITE`` condition, which SymPy's NumPy printer then tries to
+    ``simplify_logic`` (and can fail on log(0)); the ITE is rewritten to the equivalent And/Or."""
+    p = sympy.Piecewise((value, cond), (otherwise, True))
+    if isinstance(p, sympy.Piecewise) and any(pair.cond.has(sympy.ITE) for pair in p.args):
+        p = sympy.Piecewise(
+            *[(pair.expr, pair.cond.replace(lambda e: isinstance(e, sympy.ITE), _ite_to_and_or)) for pair in p.args]
+        )
+    return p
+
+
 def _div(a, b):
     if b.is_Number:  # numeric divisor (unfolded graphs): decide the branch now, never divide by 0
         return a / b if abs(b) > DIV_EPS else sympy.S.One
-    return sympy.Piecewise((a / b, sympy.Abs(b) > sympy.Float(DIV_EPS)), (sympy.S.One, True))
+    return _guarded(a / b, sympy.Abs(b) > sympy.Float(DIV_EPS), sympy.S.One)
 
 
 def _ln(a):
     if a.is_Number:
         return sympy.log(abs(a)) if abs(a) > LN_EPS else sympy.S.Zero
-    return sympy.Piecewise((sympy.log(sympy.Abs(a)), sympy.Abs(a) > sympy.Float(LN_EPS)), (sympy.S.Zero, True))
+    return _guarded(sympy.log(sympy.Abs(a)), sympy.Abs(a) > sympy.Float(LN_EPS), sympy.S.Zero)
 
 
 #: op name -> SymPy builder (reference semantics of casadi_sngp.sngp.primitives)

@@ -44,13 +44,22 @@ def evolve_proxy(
     progress: bool = False,
     **sngp_options,
 ) -> EvolvedProxy:
-    """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node."""
+    """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node.
+
+    ``sngp_options`` go to :class:`~casadi_sngp.sngp.SNGP` (population_size, selection, constants …).
+    """
     fitness = OrderClassFitness(training_set)
     engine = SNGP(max_iterations=iterations, time_limit=time_limit, random_state=seed, progress=progress, **sngp_options)
+    plant = training_set.plant
+    # SNGP searches on inputs scaled to [-1, 1] so that its constants (order 0.1 … 10) suit every plant;
+    # the result is composed back into an expression of the physical next state.
+    offset = (plant.state_lower + plant.state_upper) / 2
+    scale = 2.0 / plant.span
     t0 = time.perf_counter()
-    result = engine.run(training_set.inputs(), fitness, variable_names=training_set.variable_names)
+    result = engine.run((training_set.inputs() - offset) * scale, fitness, variable_names=training_set.variable_names)
     seconds = time.perf_counter() - t0
-    proxy = Proxy(result.best_expression, inputs="next_state", info={"seed": int(seed)})
+    expression = result.best_expression.with_affine_inputs(offset, scale)
+    proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
     P = proxy.scores(training_set.plant, training_set.states, training_set.actions, training_set.next_states)
     fitted = fitted_flags(P, training_set.best)
     return EvolvedProxy(

@@ -87,3 +87,28 @@ class Expression:
             else:
                 const.append(all(const[a] for a in node.args))
         return const[index]
+
+    def with_affine_inputs(self, offset, scale) -> "Expression":
+        """The same function of inputs x where this expression read z = (x − offset) · scale.
+
+        Each variable node becomes ``mul(sub(var, offset), scale)``; evaluated with the same IEEE
+        operations as ``(X - offset) * scale`` in NumPy, so the result is bit-for-bit the original on z.
+        """
+        offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(self.variables),))
+        scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(self.variables),))
+        nodes: list[ExprNode] = []
+        where: list[int] = []
+        for node in self.nodes:
+            if node.op == "var":
+                j = node.var
+                nodes.append(node)
+                nodes.append(ExprNode("const", value=float(offset[j])))
+                nodes.append(ExprNode("sub", (len(nodes) - 2, len(nodes) - 1)))
+                nodes.append(ExprNode("const", value=float(scale[j])))
+                nodes.append(ExprNode("mul", (len(nodes) - 2, len(nodes) - 1)))
+            else:
+                nodes.append(ExprNode(node.op, tuple(where[a] for a in node.args), node.value, node.var, node.head))
+            where.append(len(nodes) - 1)
+        # the root must stay last: it is, since it was the last node processed
+        return Expression(tuple(nodes), self.variables)
+

@@ -1,0 +1,263 @@
+"""SNGP vs gplearn on Nguyen-1…8 at equal wall-clock budgets (issue 3, bench (b)).
+
+Usage::
+
+    PYTHONPATH=. python bench/nguyen.py [--budget 4] [--seeds 10] [--problems 1,2,...] [--json out.json]
+
+Problems (standard definitions, Uy et al. 2011): Nguyen-1…4 are x³+x²+x … x⁶+…+x on U[-1, 1],
+Nguyen-5 sin(x²)cos(x)−1 and Nguyen-6 sin(x)+sin(x+x²) on U[-1, 1], Nguyen-7 ln(x+1)+ln(x²+1) on U[0, 2],
+Nguyen-8 sqrt(x) on U[0, 4]; 20 training points per run (drawn with the run's seed), held-out set: 100
+fresh points on the same interval (another seed stream).
+
+Each run gets the same wall-clock budget:
+* SNGP: ``SNGPRegressor(population_size=200, max_iterations=10**9, time_limit=budget,
+  target_fitness=1e-12, ...)`` (the time limit is the stop; the target stops a solved run early);
+* gplearn: ``SymbolicRegressor(population_size=500, ...)`` grown one generation at a time with
+  ``warm_start=True`` until the next generation would overrun the budget (estimated from the last one)
+  or the training MSE reaches ``stopping_criteria=1e-12``.
+
+Function sets (comparable, close to the standard Nguyen set {+, −, ×, ÷, sin, cos, exp, ln} plus sqrt):
+* SNGP tail: add, sub, mul, div, sin, exp, ln, sqrt (protected div/exp/ln and sqrt(|x|) as in
+  ``casadi_sngp.sngp.primitives``); head: the default F_e (constant-valued expressions). SNGP has no
+  ``cos`` primitive: it must build cos(x) as sin(x + c) with an evolved constant c ≈ π/2.
+* gplearn: add, sub, mul, div, sin, cos, log, sqrt (its own protected versions) and a protected
+  exp(min(x, 20)) added with ``make_function``; constants in [-1, 1] (gplearn's default).
+SNGP uses linear scaling (the regressor's default: part of the method); gplearn has none.
+
+Success criterion: held-out RMSE < 1e-6 ("exact": the formula was recovered up to rounding). Also
+reported: the rate of held-out R² > 0.999 and the median held-out R².
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+__all__ = ["NGUYEN", "run_nguyen_comparison", "run_sngp", "run_gplearn", "r2_score"]
+
+NGUYEN: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
+    "Nguyen-1": (lambda x: x**3 + x**2 + x, -1.0, 1.0),
+    "Nguyen-2": (lambda x: x**4 + x**3 + x**2 + x, -1.0, 1.0),
+    "Nguyen-3": (lambda x: x**5 + x**4 + x**3 + x**2 + x, -1.0, 1.0),
+    "Nguyen-4": (lambda x: x**6 + x**5 + x**4 + x**3 + x**2 + x, -1.0, 1.0),
+    "Nguyen-5": (lambda x: np.sin(x**2) * np.cos(x) - 1.0, -1.0, 1.0),
+    "Nguyen-6": (lambda x: np.sin(x) + np.sin(x + x**2), -1.0, 1.0),
+    "Nguyen-7": (lambda x: np.log(x + 1.0) + np.log(x**2 + 1.0), 0.0, 2.0),
+    "Nguyen-8": (lambda x: np.sqrt(x), 0.0, 4.0),
+}
+N_TRAIN, N_TEST = 20, 100
+SUCCESS_RMSE = 1e-6
+R2_OK = 0.999
+TARGET_MSE = 1e-12
+SNGP_FUNCTIONS = ("add", "sub", "mul", "div", "sin", "exp", "ln", "sqrt")
+GPLEARN_FUNCTIONS = ("add", "sub", "mul", "div", "sin", "cos", "log", "sqrt")  # + protected exp
+GPLEARN_POPULATION = 500
+
+
+def make_data(problem: str, seed: int):
+    f, lo, hi = NGUYEN[problem]
+    index = list(NGUYEN).index(problem)
+    train = np.random.default_rng([seed, index, 0]).uniform(lo, hi, size=(N_TRAIN, 1))
+    test = np.random.default_rng([seed, index, 1]).uniform(lo, hi, size=(N_TEST, 1))
+    return train, f(train[:, 0]), test, f(test[:, 0])
+
+
+def r2_score(y, p) -> float:
+    y = np.asarray(y, dtype=float)
+    p = np.asarray(p, dtype=float).reshape(y.shape)
+    if not np.all(np.isfinite(p)):
+        return -np.inf
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    ss_res = float(np.sum((y - p) ** 2))
+    return 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
+
+
+def _rmse(y, p) -> float:
+    p = np.asarray(p, dtype=float).reshape(np.shape(y))
+    return float(np.sqrt(np.mean((np.asarray(y) - p) ** 2))) if np.all(np.isfinite(p)) else np.inf
+
+
+def run_sngp(X, y, budget: float, seed: int, *, regressor_factory=None):
+    """Fit SNGP within ``budget`` seconds; returns (model with .predict, seconds used, description)."""
+    if regressor_factory is None:
+        from casadi_sngp.sngp import SNGPRegressor
+
+        regressor_factory = SNGPRegressor
+    model = regressor_factory(
+        population_size=200,
+        max_iterations=10**9,
+        time_limit=budget,
+        target_fitness=TARGET_MSE,
+        functions=SNGP_FUNCTIONS,
+        random_state=seed,
+        linear_scaling=True,
+    )
+    t0 = time.perf_counter()
+    model.fit(X, y)
+    return model, time.perf_counter() - t0, _describe_sngp(model)
+
+
+def _describe_sngp(model) -> str:
+    try:
+        return str(model.sympy())
+    except Exception:  # the stand-in used by the tests has no sympy()
+        return repr(model)
+
+
+def _protected_exp(x):
+    with np.errstate(over="ignore"):
+        return np.exp(np.minimum(x, 20.0))
+
+
+def run_gplearn(X, y, budget: float, seed: int, *, population_size: int = GPLEARN_POPULATION):
+    """Grow a gplearn SymbolicRegressor generation by generation until the budget is spent."""
+    from gplearn.functions import make_function
+    from gplearn.genetic import SymbolicRegressor
+
+    pexp = make_function(function=_protected_exp, name="exp", arity=1)
+    model = SymbolicRegressor(
+        population_size=population_size,
+        generations=1,
+        function_set=GPLEARN_FUNCTIONS + (pexp,),
+        metric="mse",
+        stopping_criteria=TARGET_MSE,
+        warm_start=True,
+        n_jobs=1,
+        random_state=seed,
+        verbose=0,
+    )
+    t0 = time.perf_counter()
+    model.fit(X, y)
+    last = time.perf_counter() - t0
+    generations = 1
+    while True:
+        elapsed = time.perf_counter() - t0
+        if model.run_details_["best_fitness"][-1] <= TARGET_MSE or elapsed + last > budget:
+            break
+        generations += 1
+        t1 = time.perf_counter()
+        model.set_params(generations=generations)
+        model.fit(X, y)
+        last = time.perf_counter() - t1
+    return model, time.perf_counter() - t0, f"{model._program} [{generations} gen]"
+
+
+def run_nguyen_comparison(
+    budget_seconds: float,
+    seeds: Sequence[int],
+    *,
+    problems: Sequence[str] | None = None,
+    sngp_factory=None,
+    verbose: bool = False,
+) -> dict:
+    """Run both methods on every problem and seed at ``budget_seconds`` each.
+
+    Returns ``{"budget_seconds", "seeds", "criterion", "problems": {name: {"sngp": stats, "gplearn":
+    stats}}, "overall": {"sngp": stats, "gplearn": stats}}``; ``stats`` has ``success_rate`` (held-out
+    RMSE < 1e-6), ``r2_rate`` (held-out R² > 0.999), ``median_r2``, ``median_seconds`` and ``runs``
+    (per-seed r2, rmse, seconds, expression).
+    """
+    budget_seconds = float(budget_seconds)
+    if not budget_seconds > 0:
+        raise ValueError(f"budget_seconds must be > 0; got {budget_seconds!r}")
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must not be empty")
+    problems = list(NGUYEN) if problems is None else list(problems)
+    for p in problems:
+        if p not in NGUYEN:
+            raise ValueError(f"unknown problem {p!r}; known: {', '.join(NGUYEN)}")
+    runners = {
+        "sngp": lambda X, y, s: run_sngp(X, y, budget_seconds, s, regressor_factory=sngp_factory),
+        "gplearn": lambda X, y, s: run_gplearn(X, y, budget_seconds, s),
+    }
+    out: dict = {
+        "budget_seconds": budget_seconds,
+        "seeds": seeds,
+        "criterion": f"held-out RMSE < {SUCCESS_RMSE:g} (success); also held-out R2 > {R2_OK}",
+        "problems": {},
+    }
+    all_runs: dict[str, list] = {m: [] for m in runners}
+    for p in problems:
+        out["problems"][p] = {}
+        per_method: dict[str, list] = {m: [] for m in runners}
+        for seed in seeds:
+            Xtr, ytr, Xte, yte = make_data(p, seed)
+            for method, run in runners.items():
+                model, seconds, text = run(Xtr, ytr, seed)
+                with np.errstate(all="ignore"):
+                    pred = model.predict(Xte)
+                rec = {"seed": seed, "r2": r2_score(yte, pred), "rmse": _rmse(yte, pred), "seconds": seconds,
+                       "expression": text}
+                per_method[method].append(rec)
+                if verbose:
+                    print(f"  {p} seed {seed} {method:8s} R2={rec['r2']:.6f} rmse={rec['rmse']:.2e} "
+                          f"{seconds:.2f}s  {text[:80]}", file=sys.stderr, flush=True)
+        for method, runs in per_method.items():
+            out["problems"][p][method] = _stats(runs)
+            all_runs[method].extend(runs)
+    out["overall"] = {m: _stats(r) for m, r in all_runs.items()}
+    return out
+
+
+def _stats(runs: list) -> dict:
+    return {
+        "success_rate": sum(r["rmse"] < SUCCESS_RMSE for r in runs) / len(runs),
+        "r2_rate": sum(r["r2"] > R2_OK for r in runs) / len(runs),
+        "median_r2": statistics.median(r["r2"] for r in runs),
+        "median_seconds": statistics.median(r["seconds"] for r in runs),
+        "runs": runs,
+    }
+
+
+def format_table(result: dict) -> str:
+    lines = [
+        "| problem | SNGP success | gplearn success | SNGP R²>0.999 | gplearn R²>0.999 | SNGP median R² "
+        "| gplearn median R² | SNGP median s | gplearn median s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    rows = list(result["problems"].items()) + [("**all**", result["overall"])]
+    for name, r in rows:
+        s, g = r["sngp"], r["gplearn"]
+        lines.append(
+            f"| {name} | {s['success_rate']:.0%} | {g['success_rate']:.0%} | {s['r2_rate']:.0%} | "
+            f"{g['r2_rate']:.0%} | {s['median_r2']:.6f} | {g['median_r2']:.6f} | {s['median_seconds']:.2f} | "
+            f"{g['median_seconds']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--budget", type=float, default=4.0, help="wall-clock seconds per run (default 4)")
+    ap.add_argument("--seeds", type=int, default=10, help="number of seeds 0..N-1 (default 10)")
+    ap.add_argument("--problems", default="1,2,3,4,5,6,7,8", help="comma-separated Nguyen numbers")
+    ap.add_argument("--json", default=None, help="also write the full result (all runs) to this file")
+    ap.add_argument("--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    problems = [f"Nguyen-{int(k)}" for k in args.problems.split(",")]
+    t0 = time.perf_counter()
+    result = run_nguyen_comparison(args.budget, range(args.seeds), problems=problems, verbose=args.verbose)
+    print(f"budget {args.budget:g} s per run, seeds 0..{args.seeds - 1}, success = {result['criterion']}")
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"total {time.perf_counter() - t0:.0f} s")
+    print(format_table(result))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(result, fh, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,116 @@
+"""`reproduce` end to end at a small budget, its output schema, and its input checks."""
+
+import json
+
+import numpy as np
+import pytest
+import sympy
+
+from casadi_sngp.cli import main
+from casadi_sngp.experiment import reproduce as reproduce_module
+from casadi_sngp.experiment.reproduce import ReproduceConfig, reproduce
+from casadi_sngp.experiment.results_schema import validate_results
+from casadi_sngp.proxy import make_training_set
+from casadi_sngp.proxy.fitness import fitted_flags
+from casadi_sngp.plants import get_plant
+from casadi_sngp.value import ValueFunction
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick")
+    code = main(["reproduce", "pendulum", "--quick", "--sims", "12", "--out", str(out), "--no-progress"])
+    assert code == 0
+    return out
+
+
+def test_quick_run_writes_valid_results(quick_run):
+    data = json.loads((quick_run / "results.json").read_text())
+    validate_results(data)
+    assert data["benchmark"] == "pendulum"
+    assert data["state_names"] == ["alpha", "omega"]
+    assert len(data["proxies"]) == 2 and data["n_sims"] == 12
+    assert np.array(data["initial_states"]).shape == (12, 2)
+    for p in data["proxies"]:
+        assert set(p["methods"]) == {"Raw", "Hybrid", "HybridGrid"}
+        assert 0.0 <= p["coverage"] <= 1.0
+    best = data["proxies"][data["best"]]
+    hg = [p["methods"]["HybridGrid"]["average_pr"] for p in data["proxies"]]
+    assert best["methods"]["HybridGrid"]["average_pr"] == max(hg)
+    for name in ("table.md", "fig_pr.png", "fig_coverage.png", "fig_value_trajectory.png", "fig_time_response.png",
+                 "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz"):
+        assert (quick_run / name).stat().st_size > 0, name
+    table = (quick_run / "table.md").read_text()
+    assert "117.64 %" in table and "HybridGrid" in table
+
+
+def test_best_expression_string_reproduces_coverage(quick_run):
+    data = json.loads((quick_run / "results.json").read_text())
+    plant = get_plant("pendulum")
+    vf = ValueFunction.load(quick_run / "value_function.npz")
+    ts = make_training_set(plant, vf)
+    symbols = {n: sympy.Symbol(n, real=True) for n in data["state_names"]}
+    for p in data["proxies"]:
+        expr = sympy.parse_expr(p["expression"], local_dict=symbols)
+        fn = sympy.lambdify([symbols[n] for n in data["state_names"]], expr, modules="numpy")
+        Z = ts.next_states.reshape(-1, 2)
+        P = np.broadcast_to(np.asarray(fn(Z[:, 0], Z[:, 1]), dtype=float), (Z.shape[0],)).reshape(ts.next_states.shape[:2])
+        assert fitted_flags(P, ts.best).mean() == pytest.approx(p["coverage"], abs=1.5 / ts.n_samples)
+
+
+def test_same_seed_same_results_any_number_of_workers():
+    kw = dict(quick=True, sims=3, iterations=60, progress=False, write=False)
+    a = reproduce("magman", jobs=1, **kw).results
+    b = reproduce("magman", jobs=2, **kw).results
+    for pa, pb in zip(a["proxies"], b["proxies"]):
+        assert pa["expression"] == pb["expression"] and pa["seed"] == pb["seed"]
+        assert pa["methods"]["HybridGrid"]["returns"] == pb["methods"]["HybridGrid"]["returns"]
+    c = reproduce("magman", jobs=1, seed=5, **kw).results
+    assert [p["seed"] for p in c["proxies"]] != [p["seed"] for p in a["proxies"]]
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"benchmark": "pendelum"}, "did you mean 'pendulum'"),
+        ({"benchmark": "pendulum", "proxies": 0}, "proxies must be an integer >= 1"),
+        ({"benchmark": "pendulum", "sims": -3}, "sims must be an integer >= 1"),
+        ({"benchmark": "pendulum", "iterations": 0}, "iterations must be an integer >= 1"),
+        ({"benchmark": "pendulum", "seed": -1}, "seed must be a non-negative integer"),
+        ({"benchmark": "pendulum", "time_limit": 0.0}, "time_limit must be positive"),
+    ],
+)
+def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
+    def boom(*a, **k):  # any long computation would start with V-iteration
+        raise AssertionError("work started before the arguments were checked")
+
+    monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", boom)
+    with pytest.raises(ValueError, match=match):
+        reproduce(kwargs.pop("benchmark"), progress=False, **kwargs)
+
+
+def test_unwritable_output_directory(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match="cannot be written"):
+        reproduce("pendulum", out=str(blocker / "sub"), progress=False)
+
+
+def test_cli_rejects_bad_input(capsys, tmp_path):
+    with pytest.raises(SystemExit):
+        main(["reproduce", "cartpole"])
+    assert "invalid choice" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "magman", "--proxies", "0"])
+    assert "positive integer" in capsys.readouterr().err
+    blocker = tmp_path / "f"
+    blocker.write_text("")
+    assert main(["reproduce", "magman", "--quick", "--out", str(blocker / "x"), "--no-progress"]) == 2
+    assert "cannot be written" in capsys.readouterr().err
+
+
+def test_quick_budget_and_explicit_override():
+    cfg = ReproduceConfig.make("magman", quick=True, iterations=50)
+    assert (cfg.proxies, cfg.iterations) == (2, 50)
+    assert ReproduceConfig.make("magman").proxies == 10
