@@ -41,7 +41,7 @@ _ACTION_TOL = 1e-9
 #: CASADI_SNGP_JIT or by assigning this attribute.
 JIT = os.environ.get("CASADI_SNGP_JIT", "auto")
 JIT_AFTER = 100_000
-JIT_FLAGS = ("-O2",)
+JIT_FLAGS = ("-O2", "-ffp-contract=off")
 #: compiled functions shared by every plant in the process, keyed by the serialised CasADi function
 _JIT_CACHE: dict[str, ca.Function] = {}
 
@@ -53,6 +53,18 @@ def _jit_mode() -> str:
     return "auto" if mode == "auto" else "always"
 
 
+def _jit_directory() -> str:
+    global _JIT_DIR
+    if _JIT_DIR is None:
+        import tempfile
+
+        _JIT_DIR = tempfile.mkdtemp(prefix="casadi_sngp_jit_")
+    return _JIT_DIR + os.sep
+
+
+_JIT_DIR: str | None = None
+
+
 def _jit_compiled(fn: ca.Function) -> ca.Function:
     """``fn`` JIT-compiled (cached per distinct function); ``fn`` itself if compilation fails under "auto"."""
     key = fn.serialize()
@@ -62,7 +74,13 @@ def _jit_compiled(fn: ca.Function) -> ca.Function:
             ins = fn.sx_in()
             compiled = ca.Function(
                 fn.name(), ins, fn.call(ins), fn.name_in(), fn.name_out(),
-                {"jit": True, "compiler": "shell", "jit_options": {"flags": list(JIT_FLAGS), "verbose": False}},
+                {
+                    "jit": True,
+                    "compiler": "shell",
+                    "jit_name": "casadi_sngp_" + fn.name(),
+                    # generated C and objects go to a private temp folder, never the user's working dir
+                    "jit_options": {"flags": list(JIT_FLAGS), "verbose": False, "directory": _jit_directory()},
+                },
             )
         except Exception:
             if _jit_mode() != "auto":
