@@ -126,7 +126,7 @@ def part_a(runs: int, iterations: int):
 
 def part_b(budget: float, seeds: int):
     try:
-        from nguyen import run_nguyen_comparison  # bench/nguyen.py
+        from nguyen import format_table, run_nguyen_comparison  # bench/nguyen.py
     except ImportError as exc:
         print(f"(b) skipped: bench/nguyen.py with run_nguyen_comparison(budget_seconds, seeds) is not "
               f"available ({exc})")
@@ -134,7 +134,7 @@ def part_b(budget: float, seeds: int):
     print(f"(b) Nguyen-1..8, SNGPRegressor vs gplearn, {budget:g} s per fit, {seeds} seeds")
     out = run_nguyen_comparison(budget, list(range(seeds)))
     if out is not None:
-        print(out)
+        print(format_table(out))
     return out
 
 

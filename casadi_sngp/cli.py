@@ -8,24 +8,22 @@ import sys
 __all__ = ["main"]
 
 
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
-    return v
+def _int_at_least(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        return value
+
+    return parse
 
 
-def _nonneg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+_positive = _int_at_least(1)
+_nonneg = _int_at_least(0)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,11 +34,13 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)")
     r.add_argument("benchmark", choices=sorted(PLANTS))
     r.add_argument("--proxies", type=_positive, help="number of proxies to evolve (default 10)")
-    r.add_argument("--iterations", type=_positive, help="SNGP iterations per proxy (default 5000)")
+    r.add_argument("--iterations", type=_positive, help="SNGP iterations per proxy (default 20000; the paper: 5000)")
     r.add_argument("--sims", type=_positive, help="initial states per evaluation set (default 50)")
     r.add_argument("--seed", type=_nonneg, default=0, help="master seed (default 0)")
-    r.add_argument("--jobs", type=_positive, help="parallel workers for the evolution (default 1)")
+    r.add_argument("--jobs", type=_positive, help="parallel workers for the evolution (default: one per core)")
     r.add_argument("--time-limit", type=float, help="seconds per SNGP run (default 300)")
+    r.add_argument("--head-fraction", type=float, help="share of SNGP function nodes in the head (default 0; the paper: 0.5)")
+    r.add_argument("--selection", choices=["depthwise", "uniform"], help="SNGP node selection (default depthwise)")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -76,6 +76,8 @@ def _reproduce(args) -> int:
         seed=args.seed,
         jobs=args.jobs,
         time_limit=args.time_limit,
+        head_fraction=args.head_fraction,
+        selection=args.selection,
         out=out,
         progress=not args.no_progress,
     )

@@ -7,6 +7,7 @@ joblib when ``jobs > 1`` — same results for any number of workers.
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -61,13 +62,22 @@ _HELDOUT_STREAM = 1_000_002
 class ReproduceConfig:
     benchmark: str
     proxies: int = 10
-    iterations: int = 5000
+    #: SNGP iterations per proxy. The paper ran 5000 under a 300 s limit; 20000 of ours take ~30 s,
+    #: still inside the paper's time budget, and fit markedly better (README, "SNGP settings").
+    iterations: int = 20000
     sims: int = 50
     seed: int = 0
     time_limit: float = 300.0
     population_size: int = 200
+    #: share of the function nodes in the head. The paper splits head/tail in halves (0.5); measured on
+    #: the proxy fitness, a population that spends its function nodes on the tail fits far better
+    #: (see README, "SNGP settings"), so the reproduction defaults to no head: constants are then the
+    #: terminal constants and what the tail builds from them.
+    head_fraction: float = 0.0
+    selection: str = "depthwise"
     grid_points: int = 11
-    jobs: int = 1
+    #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
+    jobs: int | None = None
     out: str | None = None
     quick: bool = False
     progress: bool = True
@@ -76,11 +86,17 @@ class ReproduceConfig:
         """Check everything that can fail before any long computation starts."""
         if self.benchmark not in PLANTS:
             get_plant(self.benchmark)  # raises ValueError with a did-you-mean hint
-        for name in ("proxies", "iterations", "sims", "population_size", "jobs"):
+        for name in ("proxies", "iterations", "sims", "population_size"):
             check_positive_int(getattr(self, name), name)
+        if self.jobs is not None:
+            check_positive_int(self.jobs, "jobs")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if isinstance(self.head_fraction, bool) or not isinstance(self.head_fraction, (int, float)) or not 0 <= self.head_fraction < 1:
+            raise ValueError(f"head_fraction must lie in [0, 1); got {self.head_fraction!r}")
+        if self.selection not in ("depthwise", "uniform"):
+            raise ValueError(f"selection must be 'depthwise' or 'uniform'; got {self.selection!r}")
         if not (self.time_limit > 0):
             raise ValueError(f"time_limit must be positive; got {self.time_limit!r}")
         if self.out is not None:
@@ -116,11 +132,14 @@ def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
         iterations=cfg.iterations,
         time_limit=cfg.time_limit,
         population_size=cfg.population_size,
+        head_fraction=cfg.head_fraction,
+        selection=cfg.selection,
     )
 
 
 def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> list[EvolvedProxy]:
-    if cfg.jobs == 1 or len(seeds) == 1:
+    jobs = min(len(seeds), cfg.jobs if cfg.jobs is not None else (os.cpu_count() or 1))
+    if jobs == 1:
         out = []
         bar = _bar(cfg, len(seeds), "evolving proxies")
         for s in seeds:
@@ -133,8 +152,8 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> list[EvolvedProxy]
         return out
     from joblib import Parallel, delayed
 
-    _log(cfg, f"evolving {len(seeds)} proxies on {cfg.jobs} workers")
-    return Parallel(n_jobs=cfg.jobs, verbose=5 if cfg.progress else 0)(
+    _log(cfg, f"evolving {len(seeds)} proxies on {jobs} workers")
+    return Parallel(n_jobs=jobs, verbose=5 if cfg.progress else 0)(
         delayed(_evolve_one)(training_set, s, cfg) for s in seeds
     )
 

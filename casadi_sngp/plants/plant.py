@@ -210,35 +210,39 @@ class Plant:
                 raise ValueError(f"X and U must have the same number of rows; got {X.shape[0]} and {U.shape[0]}")
         return X, U
 
-    def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``step`` without input validation, for inner loops that already hold valid arrays.
+    def _evaluate(self, fn: ca.Function, n_out: int, *args: np.ndarray) -> np.ndarray:
+        """``fn`` mapped over the rows of ``args``; returns (n, n_out).
 
-        Evaluates the mapped transition through a reusable zero-copy buffer (no NumPy -> DM -> NumPy
-        conversions) and, when :data:`JIT` allows it, JIT-compiled with the system C compiler.
+        Goes through a reusable zero-copy buffer (no NumPy -> DM -> NumPy conversions) and, when
+        :data:`JIT` allows it, through code JIT-compiled with the system C compiler.
         """
-        n = X.shape[0]
-        X = np.ascontiguousarray(X, dtype=float)
-        U = np.ascontiguousarray(U, dtype=float)
-        if X.shape != (n, self.n_states) or U.shape != (n, self.n_actions):
+        n = args[0].shape[0]
+        args = tuple(np.ascontiguousarray(a, dtype=float) for a in args)
+        if any(a.ndim != 2 or a.shape[0] != n or a.shape[1] != fn.size1_in(i) for i, a in enumerate(args)):
             # unusual shapes (e.g. one action row for all states): let CasADi broadcast or complain
-            out = self._mapped(self.transition, n)(X.T, U.T)
-            return np.asarray(out).reshape(self.n_states, n).T
+            out = self._mapped(fn, n)(*(a.T for a in args))
+            return np.asarray(out).reshape(n_out, n).T
         mode = _jit_mode()
         jit = mode == "always"
         if mode == "auto":
-            done = self._maps.get("vm_transitions", 0)
+            counter = ("vm_rows", fn.name())
+            done = self._maps.get(counter, 0)
             jit = done >= JIT_AFTER
             if not jit:
-                self._maps["vm_transitions"] = done + n
-        key = ("buffer", self.transition.name(), n, jit)
+                self._maps[counter] = done + n
+        key = ("buffer", fn.name(), n, jit)
         fast = self._maps.get(key)
         if fast is None:
-            fast = _BufferedCall(self._mapped(self.transition, n, jit=jit))
+            fast = _BufferedCall(self._mapped(fn, n, jit=jit))
             self._maps[key] = fast
-        out = np.empty((n, self.n_states))
-        # CasADi reads buffers column-major: a C-ordered (n, n_x) array is the (n_x, n) matrix it expects
-        fast(out, X, U)
+        out = np.empty((n, n_out))
+        # CasADi reads buffers column-major: a C-ordered (n, k) array is the (k, n) matrix it expects
+        fast(out, *args)
         return out
+
+    def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """``step`` without input validation, for inner loops that already hold valid arrays."""
+        return self._evaluate(self.transition, self.n_states, X, U)
 
     def step(self, X, U) -> np.ndarray:
         """Next states f(X, U) (wrapped/clipped) for X of shape (n, n_x) and U of shape (n, n_u)."""
@@ -246,9 +250,7 @@ class Plant:
         return self.step_unchecked(X, U)
 
     def reward_unchecked(self, X: np.ndarray, U: np.ndarray, X_next: np.ndarray) -> np.ndarray:
-        n = X.shape[0]
-        out = self._mapped(self.reward_function, n)(X.T, U.T, X_next.T)
-        return np.asarray(out).reshape(n)
+        return self._evaluate(self.reward_function, 1, X, U, X_next).reshape(X.shape[0])
 
     def reward(self, X, U, X_next=None) -> np.ndarray:
         """r(x, u, x') for a batch; x' = f(x, u) when not given."""

@@ -91,6 +91,8 @@ class ValueFunction:
 
     @classmethod
     def load(cls, path) -> "ValueFunction":
+        if not Path(path).is_file():
+            raise ValueError(f"{path}: no such value-function file")
         try:
             with np.load(Path(path), allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))

@@ -1,0 +1,56 @@
+"""How SNGP settings change the proxy's fit (SPEC §4 fitness, coverage) on both benchmarks.
+
+Run:  python bench/proxy_settings.py [--proxies 6] [--settings paper,no-head,...]
+
+For each setting, evolves the same K proxy seeds (proxy_seed(0, k)) on the Table II value function
+and prints the median/best coverage and fitness over the K runs and the median seconds per run.
+Training-set numbers only: no evaluation states are involved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from casadi_sngp.plants import get_plant
+from casadi_sngp.proxy import make_training_set
+from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
+from casadi_sngp.value import fuzzy_v_iteration
+
+SETTINGS = {
+    "paper": {"head_fraction": 0.5, "iterations": 5000},
+    "head-0.25": {"head_fraction": 0.25, "iterations": 5000},
+    "head-0.05": {"head_fraction": 0.05, "iterations": 5000},
+    "no-head": {"head_fraction": 0.0, "iterations": 5000},
+    "uniform": {"head_fraction": 0.5, "iterations": 5000, "selection": "uniform"},
+    "no-head-20k": {"head_fraction": 0.0, "iterations": 20000},
+}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--proxies", type=int, default=6)
+    ap.add_argument("--settings", default=",".join(SETTINGS))
+    ap.add_argument("--benchmarks", default="pendulum,magman")
+    args = ap.parse_args(argv)
+    print("| benchmark | setting | coverage median | coverage best | fitness median | fitness best | s / run |")
+    print("|---|---|---|---|---|---|---|")
+    for name in args.benchmarks.split(","):
+        plant = get_plant(name)
+        ts = make_training_set(plant, fuzzy_v_iteration(plant))
+        for label in args.settings.split(","):
+            opts = SETTINGS[label]
+            runs = []
+            for k in range(args.proxies):
+                t0 = time.perf_counter()
+                ev = evolve_proxy(ts, seed=proxy_seed(0, k), **opts)
+                runs.append((ev.coverage, ev.fitness, time.perf_counter() - t0))
+            c, f, s = (np.array(v) for v in zip(*runs))
+            print(f"| {name} | {label} | {np.median(c):.1%} | {c.max():.1%} | {np.median(f):.3f} | {f.min():.3f} | "
+                  f"{np.median(s):.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
