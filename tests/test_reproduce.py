@@ -78,6 +78,9 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "iterations": 0}, "iterations must be an integer >= 1"),
         ({"benchmark": "pendulum", "seed": -1}, "seed must be a non-negative integer"),
         ({"benchmark": "pendulum", "time_limit": 0.0}, "time_limit must be positive"),
+        ({"benchmark": "pendulum", "head_fraction": 1.0}, r"head_fraction must lie in \[0, 1\)"),
+        ({"benchmark": "pendulum", "selection": "best"}, "selection must be 'depthwise' or 'uniform'"),
+        ({"benchmark": "pendulum", "jobs": 0}, "jobs must be an integer >= 1"),
     ],
 )
 def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
@@ -113,4 +116,5 @@ def test_cli_rejects_bad_input(capsys, tmp_path):
 def test_quick_budget_and_explicit_override():
     cfg = ReproduceConfig.make("magman", quick=True, iterations=50)
     assert (cfg.proxies, cfg.iterations) == (2, 50)
-    assert ReproduceConfig.make("magman").proxies == 10
+    default = ReproduceConfig.make("magman")
+    assert (default.proxies, default.iterations, default.head_fraction, default.sims) == (10, 20000, 0.0, 50)
