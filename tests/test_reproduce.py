@@ -34,6 +34,9 @@ def test_quick_run_writes_valid_results(quick_run):
     for p in data["proxies"]:
         assert set(p["methods"]) == {"Raw", "Hybrid", "HybridGrid"}
         assert 0.0 <= p["coverage"] <= 1.0
+        hg = p["methods"]["HybridGrid"]
+        assert hg["median_pr"] == pytest.approx(np.median(hg["pr"]))
+        assert hg["average_pr"] == pytest.approx(np.mean(np.array(data["baseline"]["returns"]) / np.array(hg["returns"])))
     best = data["proxies"][data["best"]]
     hg = [p["methods"]["HybridGrid"]["average_pr"] for p in data["proxies"]]
     assert best["methods"]["HybridGrid"]["average_pr"] == max(hg)

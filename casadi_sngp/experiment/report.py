@@ -41,6 +41,7 @@ def format_table(results: dict) -> str:
         row = lambda name, vals: lines.append(f"| {name} | " + " | ".join(vals) + " |")  # noqa: E731
         row("average return, best proxy", [f"{base['average_return']:.2f}"] + [f"{pick(best['methods'][m])['average_return']:.2f}" for m in METHODS])
         row("average P_r, best proxy", ["100 %"] + [_pct(pick(best["methods"][m])["average_pr"]) for m in METHODS])
+        row("median P_r, best proxy", ["100 %"] + [_pct(pick(best["methods"][m])["median_pr"]) for m in METHODS])
         row("coverage, best proxy", ["—"] + [_pct(best["coverage"])] * len(METHODS))
         row("average return, median over proxies", [f"{base['average_return']:.2f}"] + [f"{pick(med[m])['average_return']:.2f}" for m in METHODS])
         row("average P_r, median over proxies", ["100 %"] + [_pct(pick(med[m])["average_pr"]) for m in METHODS])

@@ -259,12 +259,20 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     return out
 
 
+def _summary(returns: np.ndarray, pr: np.ndarray) -> dict:
+    # the median P_r sits beside the paper's average: a few runs near the goal dominate the average
+    return {
+        "average_return": float(np.mean(returns)),
+        "average_pr": float(np.mean(pr)),
+        "median_pr": float(np.median(pr)),
+        "returns": returns.tolist(),
+        "pr": pr.tolist(),
+    }
+
+
 def _split_summary(returns: np.ndarray, pr: np.ndarray, split: int) -> dict:
-    ev = {"average_return": float(np.mean(returns[:split])), "average_pr": float(np.mean(pr[:split])),
-          "returns": returns[:split].tolist(), "pr": pr[:split].tolist()}
-    ev["heldout"] = {"average_return": float(np.mean(returns[split:])), "average_pr": float(np.mean(pr[split:])),
-                     "returns": returns[split:].tolist(), "pr": pr[split:].tolist()}
-    return ev
+    """Summary of the evaluation set (the first ``split`` runs) with the held-out set under "heldout"."""
+    return {**_summary(returns[:split], pr[:split]), "heldout": _summary(returns[split:], pr[split:])}
 
 
 def _proxy_record(ev: EvolvedProxy, evals: dict, split: int) -> dict:
