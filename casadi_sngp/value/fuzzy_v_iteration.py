@@ -111,11 +111,10 @@ def _policy(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, th
 
 
 def _select_rows(mats: list[sp.csr_matrix], choice: np.ndarray) -> sp.csr_matrix:
-    out = mats[0].copy().tolil()
+    """Row i of ``mats[choice[i]]`` for every i: Φ_π = Σ_j diag(choice == j) Φ_j."""
+    out = sp.diags((choice == 0).astype(float)) @ mats[0]
     for j in range(1, len(mats)):
-        sel = np.flatnonzero(choice == j)
-        if sel.size:
-            out[sel] = mats[j][sel]
+        out = out + sp.diags((choice == j).astype(float)) @ mats[j]
     return out.tocsr()
 
 
