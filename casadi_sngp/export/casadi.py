@@ -32,7 +32,7 @@ import numpy as np
 from casadi_sngp.sngp.expression import Expression
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
-from .numpy import _check_expression, constant_values, reachable_nodes
+from .numpy import _check_expression, build_graph, constant_values
 
 __all__ = ["to_casadi", "casadi_expression", "CASADI_OPS"]
 
@@ -110,18 +110,9 @@ def casadi_expression(expr: Expression, inputs):
     sequence of that many scalars (SX/MX/DM/numbers). Returns a 1x1 SX/MX/DM of the inputs' kind."""
     _check_expression(expr)
     elements = _split_inputs(inputs, len(expr.variables))
-    consts = constant_values(expr)
-    built: dict[int, object] = {}
-    for i in reachable_nodes(expr, consts):
-        node = expr.nodes[i]
-        if i in consts:
-            built[i] = consts[i]
-        elif node.op == "var":
-            built[i] = elements[node.var]
-        else:
-            v = CASADI_OPS[node.op](*(built[a] for a in node.args))
-            built[i] = _clamp(v) if node.head else v
-    result = built[expr.root]
+    result = build_graph(
+        expr, CASADI_OPS, constant=float, variable=elements.__getitem__, clamp=_clamp, consts=constant_values(expr)
+    )
     if not isinstance(result, _SYMBOLIC):
         result = _like(float(result), elements)
     return result

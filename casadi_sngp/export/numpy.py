@@ -7,7 +7,7 @@ reference implementations of :data:`casadi_sngp.sngp.primitives.PRIMITIVES`, so 
 bit-for-bit the one of :meth:`Expression.evaluate`.
 
 This module also hosts the small graph helpers shared by the other export targets
-(:func:`reachable_nodes`, :func:`constant_values`).
+(:func:`reachable_nodes`, :func:`constant_values`, :func:`build_graph`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 from casadi_sngp.sngp.expression import Expression
 from casadi_sngp.sngp.primitives import HEAD_LIMIT, PRIMITIVES
 
-__all__ = ["to_numpy", "NUMPY_OPS", "reachable_nodes", "constant_values"]
+__all__ = ["to_numpy", "NUMPY_OPS", "reachable_nodes", "constant_values", "build_graph"]
 
 #: op name -> NumPy kernel (the reference semantics; one table, no branching on names)
 NUMPY_OPS: dict[str, Callable[..., np.ndarray]] = {name: prim.numpy for name, prim in PRIMITIVES.items()}
@@ -66,6 +66,29 @@ def constant_values(expr: Expression) -> dict[int, float]:
                     v = np.clip(v, -HEAD_LIMIT, HEAD_LIMIT)
                 vals[i] = float(np.asarray(v, dtype=float).reshape(-1)[0])
     return vals
+
+
+def build_graph(expr: Expression, ops: dict, *, constant, variable, clamp, consts: dict[int, float] | None = None):
+    """Build a target's object for ``expr`` bottom-up, each reachable node once (shared nodes stay shared).
+
+    ``ops`` maps op names to builders; ``constant(value)`` and ``variable(index)`` build the leaves;
+    ``clamp(v)`` applies the head clamp. Nodes in ``consts`` (folded constants) become ``constant``.
+    Returns the object of the root.
+    """
+    consts = {} if consts is None else consts
+    built: dict[int, object] = {}
+    for i in reachable_nodes(expr, consts):
+        node = expr.nodes[i]
+        if i in consts:
+            built[i] = constant(consts[i])
+        elif node.op == "const":
+            built[i] = constant(float(node.value))
+        elif node.op == "var":
+            built[i] = variable(node.var)
+        else:
+            v = ops[node.op](*(built[a] for a in node.args))
+            built[i] = clamp(v) if node.head else v
+    return built[expr.root]
 
 
 def to_numpy(expr: Expression) -> Callable[[np.ndarray], np.ndarray]:

@@ -42,7 +42,7 @@ import sympy
 from casadi_sngp.sngp.expression import Expression
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
-from .numpy import _check_expression, constant_values, reachable_nodes
+from .numpy import _check_expression, build_graph, constant_values
 
 __all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable"]
 
@@ -111,20 +111,14 @@ def sympy_symbols(expr: Expression) -> tuple[sympy.Symbol, ...]:
 def to_sympy(expr: Expression, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:
     """Build the SymPy expression of ``expr`` (see the module docstring for the exact semantics)."""
     symbols = sympy_symbols(expr)
-    consts = constant_values(expr) if fold_constants else {}
-    built: dict[int, sympy.Expr] = {}
-    for i in reachable_nodes(expr, consts):
-        node = expr.nodes[i]
-        if i in consts:
-            built[i] = sympy.Float(consts[i])
-        elif node.op == "const":
-            built[i] = sympy.Float(float(node.value))
-        elif node.op == "var":
-            built[i] = symbols[node.var]
-        else:
-            v = SYMPY_OPS[node.op](*(built[a] for a in node.args))
-            built[i] = _clamp(v) if node.head else v
-    result = built[expr.root]
+    result = build_graph(
+        expr,
+        SYMPY_OPS,
+        constant=sympy.Float,
+        variable=symbols.__getitem__,
+        clamp=_clamp,
+        consts=constant_values(expr) if fold_constants else {},
+    )
     if simplify:
         result = _verified_simplify(result, symbols)
     return result
