@@ -30,7 +30,7 @@ import math
 import os
 from typing import Any
 
-from casadi_sngp.sngp.expression import Expression, ExprNode
+from casadi_sngp.sngp.expression import Expression, ExprNode, check_variable_names
 from casadi_sngp.sngp.primitives import PRIMITIVES
 
 from .numpy import _check_expression
@@ -98,12 +98,7 @@ def from_json(data: dict | str) -> Expression:
     variables = data["variables"]
     if not isinstance(variables, list):
         raise ValueError(f"field 'variables' must be a list of strings; got {type(variables).__name__}")
-    for k, v in enumerate(variables):
-        if not isinstance(v, str) or not v:
-            raise ValueError(f"variables[{k}] must be a non-empty string; got {v!r}")
-    if len(set(variables)) != len(variables):
-        dup = sorted({v for v in variables if variables.count(v) > 1})
-        raise ValueError(f"field 'variables': duplicated names {dup}")
+    check_variable_names(variables)
 
     raw_nodes = data["nodes"]
     if not isinstance(raw_nodes, list):

@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 import sympy
 
-from casadi_sngp.sngp.expression import Expression
+from casadi_sngp.sngp.expression import Expression, check_variable_names
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
 from .numpy import _check_expression, build_graph, constant_values
@@ -98,14 +98,8 @@ def _clamp(v):
 def sympy_symbols(expr: Expression) -> tuple[sympy.Symbol, ...]:
     """The real SymPy symbols used for ``expr.variables`` (in order)."""
     _check_expression(expr)
-    names = list(expr.variables)
-    for k, name in enumerate(names):
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"variables[{k}] must be a non-empty string; got {name!r}")
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise ValueError(f"variable names must be unique; duplicated: {dup}")
-    return tuple(sympy.Symbol(name, real=True) for name in names)
+    check_variable_names(expr.variables)
+    return tuple(sympy.Symbol(name, real=True) for name in expr.variables)
 
 
 def to_sympy(expr: Expression, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:

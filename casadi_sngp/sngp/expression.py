@@ -12,7 +12,18 @@ import numpy as np
 
 from .primitives import HEAD_LIMIT, PRIMITIVES, get_primitive
 
-__all__ = ["ExprNode", "Expression"]
+__all__ = ["ExprNode", "Expression", "check_variable_names"]
+
+
+def check_variable_names(names) -> None:
+    """Variable names must be unique non-empty strings (they become SymPy symbols, JSON fields ...)."""
+    names = list(names)
+    for k, name in enumerate(names):
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"variables[{k}] must be a non-empty string; got {name!r}")
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"variable names must be unique; duplicated: {dup}")
 
 
 @dataclass(frozen=True)
