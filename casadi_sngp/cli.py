@@ -41,6 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--time-limit", type=float, help="seconds per SNGP run (default 300)")
     r.add_argument("--head-fraction", type=float, help="share of SNGP function nodes in the head (default 0; the paper: 0.5)")
     r.add_argument("--selection", choices=["depthwise", "uniform"], help="SNGP node selection (default depthwise)")
+    r.add_argument("--features", choices=["affine", "periodic"], help="what SNGP searches on (default affine)")
+    r.add_argument("--restart-after", type=_positive, help="restart SNGP after this many iterations without gain")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -78,6 +80,8 @@ def _reproduce(args) -> int:
         time_limit=args.time_limit,
         head_fraction=args.head_fraction,
         selection=args.selection,
+        features=args.features,
+        restart_after=args.restart_after,
         out=out,
         progress=not args.no_progress,
     )

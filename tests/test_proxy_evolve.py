@@ -46,3 +46,42 @@ def test_proxy_seeds_are_distinct_and_stable():
     assert len(set(seeds)) == 10
     assert seeds == [proxy_seed(0, k) for k in range(10)]
     assert proxy_seed(1, 0) != proxy_seed(0, 0)
+
+
+def test_compose_replaces_variables_by_features_exactly():
+    from casadi_sngp.sngp.expression import periodic_features
+
+    # f(s, c, w) = s·w + c over the features sin(a), cos(a), (w − 1)·0.5 of the physical (a, w)
+    e = Expression((ExprNode("var", var=0), ExprNode("var", var=2), ExprNode("mul", (0, 1)), ExprNode("var", var=1),
+                    ExprNode("add", (2, 3))), ("s", "c", "z"))
+    sin_f, cos_f = periodic_features(("a", "w"), 0, 0.0, 2 * np.pi)
+    from casadi_sngp.sngp.expression import affine_feature
+
+    feats = [sin_f, cos_f, affine_feature(("a", "w"), 1, 1.0, 0.5)]
+    phys = e.compose(feats)
+    assert phys.variables == ("a", "w")
+    X = np.random.default_rng(1).uniform(-4, 4, (300, 2))
+    Z = np.column_stack([f.evaluate(X) for f in feats])
+    assert np.array_equal(phys.evaluate(X), e.evaluate(Z))
+    np.testing.assert_allclose(Z[:, :2], np.column_stack([np.sin(X[:, 0]), np.cos(X[:, 0])]), atol=1e-15)
+    # continuous across the wrap: the same value at a = −π and a = +π
+    edge = np.array([[-np.pi, 0.3], [np.pi, 0.3]])
+    v = phys.evaluate(edge)
+    assert v[0] == pytest.approx(v[1], abs=1e-12)
+    # a bare variable as the root still ends in the root position
+    bare = Expression((ExprNode("var", var=1),), ("s", "c", "z")).compose(feats)
+    assert np.array_equal(bare.evaluate(X), Z[:, 1])
+    with pytest.raises(ValueError, match="needs 3 features"):
+        e.compose(feats[:2])
+
+
+def test_search_features_periodic_for_wrapped_states():
+    from casadi_sngp import pendulum
+    from casadi_sngp.proxy.evolve import search_features
+
+    names = [n for n, _ in search_features(pendulum(), "periodic")]
+    assert names == ["sin_alpha", "cos_alpha", "omega"]
+    assert [n for n, _ in search_features(pendulum(), "affine")] == ["alpha", "omega"]
+    assert [n for n, _ in search_features(magman(), "periodic")] == ["y", "v"]  # nothing wraps
+    with pytest.raises(ValueError, match="features must be one of"):
+        search_features(pendulum(), "fourier")

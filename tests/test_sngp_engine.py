@@ -373,3 +373,20 @@ def test_bad_run_arguments():
         SNGP().run(X, lambda o: np.zeros(3))
     with pytest.raises(ValueError, match="call run"):
         SNGP().expression_of(0)
+
+
+def test_restart_after_keeps_the_best_of_all_populations():
+    X, y = _data(80)
+    fit = MSEFitness(y, linear_scaling=True)
+    eng = SNGP(population_size=60, max_iterations=600, restart_after=40, random_state=4)
+    res, again = eng.run(X, fit), eng.run(X, fit)
+    assert res.restarts > 0
+    np.testing.assert_array_equal(res.history, again.history)  # still a pure function of the seed
+    assert np.all(np.diff(res.history) <= 0)  # history is the best over all populations so far
+    assert res.best_fitness == res.history[-1] <= res.population.fitness.min()
+    # the returned expression really has the reported fitness, whichever population it came from
+    assert fit(res.best_expression.evaluate(X)[None, :])[0] == pytest.approx(res.best_fitness, rel=1e-12)
+    plain = SNGP(population_size=60, max_iterations=600, random_state=4).run(X, fit)
+    assert plain.restarts == 0
+    with pytest.raises(ValueError, match="restart_after"):
+        SNGP(restart_after=0)

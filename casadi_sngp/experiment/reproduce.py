@@ -20,7 +20,7 @@ from .._checks import check_positive_int
 from ..plants import PLANTS, get_plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
+from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.training import make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from .evaluate import evaluate_policy
@@ -75,6 +75,11 @@ class ReproduceConfig:
     #: terminal constants and what the tail builds from them.
     head_fraction: float = 0.0
     selection: str = "depthwise"
+    #: what SNGP searches on: "affine" (every state scaled to [-1, 1]) or "periodic" (wrapped states as
+    #: sin/cos of their phase); the stored proxy is an expression of the physical next state either way
+    features: str = "affine"
+    #: restart SNGP from a fresh population after this many iterations without improvement (None: never)
+    restart_after: int | None = None
     grid_points: int = 11
     #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
     jobs: int | None = None
@@ -90,6 +95,10 @@ class ReproduceConfig:
             check_positive_int(getattr(self, name), name)
         if self.jobs is not None:
             check_positive_int(self.jobs, "jobs")
+        if self.restart_after is not None:
+            check_positive_int(self.restart_after, "restart_after")
+        if self.features not in SEARCH_FEATURES:
+            raise ValueError(f"features must be one of {SEARCH_FEATURES}; got {self.features!r}")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
@@ -134,6 +143,8 @@ def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
         population_size=cfg.population_size,
         head_fraction=cfg.head_fraction,
         selection=cfg.selection,
+        features=cfg.features,
+        restart_after=cfg.restart_after,
     )
 
 

@@ -8,11 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sngp.engine import SNGP
+from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
 from .proxy import Proxy
 from .training import ProxyTrainingSet
 
-__all__ = ["EvolvedProxy", "evolve_proxy", "proxy_seed"]
+__all__ = ["EvolvedProxy", "evolve_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES"]
 
 
 def proxy_seed(seed: int, index: int) -> int:
@@ -35,6 +36,32 @@ class EvolvedProxy:
     stopped_by: str
 
 
+#: what SNGP searches on (the stored proxy is composed back to the physical next state either way)
+SEARCH_FEATURES = ("periodic", "affine")
+
+
+def search_features(plant, kind: str = "affine") -> list[tuple[str, Expression]]:
+    """The variables SNGP searches on, each a named Expression of the physical next state.
+
+    ``"affine"`` (default): every state scaled to [-1, 1], so SNGP's constants (order 0.1 … 10) suit
+    every plant. ``"periodic"``: the same, except that a wrapped state (an angle) becomes the pair
+    sin φ, cos φ of its phase φ, so every candidate is continuous across the wrap, as the value
+    function is; a non-periodic P ranks the next states on the two sides of the wrap inconsistently.
+    """
+    if kind not in SEARCH_FEATURES:
+        raise ValueError(f"features must be one of {SEARCH_FEATURES}; got {kind!r}")
+    names = tuple(plant.state_names)
+    offset = (plant.state_lower + plant.state_upper) / 2
+    out: list[tuple[str, Expression]] = []
+    for j, name in enumerate(names):
+        if kind == "periodic" and plant.boundary[j] == "wrap":
+            sin_f, cos_f = periodic_features(names, j, offset[j], plant.span[j])
+            out += [(f"sin_{name}", sin_f), (f"cos_{name}", cos_f)]
+        else:
+            out.append((name, affine_feature(names, j, offset[j], 2.0 / plant.span[j])))
+    return out
+
+
 def evolve_proxy(
     training_set: ProxyTrainingSet,
     *,
@@ -42,23 +69,25 @@ def evolve_proxy(
     iterations: int = 5000,
     time_limit: float = 300.0,
     progress: bool = False,
+    features: str = "affine",
     **sngp_options,
 ) -> EvolvedProxy:
     """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node.
 
     ``sngp_options`` go to :class:`~casadi_sngp.sngp.SNGP` (population_size, selection, constants …).
+    ``features`` chooses what SNGP sees (see :func:`search_features`); the stored proxy is always an
+    expression of the physical next state.
     """
     fitness = OrderClassFitness(training_set)
     engine = SNGP(max_iterations=iterations, time_limit=time_limit, random_state=seed, progress=progress, **sngp_options)
-    plant = training_set.plant
-    # SNGP searches on inputs scaled to [-1, 1] so that its constants (order 0.1 … 10) suit every plant;
-    # the result is composed back into an expression of the physical next state.
-    offset = (plant.state_lower + plant.state_upper) / 2
-    scale = 2.0 / plant.span
+    feats = search_features(training_set.plant, features)
+    names = [name for name, _ in feats]
+    X = training_set.inputs()
+    Z = np.column_stack([f.evaluate(X) for _, f in feats])
     t0 = time.perf_counter()
-    result = engine.run((training_set.inputs() - offset) * scale, fitness, variable_names=training_set.variable_names)
+    result = engine.run(Z, fitness, variable_names=names)
     seconds = time.perf_counter() - t0
-    expression = result.best_expression.with_affine_inputs(offset, scale)
+    expression = result.best_expression.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
     P = proxy.scores(training_set.plant, training_set.states, training_set.actions, training_set.next_states)
     fitted = fitted_flags(P, training_set.best)

@@ -814,6 +814,9 @@ class SNGPResult:
     initial_best_fitness: float = float("inf")
     #: node evaluations (kernel calls) during the run, initial population included
     evaluations: int = 0
+    #: restarts from a fresh population (``restart_after``); ``best_*`` may come from before one, in
+    #: which case ``best_index`` is the best node of the final population, not of ``best_expression``
+    restarts: int = 0
 
     def expression_of(self, i: int) -> Expression:
         return self.population.expression_of(i)
@@ -832,6 +835,7 @@ _ENGINE_KWARGS = (
     "move_best",
     "move_interval",
     "selection",
+    "restart_after",
     "random_state",
     "callback",
     "progress",
@@ -862,7 +866,9 @@ class SNGP:
     ``tail_functions``, ``constants``, ``max_iterations`` (5000), ``time_limit`` (seconds, 300),
     ``target_fitness`` (stop when best ≤ it), ``mutations_per_iteration`` (1), ``move_best``
     (None | "left" | "right"), ``move_interval`` (iterations between moves, 50), ``selection``
-    ("depthwise" as in SPEC §5, or "uniform" over all function nodes), ``random_state``,
+    ("depthwise" as in SPEC §5, or "uniform" over all function nodes), ``restart_after`` (None, or
+    restart from a fresh random population after that many iterations without improvement; the best
+    expression found before is kept), ``random_state``,
     ``callback(iteration, best_fitness)`` (1-based iteration; returning True stops), ``progress``
     (tqdm bar).
     """
@@ -905,6 +911,8 @@ class SNGP:
         if sel not in ("depthwise", "uniform"):
             raise ValueError(f"selection must be 'depthwise' or 'uniform'; got {sel!r}")
         self.selection = sel
+        ra = kwargs.get("restart_after", None)
+        self.restart_after = None if ra is None else check_positive_int(ra, "restart_after")
         self.random_state = kwargs.get("random_state", None)
         cb = kwargs.get("callback", None)
         if cb is not None and not callable(cb):
@@ -999,6 +1007,11 @@ class SNGP:
         move = self.move_best
         move_every = self.move_interval
         sel = self.selection
+        restart_after = self.restart_after
+        last_gain = 0  # iteration of the current population's last improvement
+        current_best = best
+        archive: tuple[float, Expression] | None = None  # best of the populations before a restart
+        restarts = 0
         bar = None
         if self.progress:
             from tqdm.auto import tqdm
@@ -1033,7 +1046,18 @@ class SNGP:
                                 best = nb
                             else:
                                 pop.undo(ch)
-                    history[it] = best
+                    if restart_after is not None:
+                        if best < current_best:
+                            current_best, last_gain = best, it
+                        elif it - last_gain >= restart_after:
+                            if archive is None or best < archive[0]:
+                                archive = (best, pop.expression_of(pop.best_index))
+                            pop.randomize(rng)
+                            pop.evaluate_all()
+                            best = current_best = pop.best_fitness
+                            last_gain = it
+                            restarts += 1
+                    history[it] = best if archive is None else min(best, archive[0])
                     it += 1
                     if bar is not None:
                         bar.update(1)
@@ -1049,9 +1073,12 @@ class SNGP:
             if bar is not None:
                 bar.close()
         bi = pop.best_index
+        best_expression, best_fitness = pop.expression_of(bi), float(pop.fitness[bi])
+        if archive is not None and archive[0] < best_fitness:
+            best_fitness, best_expression = float(archive[0]), archive[1]
         return SNGPResult(
-            best_expression=pop.expression_of(bi),
-            best_fitness=float(pop.fitness[bi]),
+            best_expression=best_expression,
+            best_fitness=best_fitness,
             best_index=bi,
             history=history[:it].copy(),
             iterations=it,
@@ -1060,4 +1087,5 @@ class SNGP:
             population=pop,
             initial_best_fitness=float(initial),
             evaluations=pop.evaluations,
+            restarts=restarts,
         )

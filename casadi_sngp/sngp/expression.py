@@ -7,12 +7,13 @@ node. Shared sub-expressions stay shared (it is a DAG, exactly as in the SNGP po
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from .primitives import HEAD_LIMIT, PRIMITIVES, get_primitive
 
-__all__ = ["ExprNode", "Expression", "check_variable_names"]
+__all__ = ["ExprNode", "Expression", "check_variable_names", "affine_feature", "periodic_features"]
 
 
 def check_variable_names(names) -> None:
@@ -99,27 +100,72 @@ class Expression:
                 const.append(all(const[a] for a in node.args))
         return const[index]
 
-    def with_affine_inputs(self, offset, scale) -> "Expression":
-        """The same function of inputs x where this expression read z = (x − offset) · scale.
+    def compose(self, features: "Sequence[Expression]") -> "Expression":
+        """This expression with variable ``j`` replaced by ``features[j]`` (all over the same variables).
 
-        Each variable node becomes ``mul(sub(var, offset), scale)``; evaluated with the same IEEE
-        operations as ``(X - offset) * scale`` in NumPy, so the result is bit-for-bit the original on z.
+        The feature graphs are placed first (each once, shared by every use of its variable), so the
+        result evaluates exactly the operations of ``self.evaluate(column_stack([f.evaluate(X) ...]))``.
         """
-        offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(self.variables),))
-        scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(self.variables),))
+        features = list(features)
+        if len(features) != len(self.variables):
+            raise ValueError(f"compose needs {len(self.variables)} features (one per variable); got {len(features)}")
+        if not features:
+            return self
+        variables = features[0].variables
+        if any(f.variables != variables for f in features):
+            raise ValueError("all features must be expressions over the same variables")
         nodes: list[ExprNode] = []
+        feature_root: list[int] = []
+        for f in features:
+            base = len(nodes)
+            nodes.extend(ExprNode(n.op, tuple(a + base for a in n.args), n.value, n.var, n.head) for n in f.nodes)
+            feature_root.append(len(nodes) - 1)
         where: list[int] = []
         for node in self.nodes:
             if node.op == "var":
-                j = node.var
-                nodes.append(node)
-                nodes.append(ExprNode("const", value=float(offset[j])))
-                nodes.append(ExprNode("sub", (len(nodes) - 2, len(nodes) - 1)))
-                nodes.append(ExprNode("const", value=float(scale[j])))
-                nodes.append(ExprNode("mul", (len(nodes) - 2, len(nodes) - 1)))
-            else:
-                nodes.append(ExprNode(node.op, tuple(where[a] for a in node.args), node.value, node.var, node.head))
+                where.append(feature_root[node.var])
+                continue
+            nodes.append(ExprNode(node.op, tuple(where[a] for a in node.args), node.value, node.var, node.head))
             where.append(len(nodes) - 1)
-        # the root must stay last: it is, since it was the last node processed
-        return Expression(tuple(nodes), self.variables)
+        if where[-1] != len(nodes) - 1:
+            # the root itself is a variable: repeat it as ``add(f, 0)`` would change nothing but the
+            # root must be the last node, so copy the feature's graph once more at the end
+            root = features[self.nodes[-1].var]
+            base = len(nodes)
+            nodes.extend(ExprNode(n.op, tuple(a + base for a in n.args), n.value, n.var, n.head) for n in root.nodes)
+        return Expression(tuple(nodes), variables)
 
+    def with_affine_inputs(self, offset, scale) -> "Expression":
+        """The same function of inputs x where this expression read z = (x − offset) · scale.
+
+        Each variable becomes ``mul(sub(var, offset), scale)``; evaluated with the same IEEE operations
+        as ``(X - offset) * scale`` in NumPy, so the result is bit-for-bit the original on z.
+        """
+        offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(self.variables),))
+        scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(self.variables),))
+        return self.compose([affine_feature(self.variables, j, offset[j], scale[j]) for j in range(len(self.variables))])
+
+
+def affine_feature(variables, j: int, offset: float, scale: float) -> Expression:
+    """(x_j − offset) · scale as an Expression over ``variables``."""
+    return Expression(
+        (
+            ExprNode("var", var=j),
+            ExprNode("const", value=float(offset)),
+            ExprNode("sub", (0, 1)),
+            ExprNode("const", value=float(scale)),
+            ExprNode("mul", (2, 3)),
+        ),
+        tuple(variables),
+    )
+
+
+def periodic_features(variables, j: int, offset: float, period: float) -> tuple[Expression, Expression]:
+    """sin(φ) and cos(φ) = sin(φ + π/2) of the phase φ = (x_j − offset) · 2π / period, as Expressions.
+
+    A function of these two is continuous (and periodic) across the wrap of a wrapped state variable.
+    """
+    phase = affine_feature(variables, j, offset, 2.0 * np.pi / float(period)).nodes
+    sin_nodes = phase + (ExprNode("sin", (4,)),)
+    cos_nodes = phase + (ExprNode("const", value=float(np.pi / 2)), ExprNode("add", (4, 5)), ExprNode("sin", (6,)))
+    return Expression(sin_nodes, tuple(variables)), Expression(cos_nodes, tuple(variables))
