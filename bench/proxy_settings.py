@@ -26,13 +26,17 @@ SETTINGS = {
     "no-head": {"head_fraction": 0.0, "iterations": 5000},
     "uniform": {"head_fraction": 0.5, "iterations": 5000, "selection": "uniform"},
     "no-head-20k": {"head_fraction": 0.0, "iterations": 20000},
+    "no-head-20k-L400": {"head_fraction": 0.0, "iterations": 20000, "population_size": 400},
+    "no-head-20k-periodic": {"head_fraction": 0.0, "iterations": 20000, "features": "periodic"},
+    "no-head-60k-restart3000": {"head_fraction": 0.0, "iterations": 60000, "restart_after": 3000},
 }
+DEFAULT_SETTINGS = ("paper", "head-0.25", "head-0.05", "no-head", "uniform", "no-head-20k")
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--proxies", type=int, default=6)
-    ap.add_argument("--settings", default=",".join(SETTINGS))
+    ap.add_argument("--settings", default=",".join(DEFAULT_SETTINGS), help=f"comma-separated, of: {', '.join(SETTINGS)}")
     ap.add_argument("--benchmarks", default="pendulum,magman")
     args = ap.parse_args(argv)
     print("| benchmark | setting | coverage median | coverage best | fitness median | fitness best | s / run |")

@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--selection", choices=["depthwise", "uniform"], help="SNGP node selection (default depthwise)")
     r.add_argument("--features", choices=["affine", "periodic"], help="what SNGP searches on (default affine)")
     r.add_argument("--restart-after", type=_positive, help="restart SNGP after this many iterations without gain")
+    r.add_argument("--weighting", choices=["inverse_square", "inverse", "uniform"],
+                   help="sample weights of the fitness (default inverse_square, as in the paper)")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -82,6 +84,7 @@ def _reproduce(args) -> int:
         selection=args.selection,
         features=args.features,
         restart_after=args.restart_after,
+        weighting=args.weighting,
         out=out,
         progress=not args.no_progress,
     )

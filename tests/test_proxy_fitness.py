@@ -56,6 +56,10 @@ def test_goal_weights_by_hand():
     # scaled distances: 0.25, 0.25, sqrt(0.5² + 0.5²), wrapped angle (π - 0.5) / 2π
     d_last = (np.pi - 0.5) / (2 * np.pi)
     assert w == pytest.approx([16.0, 16.0, 16.0, 1 / 0.5, 1 / d_last**2])
+    assert goal_weights(plant, X, "inverse") == pytest.approx([4.0, 4.0, 4.0, 1 / np.sqrt(0.5), 1 / d_last])
+    assert goal_weights(plant, X, "uniform") == pytest.approx(np.ones(5))
+    with pytest.raises(ValueError, match="weighting must be one of"):
+        goal_weights(plant, X, "gaussian")
 
 
 def test_fitness_matches_reference_and_rhs_is_perfect(small_set):

@@ -84,6 +84,9 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "head_fraction": 1.0}, r"head_fraction must lie in \[0, 1\)"),
         ({"benchmark": "pendulum", "selection": "best"}, "selection must be 'depthwise' or 'uniform'"),
         ({"benchmark": "pendulum", "jobs": 0}, "jobs must be an integer >= 1"),
+        ({"benchmark": "pendulum", "restart_after": 0}, "restart_after must be an integer >= 1"),
+        ({"benchmark": "pendulum", "features": "fourier"}, "features must be one of"),
+        ({"benchmark": "magman", "weighting": "gauss"}, "weighting must be one of"),
     ],
 )
 def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):

@@ -21,7 +21,7 @@ from ..plants import PLANTS, get_plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_seed
-from ..proxy.training import make_training_set
+from ..proxy.training import WEIGHTINGS, make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from .evaluate import evaluate_policy
 from .simulate import sample_initial_states
@@ -80,6 +80,8 @@ class ReproduceConfig:
     features: str = "affine"
     #: restart SNGP from a fresh population after this many iterations without improvement (None: never)
     restart_after: int | None = None
+    #: sample weights of the fitness: "inverse_square" (SPEC §4, the paper), "inverse" or "uniform"
+    weighting: str = "inverse_square"
     grid_points: int = 11
     #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
     jobs: int | None = None
@@ -97,6 +99,8 @@ class ReproduceConfig:
             check_positive_int(self.jobs, "jobs")
         if self.restart_after is not None:
             check_positive_int(self.restart_after, "restart_after")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {self.weighting!r}")
         if self.features not in SEARCH_FEATURES:
             raise ValueError(f"features must be one of {SEARCH_FEATURES}; got {self.features!r}")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
@@ -202,7 +206,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     _log(cfg, f"V-iteration: {vf.iterations} sweeps, converged={vf.converged} ({timings['value_iteration']:.2f} s)")
 
     t0 = time.perf_counter()
-    ts = make_training_set(plant, vf)
+    ts = make_training_set(plant, vf, weighting=cfg.weighting)
     timings["training_set"] = time.perf_counter() - t0
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]

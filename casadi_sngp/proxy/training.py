@@ -11,7 +11,7 @@ from ..policy.base import candidate_next_states
 from ..policy.baseline import rhs_values
 from ..value.value_function import ValueFunction
 
-__all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "TIE_RTOL"]
+__all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "TIE_RTOL", "WEIGHTINGS"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
 #: floating-point computation, so only genuinely equal outcomes (e.g. two actions that drive the state
@@ -46,15 +46,26 @@ def scaled_goal_distance(plant: Plant, X: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(diff**2, axis=1))
 
 
-def goal_weights(plant: Plant, X: np.ndarray) -> np.ndarray:
-    """w(x) = 1 / d(x, x*)²; a sample at the goal gets the weight of the nearest non-goal sample."""
+#: sample weightings of the fitness: w = 1/d^p for p = 2 (SPEC §4, the paper), 1, 0 (all equal)
+WEIGHTINGS = {"inverse_square": 2.0, "inverse": 1.0, "uniform": 0.0}
+
+
+def goal_weights(plant: Plant, X: np.ndarray, weighting: str = "inverse_square") -> np.ndarray:
+    """w(x) = 1 / d(x, x*)² (SPEC §4); a sample at the goal gets the weight of the nearest non-goal sample.
+
+    ``weighting="inverse"`` uses 1/d and ``"uniform"`` weighs every sample alike (then the fitness
+    counts the unfitted samples, i.e. it targets coverage itself).
+    """
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {weighting!r}")
+    power = WEIGHTINGS[weighting]
     d = scaled_goal_distance(plant, X)
     at_goal = d < 1e-12
     if at_goal.all():
         raise ValueError("every training state is the goal state; weights are undefined")
     w = np.empty_like(d)
-    w[~at_goal] = 1.0 / d[~at_goal] ** 2
-    w[at_goal] = 1.0 / np.min(d[~at_goal]) ** 2
+    w[~at_goal] = 1.0 / d[~at_goal] ** power
+    w[at_goal] = 1.0 / np.min(d[~at_goal]) ** power
     return w
 
 
@@ -99,8 +110,13 @@ class ProxyTrainingSet:
         return self.next_states.transpose(1, 0, 2).reshape(-1, self.next_states.shape[-1])
 
 
-def make_training_set(plant: Plant, value_function: ValueFunction, states: np.ndarray | None = None) -> ProxyTrainingSet:
-    """The training set of SPEC §4 on the value function's grid states (or on given states)."""
+def make_training_set(
+    plant: Plant, value_function: ValueFunction, states: np.ndarray | None = None, *, weighting: str = "inverse_square"
+) -> ProxyTrainingSet:
+    """The training set of SPEC §4 on the value function's grid states (or on given states);
+    ``weighting`` chooses the sample weights (:func:`goal_weights`)."""
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {weighting!r}")
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
     actions = plant.actions
     Xn = candidate_next_states(plant, X, actions)
@@ -112,5 +128,5 @@ def make_training_set(plant: Plant, value_function: ValueFunction, states: np.nd
         next_states=Xn,
         rhs=rhs,
         classes=order_classes(rhs),
-        weights=goal_weights(plant, X),
+        weights=goal_weights(plant, X, weighting),
     )
