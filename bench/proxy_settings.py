@@ -4,7 +4,8 @@ Run:  python bench/proxy_settings.py [--proxies 6] [--settings paper,no-head,...
 
 For each setting, evolves the same K proxy seeds (proxy_seed(0, k)) on the Table II value function
 and prints the median/best coverage and fitness over the K runs and the median seconds per run.
-Training-set numbers only: no evaluation states are involved.
+Training-set numbers only: no evaluation states are involved. Coverage is always the unweighted
+share of fitted grid states; the fitness column is in the units of each setting's own weighting.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ SETTINGS = {
     "no-head-20k-L400": {"head_fraction": 0.0, "iterations": 20000, "population_size": 400},
     "no-head-20k-periodic": {"head_fraction": 0.0, "iterations": 20000, "features": "periodic"},
     "no-head-60k-restart3000": {"head_fraction": 0.0, "iterations": 60000, "restart_after": 3000},
+    "no-head-20k-inverse": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse"},
+    "no-head-20k-uniform": {"head_fraction": 0.0, "iterations": 20000, "weighting": "uniform"},
 }
 DEFAULT_SETTINGS = ("paper", "head-0.25", "head-0.05", "no-head", "uniform", "no-head-20k")
 
@@ -43,9 +46,10 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|")
     for name in args.benchmarks.split(","):
         plant = get_plant(name)
-        ts = make_training_set(plant, fuzzy_v_iteration(plant))
+        vf = fuzzy_v_iteration(plant)
         for label in args.settings.split(","):
-            opts = SETTINGS[label]
+            opts = dict(SETTINGS[label])
+            ts = make_training_set(plant, vf, weighting=opts.pop("weighting", "inverse_square"))
             runs = []
             for k in range(args.proxies):
                 t0 = time.perf_counter()

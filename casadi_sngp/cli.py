@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--features", choices=["affine", "periodic"], help="what SNGP searches on (default affine)")
     r.add_argument("--restart-after", type=_positive, help="restart SNGP after this many iterations without gain")
     r.add_argument("--weighting", choices=["inverse_square", "inverse", "uniform"],
-                   help="sample weights of the fitness (default inverse_square, as in the paper)")
+                   help="sample weights of the fitness: 1/d² (the paper), 1/d (default) or uniform")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")

@@ -1,0 +1,60 @@
+"""How much room there is above the Baseline: a finer value function with a finer action grid.
+
+Run:  python bench/policy_ceiling.py [--grid 81] [--points 11] [--benchmarks pendulum,magman]
+
+For each benchmark: the Baseline of SPEC §6 (Table II grid, the plant's action set U) against the same
+argmax-RHS policy on a finer V-iteration grid (``--grid`` points per state dimension, policy iteration)
+and a finer action set (``--points`` per action dimension, as HybridGrid uses), both on the reproduce
+run's evaluation and held-out initial states (seed 0). A policy that only approximates V̂ better and
+acts on a finer grid shows roughly how far above 100 % a P_r can go for these plants and horizons.
+Not a true optimum (that is direct optimal control), but no proxy enters it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from casadi_sngp.experiment.evaluate import evaluate_policy
+from casadi_sngp.experiment.reproduce import _EVAL_STREAM, _HELDOUT_STREAM
+from casadi_sngp.experiment.simulate import sample_initial_states
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy.baseline import BaselinePolicy
+from casadi_sngp.policy.proxy_policies import action_grid
+from casadi_sngp.value import fuzzy_v_iteration
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--grid", type=int, default=81, help="points per state dimension of the fine V-iteration")
+    ap.add_argument("--points", type=int, default=11, help="points per action dimension of the fine action set")
+    ap.add_argument("--sims", type=int, default=50)
+    ap.add_argument("--benchmarks", default="pendulum,magman")
+    args = ap.parse_args(argv)
+    print("| benchmark | policy | V-iteration grid | actions | average return (eval / held-out) | average P_r | median P_r |")
+    print("|---|---|---|---|---|---|---|")
+    for name in args.benchmarks.split(","):
+        plant = get_plant(name)
+        X = np.vstack([sample_initial_states(plant, args.sims, seed=[0, s]) for s in (_EVAL_STREAM, _HELDOUT_STREAM)])
+        vf = fuzzy_v_iteration(plant)
+        base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
+        fine_actions = action_grid(plant, args.points)
+        t0 = time.perf_counter()
+        vf_fine = fuzzy_v_iteration(plant, grid=(args.grid,) * plant.n_states, method="policy")
+        rows = [("Baseline", vf, plant.actions, base)]
+        for label, v, acts in (("fine V̂", vf_fine, plant.actions), ("fine actions", vf, fine_actions),
+                               ("fine V̂ + fine actions", vf_fine, fine_actions)):
+            rows.append((label, v, acts, evaluate_policy(plant, BaselinePolicy(plant, v, acts), X, base.returns)))
+        s = args.sims
+        for label, v, acts, ev in rows:
+            r, pr = ev.returns, ev.pr
+            print(f"| {name} | {label} | {'×'.join(map(str, v.grid.counts))} | {len(acts)} | "
+                  f"{r[:s].mean():.1f} / {r[s:].mean():.1f} | {pr[:s].mean():.1%} / {pr[s:].mean():.1%} | "
+                  f"{np.median(pr[:s]):.1%} / {np.median(pr[s:]):.1%} |", flush=True)
+        print(f"<!-- {name}: fine V-iteration + evaluation {time.perf_counter() - t0:.0f} s, converged={vf_fine.converged} -->")
+
+
+if __name__ == "__main__":
+    main()
