@@ -7,9 +7,11 @@ For both plants it prints
   each on a fresh plant, so the transition build is included in "total"),
 * transitions per second of ``plant.step_unchecked`` on 3087 and 30000 states against a vectorised NumPy
   RK4 of the same ODE, the same substeps and the same wrap/clip/stop handling, measured in the same run,
-  and their ratio CasADi/NumPy (> 1: CasADi faster),
+  and their ratio CasADi/NumPy (> 1: CasADi faster): for the default path (compiled C, rows split over
+  ``THREADS`` threads when the batch has at least 2 * ``THREAD_MIN_ROWS`` rows), for the same compiled
+  path pinned to one thread (``THREADS = 1``), and for CasADi's virtual machine (``JIT = 0``),
 * the evaluation variants of the CasADi side that were tried (virtual machine with DM conversion,
-  zero-copy buffers, JIT-compiled serial / threaded map).
+  zero-copy buffers, CasADi-JIT-compiled serial / threaded map, the ctypes C driver).
 
     python bench/value_iteration.py            # about 30 s on 2 shared cores
     python bench/value_iteration.py --runs 9 --reps 50
@@ -18,6 +20,7 @@ For both plants it prints
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import platform
 import statistics
@@ -34,6 +37,7 @@ except ImportError:  # running from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from casadi_sngp import fuzzy_v_iteration, magman, pendulum
+from casadi_sngp.plants import _batched
 from casadi_sngp.plants import plant as plant_module
 from casadi_sngp.value import grid_transitions
 from casadi_sngp.value.fuzzy_v_iteration import _plant_grid
@@ -150,42 +154,62 @@ def bench_value_iteration(name, runs):
     return rows
 
 
-def paired_medians(fa, fb, reps):
-    """Median seconds of fa and fb, called alternately so both see the same load on a shared machine."""
-    fa(), fb()
-    ta, tb = [], []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fa()
-        t1 = time.perf_counter()
-        fb()
-        t2 = time.perf_counter()
-        ta.append(t1 - t0)
-        tb.append(t2 - t1)
-    return statistics.median(ta), statistics.median(tb)
+def interleaved_medians(fns, reps):
+    """Median seconds of each of ``fns``, called in turn so all see the same load on a shared machine
+    (the order rotates every round, so no function always runs right after the same other one)."""
+    for f in fns:
+        f()
+    times = [[] for _ in fns]
+    for r in range(reps):
+        for i in range(len(fns)):
+            k = (i + r) % len(fns)
+            t0 = time.perf_counter()
+            fns[k]()
+            times[k].append(time.perf_counter() - t0)
+    return [statistics.median(ts) for ts in times]
+
+
+def with_setting(attr, value, fn):
+    """``fn`` run with ``casadi_sngp.plants.plant.<attr> = value`` (restored afterwards)."""
+
+    def call():
+        saved = getattr(plant_module, attr)
+        setattr(plant_module, attr, value)
+        try:
+            return fn()
+        finally:
+            setattr(plant_module, attr, saved)
+
+    return call
 
 
 def bench_throughput(name, reps):
-    """Per batch size: CasADi step in steady state (JIT as configured, after JIT_AFTER warm-up
-    transitions), CasADi step with JIT=0 (virtual machine), and the NumPy RK4, interleaved."""
-    out = []
-    for n in BATCHES:
-        plant = FACTORIES[name]()
-        np_step = numpy_step(plant)
-        X, U = random_batch(plant, n)
-        for _ in range(plant_module.JIT_AFTER // n + 2):  # what a long run does before it is measured
-            plant.step_unchecked(X, U)
-        t_ca, t_np = paired_medians(lambda: plant.step_unchecked(X, U), lambda: np_step(X, U), reps)
-        diff = np.max(np.abs(plant.step_unchecked(X, U) - np_step(X, U)) / plant.span)
-        saved = plant_module.JIT
-        plant_module.JIT = "0"
-        try:
-            vm_plant = FACTORIES[name]()
-            t_vm, t_np2 = paired_medians(lambda: vm_plant.step_unchecked(X, U), lambda: np_step(X, U), reps)
-        finally:
-            plant_module.JIT = saved
-        out.append((n, t_ca, t_np, diff, t_vm, t_np2))
-    return out
+    """Per batch size, interleaved: CasADi step in steady state (JIT and THREADS as configured, after
+    JIT_AFTER warm-up transitions), the same pinned to one thread, the NumPy RK4, and CasADi's virtual
+    machine (JIT=0, a separate plant)."""
+    return [throughput_at(name, n, reps) for n in BATCHES]
+
+
+def throughput_at(name, n, reps):
+    plant = FACTORIES[name]()
+    np_step = numpy_step(plant)
+    X, U = random_batch(plant, n)
+    for _ in range(plant_module.JIT_AFTER // n + 2):  # what a long run does before it is measured
+        plant.step_unchecked(X, U)
+    compiled = plant._maps.get((plant.transition.name(), n, True))
+    threads = compiled.threads() if compiled is not None else 0
+    vm_plant = FACTORIES[name]()
+
+    def default():
+        return plant.step_unchecked(X, U)
+
+    single = with_setting("THREADS", 1, default)
+    vm = with_setting("JIT", "0", lambda: vm_plant.step_unchecked(X, U))
+    t_ca, t_1, t_np, t_vm = interleaved_medians([default, single, lambda: np_step(X, U), vm], reps)
+    diff = np.max(np.abs(default() - np_step(X, U)) / plant.span)
+    same = bool(np.array_equal(default(), single()))  # the thread count must not change a single bit
+    vm_diff = np.max(np.abs(default() - vm()) / plant.span)
+    return n, threads, t_ca, t_1, t_np, t_vm, diff, vm_diff, same
 
 
 def bench_variants(name, reps):
@@ -197,7 +221,12 @@ def bench_variants(name, reps):
     t0 = time.perf_counter()
     jit_o3 = jit_function(plant, ["-O3", "-march=native"])
     compile_o3 = time.perf_counter() - t0
-    res = {"compile -O2 [s]": compile_o2, "compile -O3 -march=native [s]": compile_o3}
+    t0 = time.perf_counter()
+    # an extra -D makes a cache miss, so this times generating + compiling, as a fresh process would
+    driver = _batched.compile_batched(plant.transition, (*plant_module.JIT_FLAGS, "-DCASADI_SNGP_BENCH"))
+    compile_driver = time.perf_counter() - t0
+    res = {"compile -O2 [s]": compile_o2, "compile -O3 -march=native [s]": compile_o3,
+           "compile C driver (codegen + cc) [s]": compile_driver}
     for n in BATCHES:
         X, U = random_batch(plant, n)
         XT, UT = np.ascontiguousarray(X.T), np.ascontiguousarray(U.T)
@@ -212,6 +241,8 @@ def bench_variants(name, reps):
             "JIT -O2 serial, zero-copy buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o2.map(n, "serial"))),
             "JIT -O2 thread(2), zero-copy buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o2.map(n, "thread", 2))),
             "JIT -O3 -march=native serial, buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o3.map(n, "serial"))),
+            "C driver (ctypes), 1 thread (default < 1024 rows)": functools.partial(driver.call, out, (X, U), 1),
+            "C driver (ctypes), 2 native threads": functools.partial(driver.call, out, (X, U), 2),
         }
         for label, fn in variants.items():
             res[f"{label} @ {n}"] = median_time(fn, reps)
@@ -228,6 +259,8 @@ def main(argv=None):
     print(f"# machine: {platform.machine()} {platform.processor() or ''} | cores visible: {os.cpu_count()} | "
           f"python {platform.python_version()} | casadi {ca.__version__} | numpy {np.__version__}")
     print(f"# casadi_sngp.plants.plant.JIT = {plant_module.JIT!r} (JIT_AFTER={plant_module.JIT_AFTER}, flags {plant_module.JIT_FLAGS})")
+    print(f"# casadi_sngp.plants.plant.THREADS = {plant_module.THREADS!r} (budget {plant_module._thread_budget()}, "
+          f"THREAD_MIN_ROWS={plant_module.THREAD_MIN_ROWS}) | load average {os.getloadavg()[0]:.2f}")
     print(f"# command: python {' '.join(sys.argv)}")
     failed = []
 
@@ -245,26 +278,35 @@ def main(argv=None):
         print(f"{'':9s} grid {g.counts}: {g.n_points} states x {len(plant.actions)} actions = "
               f"{g.n_points * len(plant.actions)} transitions, built again with warm maps in {tr.seconds:.4f} s")
 
-    print(f"\n## Batched transition, transitions per second (median of {args.reps} calls, CasADi and NumPy interleaved)")
-    print("# 'CasADi step' = plant.step_unchecked in steady state (after JIT_AFTER warm-up transitions);")
-    print("# 'VM' = the same with CASADI_SNGP_JIT=0 (CasADi's virtual machine, zero-copy buffers)")
-    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'NumPy RK4 [/s]':>15s} {'ratio':>6s} "
-          f"{'VM [/s]':>10s} {'VM ratio':>9s} {'max |diff|/span':>16s}")
+    print(f"\n## Batched transition, transitions per second (median of {args.reps} calls; CasADi, "
+          "CasADi 1 thread, NumPy and VM interleaved)")
+    print("# 'CasADi step' = plant.step_unchecked in steady state (after JIT_AFTER warm-up transitions), "
+          "'thr' = threads it used;")
+    print("# '1 thread' = the same compiled code with THREADS = 1; "
+          "'VM' = CASADI_SNGP_JIT=0 (CasADi's virtual machine, zero-copy buffers)")
+    print("# every ratio = NumPy time / CasADi time (> 1: CasADi faster); NumPy RK4 is single-threaded;")
+    print("# |CasADi-NumPy|, |CasADi-VM| = max abs difference / domain span; same-1t = default bit-identical to 1 thread")
+    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'thr':>3s} {'ratio':>6s} {'1 thread [/s]':>14s} "
+          f"{'ratio':>6s} {'NumPy RK4 [/s]':>15s} {'VM [/s]':>10s} {'VM ratio':>9s} {'|CasADi-NumPy|':>15s} "
+          f"{'|CasADi-VM|':>12s} same-1t")
     for name in FACTORIES:
-        for n, t_ca, t_np, diff, t_vm, t_np2 in bench_throughput(name, args.reps):
-            ratio = t_np / t_ca
-            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {n / t_np:15.3e} {ratio:6.2f} "
-                  f"{n / t_vm:10.3e} {t_np2 / t_vm:9.2f} {diff:16.2e}")
+        for n, thr, t_ca, t_1, t_np, t_vm, diff, vm_diff, same in bench_throughput(name, args.reps):
+            ratio, ratio_1 = t_np / t_ca, t_np / t_1
+            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {thr:3d} {ratio:6.2f} {n / t_1:14.3e} {ratio_1:6.2f} "
+                  f"{n / t_np:15.3e} {n / t_vm:10.3e} {t_np / t_vm:9.2f} {diff:15.2e} {vm_diff:12.2e} {same}")
             if ratio < 1.0:
                 failed.append(f"{name} batch {n}: ratio {ratio:.2f} < 1")
+            if not same:
+                failed.append(f"{name} batch {n}: the threaded and the 1-thread results differ")
 
     if not args.no_variants:
         print(f"\n## CasADi evaluation variants (median seconds per call of {args.reps}; NumPy RK4 above for reference)")
         for name in FACTORIES:
             for label, sec in bench_variants(name, args.reps).items():
-                print(f"{name:9s} {label:48s} {sec:.5f}")
+                print(f"{name:9s} {label:56s} {sec:.5f}")
 
-    print("\n# targets:", "all met" if not failed else "MISSED: " + "; ".join(failed))
+    print(f"\n# load average at the end: {os.getloadavg()[0]:.2f}")
+    print("# targets:", "all met" if not failed else "MISSED: " + "; ".join(failed))
     return 0
 
 

@@ -9,7 +9,26 @@ symbols:
 * ``reward_function``: r(x, u, x') — both benchmarks use the next state only, but the signature leaves
   room for rewards that penalise the input.
 
-``step(X, U)`` evaluates the transition on a batch, through ``Function.map`` cached per batch size.
+``step(X, U)`` evaluates the transition on a batch of rows. Two backends, chosen by :data:`JIT`:
+
+* CasADi's virtual machine: ``Function.map`` (cached per batch size) called in place on the NumPy
+  arrays through ``Function.buffer()``; single-threaded; always available;
+* compiled C (default once a plant has done :data:`JIT_AFTER` transitions): CasADi generates C for the
+  SX function, a small driver loops over the rows, the system C compiler builds it once per distinct
+  function and ctypes calls it (:mod:`casadi_sngp.plants._batched`). Batches of at least
+  2 * :data:`THREAD_MIN_ROWS` rows are shared with up to :data:`THREADS` - 1 native worker threads
+  of that library (the ctypes call releases the GIL; the workers never need it); each row's arithmetic is the same whatever the split, so results are
+  bit-identical for any thread count (and, in our runs, to the virtual machine's: same libm,
+  ``-ffp-contract=off``).
+
+Switches (module attributes, read at every call; the environment variables set their initial values):
+
+* ``JIT`` / ``CASADI_SNGP_JIT``: ``auto`` (default), ``1`` (compile at once, raise if impossible),
+  ``0`` (never compile: virtual machine only);
+* ``THREADS`` / ``CASADI_SNGP_THREADS``: ``auto`` (default: every usable core, capped by
+  ``OMP_NUM_THREADS`` if set) or an integer >= 1 (``1``: single-threaded compiled code);
+* ``THREAD_MIN_ROWS`` (512): fewest rows per thread; ``JIT_FLAGS``: compiler flags; ``CC``: compiler
+  (default ``cc``).
 """
 
 from __future__ import annotations
@@ -24,8 +43,9 @@ import casadi as ca
 import numpy as np
 
 from .._checks import as_batch
+from . import _batched
 
-__all__ = ["Plant", "BOUNDARY_RULES", "make_plant", "rk4_transition"]
+__all__ = ["BOUNDARY_RULES", "Plant", "make_plant", "rk4_transition"]
 
 #: boundary rules per state dimension: wrap into [lo, hi); clip to [lo, hi]; clip and set a velocity to 0
 BOUNDARY_RULES = ("wrap", "clip", "stop")
@@ -33,17 +53,29 @@ BOUNDARY_RULES = ("wrap", "clip", "stop")
 #: relative slack when checking that actions lie inside their bounds
 _ACTION_TOL = 1e-9
 
-#: JIT-compile the batched transition with the system C compiler (CasADi ``jit``, "shell" compiler):
+#: Compile the batched transition with the system C compiler: CasADi generates C for the SX function,
+#: a small driver loops over the rows, ``cc`` builds it once per distinct function (flags JIT_FLAGS,
+#: private temp folder) and it is called through ctypes, see :mod:`casadi_sngp.plants._batched`.
 #: "auto" (default) compiles once a plant has pushed JIT_AFTER transitions through CasADi's virtual
 #: machine (so one-off evaluations such as V-iteration's grid never pay the ~0.2 s compile, long runs get
-#: the ~3x faster code) and silently keeps the virtual machine if compilation fails; "1" compiles at
-#: once and lets errors propagate; "0" never compiles. Set through the environment variable
-#: CASADI_SNGP_JIT or by assigning this attribute.
+#: code 3-5x faster on one thread) and silently keeps the virtual machine if compilation fails (no compiler, bad
+#: flags); "1" compiles at once and raises ``RuntimeError`` if it cannot; "0" never compiles. Set through
+#: the environment variable CASADI_SNGP_JIT or by assigning this attribute.
 JIT = os.environ.get("CASADI_SNGP_JIT", "auto")
 JIT_AFTER = 100_000
 JIT_FLAGS = ("-O2", "-ffp-contract=off")
-#: compiled functions shared by every plant in the process, keyed by the serialised CasADi function
-_JIT_CACHE: dict[str, ca.Function] = {}
+#: Threads for one compiled batch: the calling thread (in a ctypes call, which releases the GIL) and
+#: native worker threads of the compiled library take chunks of rows from a shared counter; the caller
+#: never waits for a pre-empted worker (see _batched); every row runs the same code, so results are
+#: bit-identical for any count. "auto" (default) = every core this process may use, capped by OMP_NUM_THREADS when that is set
+#: (joblib sets it in its workers so that processes x threads fit the machine); an integer n >= 1 =
+#: at most n. Set through the environment variable CASADI_SNGP_THREADS or by assigning this attribute.
+#: The virtual machine is always single-threaded.
+THREADS = os.environ.get("CASADI_SNGP_THREADS", "auto")
+#: fewest rows per thread: batches below 2 * THREAD_MIN_ROWS run on the calling thread alone (on 2 idle
+#: cores 2 threads were 1.2-1.5x faster at 512-1,024 rows, 1.8-1.9x from 3,000; on 2 cores busy with
+#: other jobs within a few % of 1 thread)
+THREAD_MIN_ROWS = 512
 
 
 def _jit_mode() -> str:
@@ -53,41 +85,37 @@ def _jit_mode() -> str:
     return "auto" if mode == "auto" else "always"
 
 
-def _jit_directory() -> str:
-    global _JIT_DIR
-    if _JIT_DIR is None:
-        import tempfile
-
-        _JIT_DIR = tempfile.mkdtemp(prefix="casadi_sngp_jit_")
-    return _JIT_DIR + os.sep
-
-
-_JIT_DIR: str | None = None
+def _thread_budget() -> int:
+    budget = _batched.resolve_threads(THREADS)
+    if str(THREADS).strip().lower() in ("", "auto", "all", "0"):
+        omp = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+        if omp.isdigit() and int(omp) >= 1:
+            budget = min(budget, int(omp))
+    return budget
 
 
-def _jit_compiled(fn: ca.Function) -> ca.Function:
-    """``fn`` JIT-compiled (cached per distinct function); ``fn`` itself if compilation fails under "auto"."""
-    key = fn.serialize()
-    compiled = _JIT_CACHE.get(key)
-    if compiled is None:
-        try:
-            ins = fn.sx_in()
-            compiled = ca.Function(
-                fn.name(), ins, fn.call(ins), fn.name_in(), fn.name_out(),
-                {
-                    "jit": True,
-                    "compiler": "shell",
-                    "jit_name": "casadi_sngp_" + fn.name(),
-                    # generated C and objects go to a private temp folder, never the user's working dir
-                    "jit_options": {"flags": list(JIT_FLAGS), "verbose": False, "directory": _jit_directory()},
-                },
-            )
-        except Exception:
-            if _jit_mode() != "auto":
-                raise
-            compiled = fn
-        _JIT_CACHE[key] = compiled
-    return compiled
+class _CompiledCall:
+    """The compiled row-batched function for batches of ``n`` rows, split over threads (see
+    :data:`THREADS`). Holds no shared buffers (every call passes its own pointers), so concurrent calls
+    need no lock. Not pickled with a plant (it holds a ctypes handle); the unpickled plant compiles again
+    on its next call, or finds the library in the process cache."""
+
+    def __init__(self, compiled: _batched.BatchedC, n: int):
+        self.compiled = compiled
+        self.n = n
+
+    def threads(self) -> int:
+        return _batched.threads_for(self.n, _thread_budget(), THREAD_MIN_ROWS)
+
+    def __call__(self, out: np.ndarray, *args: np.ndarray) -> None:
+        self.compiled.call(out, args, self.threads())
+
+    def __reduce__(self):
+        return (_rebuild_compiled_call, (self.compiled.fn, self.n))
+
+
+def _rebuild_compiled_call(fn: ca.Function, n: int) -> _CompiledCall:
+    return _CompiledCall(_batched.compile_batched(fn, JIT_FLAGS), n)
 
 
 class _BufferedCall:
@@ -175,14 +203,34 @@ class Plant:
         return self.state_upper - self.state_lower
 
     # ----------------------------------------------------------------- batched evaluation
-    def _mapped(self, fn: ca.Function, n: int, *, jit: bool = False) -> ca.Function:
-        key = (fn.name(), n, jit)
+    def _mapped(self, fn: ca.Function, n: int) -> ca.Function:
+        key = (fn.name(), n, False)
         mapped = self._maps.get(key)
         if mapped is None:
-            base = _jit_compiled(fn) if jit else fn
-            mapped = base.map(n, "serial") if n > 1 else base
+            mapped = fn.map(n, "serial") if n > 1 else fn
             self._maps[key] = mapped
         return mapped
+
+    def _compiled(self, fn: ca.Function, n: int, mode: str) -> _CompiledCall | None:
+        """The compiled batched ``fn`` for ``n`` rows, or None (VM) if it cannot be had under "auto"."""
+        key = (fn.name(), n, True)
+        if key in self._maps and (self._maps[key] is not None or mode == "auto"):
+            return self._maps[key]  # (a failure remembered under "auto" is raised again under "1")
+        compiled = None
+        if _batched.supported(fn):
+            try:
+                compiled = _CompiledCall(_batched.compile_batched(fn, JIT_FLAGS), n)
+            except RuntimeError:
+                if mode != "auto":
+                    raise
+        self._maps[key] = compiled
+        return compiled
+
+    def __getstate__(self):
+        # compiled calls hold ctypes handles: leave them out, the unpickled plant rebuilds them on demand
+        state = dict(self.__dict__)
+        state["_maps"] = {k: v for k, v in self._maps.items() if not (len(k) == 3 and k[2] is True)}
+        return state
 
     def check_states(self, X, name: str = "X") -> np.ndarray:
         return as_batch(X, self.n_states, name)
@@ -213,8 +261,9 @@ class Plant:
     def _evaluate(self, fn: ca.Function, n_out: int, *args: np.ndarray) -> np.ndarray:
         """``fn`` mapped over the rows of ``args``; returns (n, n_out).
 
-        Goes through a reusable zero-copy buffer (no NumPy -> DM -> NumPy conversions) and, when
-        :data:`JIT` allows it, through code JIT-compiled with the system C compiler.
+        When :data:`JIT` allows it, through C compiled with the system compiler and called on the
+        NumPy memory (rows split over :data:`THREADS` threads for large batches); otherwise through
+        CasADi's virtual machine with a reusable zero-copy buffer (no NumPy -> DM -> NumPy conversions).
         """
         n = args[0].shape[0]
         args = tuple(np.ascontiguousarray(a, dtype=float) for a in args)
@@ -230,12 +279,16 @@ class Plant:
             jit = done >= JIT_AFTER
             if not jit:
                 self._maps[counter] = done + n
-        key = ("buffer", fn.name(), n, jit)
+        out = np.empty((n, n_out))
+        compiled = self._compiled(fn, n, mode) if jit else None
+        if compiled is not None:
+            compiled(out, *args)  # rows of C-ordered arrays, split over threads for large batches
+            return out
+        key = ("buffer", fn.name(), n)
         fast = self._maps.get(key)
         if fast is None:
-            fast = _BufferedCall(self._mapped(fn, n, jit=jit))
+            fast = _BufferedCall(self._mapped(fn, n))
             self._maps[key] = fast
-        out = np.empty((n, n_out))
         # CasADi reads buffers column-major: a C-ordered (n, k) array is the (k, n) matrix it expects
         fast(out, *args)
         return out
