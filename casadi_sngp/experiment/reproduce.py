@@ -83,7 +83,7 @@ class ReproduceConfig:
     #: sample weights of the fitness: "inverse_square" (w = 1/d², SPEC §4, the paper), "inverse" (1/d)
     #: or "uniform". 1/d² leaves the states far from the goal almost out of the fitness (a corner state
     #: weighs ~1/200 of a goal neighbour) and the proxies cover only ~81–84 % of the training states;
-    #: 1/d raises that to ~88–90 % without losing the closed-loop gains (README, "Proxy fitness weights").
+    #: 1/d raises that to ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
     weighting: str = "inverse"
     grid_points: int = 11
     #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
