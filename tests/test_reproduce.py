@@ -124,3 +124,19 @@ def test_quick_budget_and_explicit_override():
     assert (cfg.proxies, cfg.iterations) == (2, 50)
     default = ReproduceConfig.make("magman")
     assert (default.proxies, default.iterations, default.head_fraction, default.sims) == (10, 20000, 0.0, 50)
+
+
+def test_stored_fitness_uses_the_configured_weighting(quick_run):
+    from casadi_sngp.proxy import OrderClassFitness
+    from casadi_sngp.proxy.proxy import Proxy
+
+    data = json.loads((quick_run / "results.json").read_text())
+    assert data["config"]["weighting"] == "inverse"  # reproduce's default (README, "Proxy fitness weights")
+    plant = get_plant("pendulum")
+    vf = ValueFunction.load(quick_run / "value_function.npz")
+    sets = {w: make_training_set(plant, vf, weighting=w) for w in ("inverse", "inverse_square")}
+    for p in data["proxies"]:
+        proxy = Proxy.from_dict(p["expression_graph"])
+        fits = {w: OrderClassFitness(ts)(proxy(ts.inputs()).reshape(1, -1))[0] for w, ts in sets.items()}
+        assert p["fitness"] == pytest.approx(fits["inverse"], rel=1e-12)
+        assert fits["inverse"] != pytest.approx(fits["inverse_square"], rel=1e-3)
