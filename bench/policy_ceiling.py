@@ -18,8 +18,7 @@ import time
 import numpy as np
 
 from casadi_sngp.experiment.evaluate import evaluate_policy
-from casadi_sngp.experiment.reproduce import _EVAL_STREAM, _HELDOUT_STREAM
-from casadi_sngp.experiment.simulate import sample_initial_states
+from casadi_sngp.experiment.reproduce import evaluation_states
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy.baseline import BaselinePolicy
 from casadi_sngp.policy.proxy_policies import action_grid
@@ -37,7 +36,7 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|")
     for name in args.benchmarks.split(","):
         plant = get_plant(name)
-        X = np.vstack([sample_initial_states(plant, args.sims, seed=[0, s]) for s in (_EVAL_STREAM, _HELDOUT_STREAM)])
+        X = np.vstack(evaluation_states(plant, args.sims, 0))
         vf = fuzzy_v_iteration(plant)
         base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
         fine_actions = action_grid(plant, args.points)

@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-__all__ = ["UnknownKeywordError", "check_kwargs", "as_batch", "check_positive_int", "check_finite"]
+__all__ = ["UnknownKeywordError", "check_kwargs", "as_batch", "check_positive_int", "check_finite", "check_choice"]
 
 
 def check_kwargs(given: Mapping[str, object], allowed: Iterable[str], where: str) -> None:
@@ -48,3 +48,10 @@ def check_positive_int(value, name: str, *, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
     return int(value)
+
+
+def check_choice(value, choices: Iterable[str], name: str) -> None:
+    """``value`` must be one of ``choices`` (a tuple, or the keys of a dict)."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}; got {value!r}")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import check_positive_int
+from .._checks import check_choice, check_positive_int
 from ..plants import PLANTS, get_plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
@@ -26,7 +26,7 @@ from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from .evaluate import evaluate_policy
 from .simulate import sample_initial_states
 
-__all__ = ["ReproduceConfig", "reproduce", "PAPER_RESULTS", "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION"]
+__all__ = ["ReproduceConfig", "reproduce", "evaluation_states", "PAPER_RESULTS", "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION"]
 
 RESULTS_FORMAT = "casadi_sngp.reproduce"
 RESULTS_VERSION = 1
@@ -102,10 +102,8 @@ class ReproduceConfig:
             check_positive_int(self.jobs, "jobs")
         if self.restart_after is not None:
             check_positive_int(self.restart_after, "restart_after")
-        if self.weighting not in WEIGHTINGS:
-            raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {self.weighting!r}")
-        if self.features not in SEARCH_FEATURES:
-            raise ValueError(f"features must be one of {SEARCH_FEATURES}; got {self.features!r}")
+        check_choice(self.weighting, WEIGHTINGS, "weighting")
+        check_choice(self.features, SEARCH_FEATURES, "features")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
@@ -125,6 +123,11 @@ class ReproduceConfig:
         given = {k: v for k, v in kwargs.items() if v is not None}
         base = {**(QUICK if quick else {}), **given}
         return cls(benchmark=benchmark, quick=quick, **base)
+
+
+def evaluation_states(plant, sims: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluation set and the held-out set of a run seeded ``seed``: ``sims`` uniform states each."""
+    return tuple(sample_initial_states(plant, sims, seed=[seed, stream]) for stream in (_EVAL_STREAM, _HELDOUT_STREAM))
 
 
 def _check_writable(out: Path) -> None:
@@ -217,8 +220,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     evolved = _evolve_all(ts, seeds, cfg)
     timings["evolution"] = time.perf_counter() - t0
 
-    X_eval = sample_initial_states(plant, cfg.sims, seed=[cfg.seed, _EVAL_STREAM])
-    X_held = sample_initial_states(plant, cfg.sims, seed=[cfg.seed, _HELDOUT_STREAM])
+    X_eval, X_held = evaluation_states(plant, cfg.sims, cfg.seed)
     X_all = np.vstack([X_eval, X_held])
     split = cfg.sims
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._checks import check_choice
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
@@ -48,8 +49,7 @@ def search_features(plant, kind: str = "affine") -> list[tuple[str, Expression]]
     sin φ, cos φ of its phase φ, so every candidate is continuous across the wrap, as the value
     function is; a non-periodic P ranks the next states on the two sides of the wrap inconsistently.
     """
-    if kind not in SEARCH_FEATURES:
-        raise ValueError(f"features must be one of {SEARCH_FEATURES}; got {kind!r}")
+    check_choice(kind, SEARCH_FEATURES, "features")
     names = tuple(plant.state_names)
     offset = (plant.state_lower + plant.state_upper) / 2
     out: list[tuple[str, Expression]] = []

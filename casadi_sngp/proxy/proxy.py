@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_choice
 from ..plants.plant import Plant
 from ..policy.base import candidate_next_states
 from ..sngp.expression import Expression
@@ -32,8 +33,7 @@ class Proxy:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.inputs not in PROXY_INPUTS:
-            raise ValueError(f"inputs must be one of {PROXY_INPUTS}; got {self.inputs!r}")
+        check_choice(self.inputs, PROXY_INPUTS, "inputs")
 
     @property
     def _evaluate(self):

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._checks import check_choice
 from ..plants.plant import Plant
 from ..policy.base import candidate_next_states
 from ..policy.baseline import rhs_values
@@ -56,8 +57,7 @@ def goal_weights(plant: Plant, X: np.ndarray, weighting: str = "inverse_square")
     ``weighting="inverse"`` uses 1/d and ``"uniform"`` weighs every sample alike (then the fitness
     counts the unfitted samples, i.e. it targets coverage itself).
     """
-    if weighting not in WEIGHTINGS:
-        raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {weighting!r}")
+    check_choice(weighting, WEIGHTINGS, "weighting")
     power = WEIGHTINGS[weighting]
     d = scaled_goal_distance(plant, X)
     at_goal = d < 1e-12
@@ -115,8 +115,7 @@ def make_training_set(
 ) -> ProxyTrainingSet:
     """The training set of SPEC §4 on the value function's grid states (or on given states);
     ``weighting`` chooses the sample weights (:func:`goal_weights`)."""
-    if weighting not in WEIGHTINGS:
-        raise ValueError(f"weighting must be one of {tuple(WEIGHTINGS)}; got {weighting!r}")
+    check_choice(weighting, WEIGHTINGS, "weighting")  # before the transitions, not after
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
     actions = plant.actions
     Xn = candidate_next_states(plant, X, actions)

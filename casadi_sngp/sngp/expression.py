@@ -115,11 +115,7 @@ class Expression:
         if any(f.variables != variables for f in features):
             raise ValueError("all features must be expressions over the same variables")
         nodes: list[ExprNode] = []
-        feature_root: list[int] = []
-        for f in features:
-            base = len(nodes)
-            nodes.extend(ExprNode(n.op, tuple(a + base for a in n.args), n.value, n.var, n.head) for n in f.nodes)
-            feature_root.append(len(nodes) - 1)
+        feature_root = [_append_shifted(nodes, f) for f in features]
         where: list[int] = []
         for node in self.nodes:
             if node.op == "var":
@@ -128,11 +124,8 @@ class Expression:
             nodes.append(ExprNode(node.op, tuple(where[a] for a in node.args), node.value, node.var, node.head))
             where.append(len(nodes) - 1)
         if where[-1] != len(nodes) - 1:
-            # the root itself is a variable: repeat it as ``add(f, 0)`` would change nothing but the
-            # root must be the last node, so copy the feature's graph once more at the end
-            root = features[self.nodes[-1].var]
-            base = len(nodes)
-            nodes.extend(ExprNode(n.op, tuple(a + base for a in n.args), n.value, n.var, n.head) for n in root.nodes)
+            # the root is a bare variable: its feature's graph sits earlier, but the root must be last
+            _append_shifted(nodes, features[self.nodes[-1].var])
         return Expression(tuple(nodes), variables)
 
     def with_affine_inputs(self, offset, scale) -> "Expression":
@@ -144,6 +137,13 @@ class Expression:
         offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(self.variables),))
         scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(self.variables),))
         return self.compose([affine_feature(self.variables, j, offset[j], scale[j]) for j in range(len(self.variables))])
+
+
+def _append_shifted(nodes: list[ExprNode], expr: Expression) -> int:
+    """Append ``expr``'s nodes to ``nodes`` (operand indices shifted); returns the index of its root."""
+    base = len(nodes)
+    nodes.extend(ExprNode(n.op, tuple(a + base for a in n.args), n.value, n.var, n.head) for n in expr.nodes)
+    return len(nodes) - 1
 
 
 def affine_feature(variables, j: int, offset: float, scale: float) -> Expression:

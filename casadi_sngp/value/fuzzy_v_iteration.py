@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .._checks import check_kwargs, check_positive_int
+from .._checks import check_choice, check_kwargs, check_positive_int
 from ..plants.plant import Plant
 from .basis import Grid, make_grid
 from .value_function import ValueFunction
@@ -141,8 +141,7 @@ def fuzzy_v_iteration(
     ``converged=False``.
     """
     check_kwargs(unknown, ["grid", "gamma", "epsilon", "max_iter", "method", "transitions", "warn"], "fuzzy_v_iteration()")
-    if method not in _SOLVERS:
-        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
+    check_choice(method, METHODS, "method")
     d = plant.defaults
     counts = tuple(grid if grid is not None else d.get("grid", (21,) * plant.n_states))
     gamma = float(d.get("gamma", 0.99) if gamma is None else gamma)
