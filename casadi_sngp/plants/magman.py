@@ -53,6 +53,12 @@ def magman(*, actions=None, **overrides) -> Plant:
     def reward(x, u, xn):
         return -(p.q_position * ca.fabs(p.target - xn[0]) + p.q_velocity * ca.fabs(xn[1]))
 
+    def smooth_reward(x, u, xn, s):
+        # |e| ≈ sqrt(e² + δ²) − δ with δ = s · 2 % of the variable's range: exact at s = 0
+        dy, dv = s * 0.02 * (p.y_max - p.y_min), s * 0.02 * 2 * p.max_velocity
+        soft_abs = lambda e, d: ca.sqrt(e**2 + d**2) - d  # noqa: E731
+        return -(p.q_position * soft_abs(p.target - xn[0], dy) + p.q_velocity * soft_abs(xn[1], dv))
+
     return make_plant(
         name="magman",
         ode=_ode(p),
@@ -64,6 +70,7 @@ def magman(*, actions=None, **overrides) -> Plant:
         goal=(p.target, 0.0),
         ts=p.ts,
         reward=reward,
+        smooth_reward=smooth_reward,
         boundary=("stop", "clip"),
         stop_velocity={0: 1},
         substeps=p.substeps,

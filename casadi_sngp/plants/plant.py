@@ -187,6 +187,9 @@ class Plant:
     params: Mapping[str, float]
     #: defaults of later pipeline stages for this plant (V-iteration gamma, grid, epsilon, horizon ...)
     defaults: Mapping[str, Any] = field(default_factory=dict)
+    #: (x, u, x_next, s) -> r: the reward with its kinks rounded off over a width scaled by s >= 0 (s = 0
+    #: is the reward itself), for gradient-based optimal control; None when the reward is smooth already
+    smooth_reward_function: ca.Function | None = None
     _maps: dict = field(default_factory=dict, repr=False, compare=False)
 
     # ----------------------------------------------------------------- sizes
@@ -371,13 +374,16 @@ def make_plant(
     substeps: int = 10,
     params: Mapping[str, float] | None = None,
     defaults: Mapping[str, Any] | None = None,
+    smooth_reward: Callable[[ca.SX, ca.SX, ca.SX, ca.SX], ca.SX] | None = None,
 ) -> Plant:
     """Build a :class:`Plant` from an ODE written with CasADi operations.
 
     ``ode(x, u)`` and ``reward(x, u, x_next)`` receive SX column vectors and return SX expressions
     (or are ready ``casadi.Function``s with those inputs). ``boundary`` gives per state dimension
     "wrap", "clip" (default) or "stop"; a "stop" dimension needs ``stop_velocity[j]``, the state that is
-    set to 0 when the bound is hit (a ball at a rail end).
+    set to 0 when the bound is hit (a ball at a rail end). ``smooth_reward(x, u, x_next, s)``, for a
+    reward with kinks (|·|), rounds them off over a width proportional to the scalar ``s`` and equals
+    the reward at s = 0; optimal control (:mod:`casadi_sngp.experiment.optimal_control`) uses it.
     """
     state_names = tuple(state_names)
     action_names = tuple(action_names)
@@ -433,6 +439,12 @@ def make_plant(
     reward_fn = ca.Function("reward", [x, u, xn], [r], ["x", "u", "x_next"], ["r"])
     if reward_fn.numel_out(0) != 1:
         raise ValueError("reward must return a scalar")
+    smooth_fn = None
+    if smooth_reward is not None:
+        s = ca.SX.sym("s")
+        smooth_fn = ca.Function("smooth_reward", [x, u, xn, s], [smooth_reward(x, u, xn, s)], ["x", "u", "x_next", "s"], ["r"])
+        if smooth_fn.numel_out(0) != 1:
+            raise ValueError("smooth_reward must return a scalar")
     return Plant(
         name=name,
         state_names=state_names,
@@ -453,4 +465,5 @@ def make_plant(
         reward_function=reward_fn,
         params=dict(params or {}),
         defaults=dict(defaults or {}),
+        smooth_reward_function=smooth_fn,
     )

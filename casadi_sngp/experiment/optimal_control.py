@@ -1,0 +1,186 @@
+"""The optimal-control ceiling (SPEC §8): the best return reachable from an initial state over the
+evaluation horizon, by direct multiple shooting in CasADi (IPOPT).
+
+Decision variables are the actions u_0..u_{T-1} within the action bounds and the states x_1..x_T
+(scaled to the domain); the defects x_{k+1} − f(x_k, u_k) use the plant's RK4 transition before
+boundary handling, and the clipped/stopped dimensions are kept inside the domain as bounds, so the
+bounds never act and the optimum is a trajectory of the real plant. Wrapping dimensions are left
+unwrapped in the NLP; the reward sees them wrapped through a smooth ``atan2`` map.
+
+The NLP is non-convex (a swing-up has many local optima), so every initial state is solved from each
+given initial guess — typically closed-loop trajectories of policies — and the best result is kept.
+The returned trajectories are scored with the plant's own reward on the solver's states; the largest
+dynamics defect is reported with them. The result is a *lower bound* on the true optimum and, when the
+guesses are policy trajectories, at least as good as each of them.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..plants.plant import Plant
+from .simulate import Trajectories, horizon_steps
+
+__all__ = ["OptimalControlResult", "optimal_control", "MultipleShooting", "SMOOTHING"]
+
+#: widths (as multiples of the plant's own) over which a kinked reward is rounded off, solve after solve
+SMOOTHING = (1.0, 0.1, 0.01)
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalControlResult:
+    #: the best trajectory found per initial state (states wrapped into the domain)
+    trajectories: Trajectories
+    #: True where IPOPT reported success for the kept solution
+    converged: np.ndarray
+    #: largest |x_{k+1} − f(x_k, u_k)| of the kept solution, in scaled units (share of the domain span)
+    defect: np.ndarray
+    #: index of the initial guess the kept solution started from (-1: a guess itself was kept)
+    start: np.ndarray
+
+    @property
+    def returns(self) -> np.ndarray:
+        return self.trajectories.returns
+
+
+class MultipleShooting:
+    """One NLP for a plant and a horizon, solved for many initial states (the NLP is built once)."""
+
+    def __init__(self, plant: Plant, steps: int, *, max_iter: int = 500, tol: float = 1e-8):
+        self.plant = plant
+        self.steps = T = int(steps)
+        nx, nu = plant.n_states, plant.n_actions
+        self._wrap = np.array([b == "wrap" for b in plant.boundary])
+        lo, span = plant.state_lower, plant.span
+
+        Z = ca.MX.sym("Z", nx, T)  # scaled states x_1..x_T: x = lower + span * z
+        U = ca.MX.sym("U", nu, T)
+        x0 = ca.MX.sym("x0", nx)
+        smoothing = ca.MX.sym("s")
+        Xs = ca.repmat(ca.DM(lo), 1, T) + ca.diag(ca.DM(span)) @ Z
+        Xprev = ca.horzcat(x0, Xs[:, : T - 1])
+        F = plant.raw_transition.map(T, "serial")
+        defects = ca.diag(ca.DM(1.0 / span)) @ (Xs - F(Xprev, U))
+        Xw_prev, Xw = self._smooth_wrap(Xprev), self._smooth_wrap(Xs)
+        if plant.smooth_reward_function is not None:
+            R = plant.smooth_reward_function.map(T, "serial")(Xw_prev, U, Xw, smoothing)
+        else:
+            R = plant.reward_function.map(T, "serial")(Xw_prev, U, Xw)
+        w = ca.veccat(Z, U)
+        nlp = {"x": w, "p": ca.vertcat(x0, smoothing), "f": -ca.sum2(R), "g": ca.vec(defects)}
+        opts = {
+            "expand": True,
+            "print_time": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": int(max_iter), "tol": float(tol)},
+        }
+        self._solver = ca.nlpsol("multiple_shooting", "ipopt", nlp, opts)
+        # scaled bounds: clipped/stopped dimensions inside [0, 1]; wrapped ones free
+        zlo = np.where(self._wrap, -np.inf, 0.0)
+        zhi = np.where(self._wrap, np.inf, 1.0)
+        self._lbw = np.concatenate([np.tile(zlo, T), np.tile(plant.action_lower, T)])
+        self._ubw = np.concatenate([np.tile(zhi, T), np.tile(plant.action_upper, T)])
+        self._nz = nx * T
+
+    def _smooth_wrap(self, X: ca.MX) -> ca.MX:
+        rows = []
+        for j in range(self.plant.n_states):
+            if self._wrap[j]:
+                period = float(self.plant.span[j])
+                centre = float(self.plant.state_lower[j]) + period / 2
+                phase = 2 * np.pi * (X[j, :] - centre) / period
+                rows.append(centre + period / (2 * np.pi) * ca.atan2(ca.sin(phase), ca.cos(phase)))
+            else:
+                rows.append(X[j, :])
+        return ca.vertcat(*rows)
+
+    def _unwrapped(self, states: np.ndarray) -> np.ndarray:
+        """A guess trajectory (T + 1, n_x) made continuous along wrapping dimensions."""
+        out = states.copy()
+        for j in np.flatnonzero(self._wrap):
+            out[:, j] = np.unwrap(states[:, j], period=float(self.plant.span[j]))
+        return out
+
+    def solve(self, x0: np.ndarray, guess_states: np.ndarray, guess_actions: np.ndarray):
+        """Solve from x0 starting at a guess trajectory (states (T + 1, n_x), actions (T, n_u)).
+
+        Returns (states (T + 1, n_x) unwrapped, actions (T, n_u), converged, max scaled defect).
+        """
+        plant, T = self.plant, self.steps
+        Xg = self._unwrapped(guess_states)
+        Xg[:, ~self._wrap] = np.clip(Xg[:, ~self._wrap], plant.state_lower[~self._wrap], plant.state_upper[~self._wrap])
+        Zg = (Xg[1:] - plant.state_lower) / plant.span
+        Ug = np.clip(guess_actions, plant.action_lower, plant.action_upper)
+        w0 = np.concatenate([Zg.ravel(), Ug.ravel()])
+        # kinks of the reward are rounded off and the rounding shrunk step by step, each solve
+        # warm-started from the last (one solve when the reward is smooth)
+        schedule = SMOOTHING if plant.smooth_reward_function is not None else (0.0,)
+        lam_x, lam_g = 0.0, 0.0
+        for s in schedule:
+            sol = self._solver(x0=w0, lam_x0=lam_x, lam_g0=lam_g, p=np.append(x0, s), lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
+            w0, lam_x, lam_g = sol["x"], sol["lam_x"], sol["lam_g"]
+        w = np.asarray(sol["x"]).ravel()
+        Z = w[: self._nz].reshape(T, plant.n_states)
+        U = np.clip(w[self._nz :].reshape(T, plant.n_actions), plant.action_lower, plant.action_upper)
+        X = np.vstack([x0, plant.state_lower + plant.span * Z])
+        defect = float(np.max(np.abs(np.asarray(sol["g"])))) if T else 0.0
+        return X, U, bool(self._solver.stats()["success"]), defect
+
+    def score(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Rewards of a trajectory (T + 1, n_x), (T, n_u) with the plant's reward on wrapped states."""
+        Xw = self.plant.project(X)
+        return self.plant.reward_unchecked(Xw[:-1], U, Xw[1:])
+
+
+def optimal_control(
+    plant: Plant,
+    X0,
+    guesses: list[Trajectories],
+    *,
+    steps: int | None = None,
+    max_iter: int = 500,
+    max_defect: float = 1e-6,
+    progress: bool = False,
+) -> OptimalControlResult:
+    """The best trajectory found from every row of X0, starting IPOPT from each guess in turn.
+
+    ``guesses`` are trajectories from the same initial states (e.g. :func:`simulate` runs of several
+    policies); each guess is also a candidate itself, so the result is never worse than any of them.
+    A solution counts only if its largest scaled dynamics defect is at most ``max_defect``.
+    """
+    X0 = plant.check_states(X0, "X0")
+    if not guesses:
+        raise ValueError("optimal_control needs at least one initial-guess trajectory per state")
+    T = horizon_steps(plant) if steps is None else int(steps)
+    for g in guesses:
+        if g.states.shape != (X0.shape[0], T + 1, plant.n_states) or not np.allclose(g.states[:, 0], X0):
+            raise ValueError(f"every guess must start at X0 and last {T} steps; got states of shape {g.states.shape}")
+    ms = MultipleShooting(plant, T, max_iter=max_iter)
+    n = X0.shape[0]
+    states = np.empty((n, T + 1, plant.n_states))
+    actions = np.empty((n, T, plant.n_actions))
+    rewards = np.empty((n, T))
+    converged = np.zeros(n, dtype=bool)
+    defect = np.zeros(n)
+    start = np.full(n, -1)
+    for i in range(n):
+        best = max(range(len(guesses)), key=lambda g: guesses[g].rewards[i].sum())
+        Xb, Ub, rb = guesses[best].states[i], guesses[best].actions[i], guesses[best].rewards[i]
+        for g, guess in enumerate(guesses):
+            X, U, ok, d = ms.solve(X0[i], guess.states[i], guess.actions[i])
+            if d > max_defect:
+                continue
+            r = ms.score(X, U)
+            if r.sum() > rb.sum():
+                Xb, Ub, rb = plant.project(X), U, r
+                converged[i], defect[i], start[i] = ok, d, g
+        states[i], actions[i], rewards[i] = Xb, Ub, rb
+        if progress:
+            print(f"\r[{plant.name}] optimal control {i + 1}/{n}", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    traj = Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
+    return OptimalControlResult(trajectories=traj, converged=converged, defect=defect, start=start)
