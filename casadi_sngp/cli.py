@@ -48,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")
+    r.add_argument("--no-resume", action="store_true",
+                   help="evolve every proxy anew instead of loading those checkpointed in --out by an earlier run")
     v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
     v.add_argument("benchmark", choices=sorted(PLANTS))
     v.add_argument("--method", choices=["plain", "policy"], default="plain")
@@ -86,6 +88,7 @@ def _reproduce(args) -> int:
         restart_after=args.restart_after,
         weighting=args.weighting,
         out=out,
+        resume=not args.no_resume,
         progress=not args.no_progress,
     )
     print(format_table(run.results))

@@ -23,6 +23,7 @@ from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.training import WEIGHTINGS, make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
+from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
 from .evaluate import evaluate_policy
 from .simulate import sample_initial_states
 
@@ -89,6 +90,8 @@ class ReproduceConfig:
     #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
     jobs: int | None = None
     out: str | None = None
+    #: reuse the proxies checkpointed in ``out`` by an earlier (maybe interrupted) run with the same settings
+    resume: bool = True
     quick: bool = False
     progress: bool = True
 
@@ -144,8 +147,9 @@ def _log(cfg: ReproduceConfig, msg: str) -> None:
         print(f"[{cfg.benchmark}] {msg}", file=sys.stderr, flush=True)
 
 
-def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
-    return evolve_proxy(
+def _evolve_one(training_set, seed, cfg: ReproduceConfig, checkpoint=None) -> EvolvedProxy:
+    """Evolve one proxy; with ``checkpoint = (path, key)`` write it there as soon as it is done."""
+    evolved = evolve_proxy(
         training_set,
         seed=seed,
         iterations=cfg.iterations,
@@ -156,27 +160,46 @@ def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
         features=cfg.features,
         restart_after=cfg.restart_after,
     )
+    if checkpoint is not None:
+        save_checkpoint(*checkpoint, evolved)
+    return evolved
 
 
-def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> list[EvolvedProxy]:
-    jobs = min(len(seeds), cfg.jobs if cfg.jobs is not None else (os.cpu_count() or 1))
-    if jobs == 1:
-        out = []
-        bar = _bar(cfg, len(seeds), "evolving proxies")
-        for s in seeds:
-            out.append(_evolve_one(training_set, s, cfg))
+def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> tuple[list[EvolvedProxy], int]:
+    """The proxies of ``seeds`` (checkpointed ones loaded, the rest evolved) and how many were loaded."""
+    out: list[EvolvedProxy | None] = [None] * len(seeds)
+    checkpoints = [None] * len(seeds)
+    if cfg.out is not None:
+        for k, s in enumerate(seeds):
+            key = checkpoint_key(cfg, training_set.plant, s)
+            path = checkpoint_path(Path(cfg.out), k)
+            checkpoints[k] = (path, key)
+            if cfg.resume:
+                out[k] = load_checkpoint(path, key, training_set)
+    todo = [k for k in range(len(seeds)) if out[k] is None]
+    resumed = len(seeds) - len(todo)
+    if resumed:
+        _log(cfg, f"resumed {resumed} of {len(seeds)} proxies from {Path(cfg.out) / 'checkpoints'}")
+    jobs = min(len(todo), cfg.jobs if cfg.jobs is not None else (os.cpu_count() or 1))
+    if jobs <= 1:
+        bar = _bar(cfg, len(todo), "evolving proxies") if todo else None
+        for k in todo:
+            out[k] = _evolve_one(training_set, seeds[k], cfg, checkpoints[k])
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(coverage=f"{out[-1].coverage:.3f}")
+                bar.set_postfix(coverage=f"{out[k].coverage:.3f}")
         if bar is not None:
             bar.close()
-        return out
+        return out, resumed
     from joblib import Parallel, delayed
 
-    _log(cfg, f"evolving {len(seeds)} proxies on {jobs} workers")
-    return Parallel(n_jobs=jobs, verbose=5 if cfg.progress else 0)(
-        delayed(_evolve_one)(training_set, s, cfg) for s in seeds
+    _log(cfg, f"evolving {len(todo)} proxies on {jobs} workers")
+    done = Parallel(n_jobs=jobs, verbose=5 if cfg.progress else 0)(
+        delayed(_evolve_one)(training_set, seeds[k], cfg, checkpoints[k]) for k in todo
     )
+    for k, ev in zip(todo, done):
+        out[k] = ev
+    return out, resumed
 
 
 def _bar(cfg, total, desc):
@@ -217,7 +240,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]
     t0 = time.perf_counter()
-    evolved = _evolve_all(ts, seeds, cfg)
+    evolved, resumed = _evolve_all(ts, seeds, cfg)
     timings["evolution"] = time.perf_counter() - t0
 
     X_eval, X_held = evaluation_states(plant, cfg.sims, cfg.seed)
@@ -269,6 +292,8 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
         "median": _median_summary(proxies_out),
         "paper": PAPER_RESULTS[cfg.benchmark],
         "timings": timings,
+        # proxies loaded from checkpoints of an earlier run instead of evolved (timings then exclude them)
+        "resumed_proxies": resumed,
     }
     out = ReproduceResult(cfg, results, plant, vf, ts, evolved, X_eval, X_held)
     if write and cfg.out is not None:

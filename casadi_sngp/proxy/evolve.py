@@ -36,6 +36,51 @@ class EvolvedProxy:
     seconds: float
     stopped_by: str
 
+    def to_dict(self) -> dict:
+        """Plain JSON: the proxy (its own versioned schema), the scores, c^i and the fitness history."""
+        return {
+            "proxy": self.proxy.to_dict(),
+            "seed": self.seed,
+            "fitness": self.fitness,
+            "coverage": self.coverage,
+            "fitted": self.fitted.astype(int).tolist(),
+            # best-so-far is a step function: store its steps (exact, and ~1000× smaller than every value)
+            "history": _steps(self.history),
+            "iterations": self.iterations,
+            "seconds": self.seconds,
+            "stopped_by": self.stopped_by,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "EvolvedProxy":
+        fitted = np.asarray(data["fitted"])
+        if fitted.ndim != 1 or not np.isin(fitted, (0, 1)).all():
+            raise ValueError("'fitted' must be a list of 0/1 flags")
+        return cls(
+            proxy=Proxy.from_dict(data["proxy"]),
+            seed=int(data["seed"]),
+            fitness=float(data["fitness"]),
+            coverage=float(data["coverage"]),
+            fitted=fitted.astype(bool),
+            history=_unsteps(data["history"]),
+            iterations=int(data["iterations"]),
+            seconds=float(data["seconds"]),
+            stopped_by=str(data["stopped_by"]),
+        )
+
+
+def _steps(history: np.ndarray) -> dict:
+    h = np.asarray(history, dtype=float)
+    at = np.flatnonzero(np.r_[True, h[1:] != h[:-1]]) if h.size else np.array([], dtype=int)
+    return {"length": int(h.size), "at": at.tolist(), "value": h[at].tolist()}
+
+
+def _unsteps(data: dict) -> np.ndarray:
+    n, at, value = int(data["length"]), np.asarray(data["at"], dtype=int), np.asarray(data["value"], dtype=float)
+    if at.shape != value.shape or (n and (at.size == 0 or at[0] != 0)) or np.any(np.diff(at) <= 0) or (at.size and at[-1] >= n):
+        raise ValueError("'history' steps must start at 0 and increase inside its length")
+    return value[np.searchsorted(at, np.arange(n), side="right") - 1] if n else np.empty(0)
+
 
 #: what SNGP searches on (the stored proxy is composed back to the physical next state either way)
 SEARCH_FEATURES = ("periodic", "affine")

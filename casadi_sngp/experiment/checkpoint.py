@@ -1,0 +1,93 @@
+"""Per-proxy checkpoints of a reproduce run, so an interrupted run loses at most the proxies in flight.
+
+Every evolved proxy is written to ``<out>/checkpoints/proxy_<k>.json`` the moment its SNGP run ends
+(atomically: a temporary file renamed into place). A later run with the same output directory and the
+same evolution settings loads those files instead of evolving again; since a proxy is a pure function
+of its seed and settings (unless the time limit stopped it), the resumed run gives the same results.
+
+A checkpoint is used only if its ``key`` (benchmark, plant parameters, value-function and fitness
+settings, SNGP settings, the proxy's seed) matches and its stored coverage is what the proxy scores on
+the current training set; anything else — another setting, a stale or damaged file — is evolved anew.
+
+Schema (version 1)::
+
+    {"format": "casadi_sngp.checkpoint.proxy", "version": 1, "key": {...}, "evolved": {...}}
+
+with ``evolved`` as written by :meth:`casadi_sngp.proxy.evolve.EvolvedProxy.to_dict`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..proxy.evolve import EvolvedProxy
+from ..proxy.fitness import fitted_flags
+
+__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
+
+CHECKPOINT_FORMAT = "casadi_sngp.checkpoint.proxy"
+CHECKPOINT_VERSION = 1
+
+#: the ReproduceConfig fields that change what a proxy's evolution produces
+EVOLUTION_FIELDS = (
+    "iterations", "time_limit", "population_size", "head_fraction", "selection", "features", "restart_after", "weighting",
+)
+
+
+def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
+    """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON."""
+    key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
+    key.update({name: getattr(cfg, name) for name in EVOLUTION_FIELDS})
+    key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
+    # round-trip through JSON so tuples and lists compare equal after loading
+    return json.loads(json.dumps(key))
+
+
+def checkpoint_path(out: Path, index: int) -> Path:
+    return Path(out) / "checkpoints" / f"proxy_{index:03d}.json"
+
+
+def save_checkpoint(path: Path, key: dict, evolved: EvolvedProxy) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "key": key, "evolved": evolved.to_dict()}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a checkpoint is a plain result file
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: Path, key: dict, training_set) -> EvolvedProxy | None:
+    """The checkpointed proxy at ``path`` if it belongs to ``key`` and still scores its stored coverage
+    on ``training_set``; None if there is no such file, it belongs to other settings, or it is damaged
+    (then with a warning)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if data.get("format") != CHECKPOINT_FORMAT or data.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"not a version-{CHECKPOINT_VERSION} proxy checkpoint")
+        if data.get("key") != key:
+            return None
+        evolved = EvolvedProxy.from_dict(data["evolved"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        warnings.warn(f"ignoring damaged checkpoint {path}: {exc}", RuntimeWarning, stacklevel=2)
+        return None
+    ts = training_set
+    fitted = fitted_flags(evolved.proxy.scores(ts.plant, ts.states, ts.actions, ts.next_states), ts.best)
+    if fitted.shape != evolved.fitted.shape or not np.array_equal(fitted, evolved.fitted):
+        warnings.warn(f"ignoring stale checkpoint {path}: its proxy no longer fits the training set as stored", RuntimeWarning, stacklevel=2)
+        return None
+    return evolved

@@ -1,0 +1,126 @@
+"""Per-proxy checkpoints: an interrupted reproduce run resumes to the same results."""
+
+import json
+
+import numpy as np
+import pytest
+
+from casadi_sngp.experiment import reproduce as reproduce_module
+from casadi_sngp.experiment.checkpoint import checkpoint_path
+from casadi_sngp.experiment.reproduce import reproduce
+from casadi_sngp.proxy.evolve import EvolvedProxy, _steps, _unsteps
+
+REAL_EVOLVE = reproduce_module.evolve_proxy
+SMALL = {"proxies": 2, "iterations": 150, "sims": 3, "jobs": 1, "progress": False}
+
+
+def _comparable(results):
+    # everything but wall-clock timings, the per-proxy seconds and the resume count
+    out = {k: v for k, v in results.items() if k not in ("timings", "resumed_proxies", "config")}
+    out["proxies"] = [{k: v for k, v in p.items() if k != "seconds"} for p in results["proxies"]]
+    return json.loads(json.dumps(out))
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ckpt")
+    return out, reproduce("magman", out=str(out), **SMALL).results
+
+
+def _count_evolutions(monkeypatch, fail_at=None):
+    calls = []
+
+    def counting(*args, **kwargs):
+        if fail_at is not None and len(calls) == fail_at:
+            raise KeyboardInterrupt
+        calls.append(kwargs["seed"])
+        return REAL_EVOLVE(*args, **kwargs)
+
+    monkeypatch.setattr(reproduce_module, "evolve_proxy", counting)
+    return calls
+
+
+def test_every_proxy_is_checkpointed(first_run):
+    out, results = first_run
+    assert results["resumed_proxies"] == 0
+    for k, p in enumerate(results["proxies"]):
+        data = json.loads(checkpoint_path(out, k).read_text())
+        assert data["format"] == "casadi_sngp.checkpoint.proxy" and data["version"] == 1
+        assert data["key"]["proxy_seed"] == p["seed"] and data["key"]["iterations"] == 150
+        assert data["evolved"]["coverage"] == p["coverage"]
+
+
+def test_rerun_loads_the_checkpoints_and_gives_the_same_results(first_run, monkeypatch):
+    out, results = first_run
+    calls = _count_evolutions(monkeypatch)
+    again = reproduce("magman", out=str(out), write=False, **SMALL).results
+    assert calls == [] and again["resumed_proxies"] == 2
+    assert _comparable(again) == _comparable(results)
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_path, monkeypatch):
+    _, results = first_run
+    calls = _count_evolutions(monkeypatch, fail_at=1)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce("magman", out=str(tmp_path), **SMALL)
+    assert checkpoint_path(tmp_path, 0).exists() and not checkpoint_path(tmp_path, 1).exists()
+    assert not list((tmp_path / "checkpoints").glob(".*.tmp"))
+    calls = _count_evolutions(monkeypatch)
+    resumed = reproduce("magman", out=str(tmp_path), **SMALL).results
+    assert calls == [results["proxies"][1]["seed"]] and resumed["resumed_proxies"] == 1
+    assert _comparable(resumed) == _comparable(results)
+
+
+@pytest.mark.parametrize(
+    "change,expected",
+    [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"resume": False}, 2), ({}, 0)],
+)
+def test_other_settings_or_no_resume_evolve_anew(first_run, tmp_path, monkeypatch, change, expected):
+    out, _ = first_run
+    copy = tmp_path / "run"
+    (copy / "checkpoints").mkdir(parents=True)
+    for k in range(2):
+        checkpoint_path(copy, k).write_text(checkpoint_path(out, k).read_text())
+    calls = _count_evolutions(monkeypatch)
+    reproduce("magman", out=str(copy), write=False, **{**SMALL, **change})
+    assert len(calls) == expected
+
+
+def test_damaged_or_stale_checkpoint_is_evolved_again_with_a_warning(first_run, tmp_path, monkeypatch):
+    out, results = first_run
+    copy = tmp_path / "run"
+    (copy / "checkpoints").mkdir(parents=True)
+    checkpoint_path(copy, 0).write_text("{not json")
+    stale = json.loads(checkpoint_path(out, 1).read_text())
+    stale["evolved"]["fitted"] = [1 - f for f in stale["evolved"]["fitted"]]
+    checkpoint_path(copy, 1).write_text(json.dumps(stale))
+    calls = _count_evolutions(monkeypatch)
+    with pytest.warns(RuntimeWarning) as record:
+        again = reproduce("magman", out=str(copy), write=False, **SMALL).results
+    messages = " ".join(str(w.message) for w in record)
+    assert "damaged checkpoint" in messages and "stale checkpoint" in messages
+    assert len(calls) == 2 and _comparable(again) == _comparable(results)
+
+
+def test_evolved_proxy_round_trip_is_exact(first_run):
+    out, _ = first_run
+    data = json.loads(checkpoint_path(out, 0).read_text())["evolved"]
+    ev = EvolvedProxy.from_dict(data)
+    assert json.loads(json.dumps(ev.to_dict())) == data
+    assert ev.fitted.dtype == bool and ev.history.size > 0 and np.all(np.diff(ev.history) <= 0)
+
+
+@pytest.mark.parametrize("history", [[], [3.0], [3.0, 3.0, 2.5, 2.5, 2.5, 1.0], [np.inf, 4.0, 4.0]])
+def test_history_steps_round_trip(history):
+    h = np.array(history, dtype=float)
+    np.testing.assert_array_equal(_unsteps(_steps(h)), h)
+
+
+@pytest.mark.parametrize(
+    "steps",
+    [{"length": 3, "at": [1], "value": [2.0]}, {"length": 3, "at": [0, 0], "value": [2.0, 1.0]},
+     {"length": 3, "at": [0, 3], "value": [2.0, 1.0]}, {"length": 3, "at": [0], "value": [2.0, 1.0]}],
+)
+def test_bad_history_steps_are_rejected(steps):
+    with pytest.raises(ValueError, match="'history' steps"):
+        _unsteps(steps)
