@@ -48,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
     r.add_argument("--quick", action="store_true", help="small budget for a first look (2 proxies, 300 iterations)")
     r.add_argument("--no-progress", action="store_true", help="no progress output")
+    r.add_argument("--ceiling", action="store_true",
+                   help="also compute the optimal-control ceiling by direct multiple shooting (minutes)")
     r.add_argument("--no-resume", action="store_true",
                    help="evolve every proxy anew instead of loading those checkpointed in --out by an earlier run")
     v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
@@ -89,6 +91,7 @@ def _reproduce(args) -> int:
         weighting=args.weighting,
         out=out,
         resume=not args.no_resume,
+        ceiling=args.ceiling,
         progress=not args.no_progress,
     )
     print(format_table(run.results))

@@ -140,3 +140,19 @@ def test_stored_fitness_uses_the_configured_weighting(quick_run):
         fits = {w: OrderClassFitness(ts)(proxy(ts.inputs()).reshape(1, -1))[0] for w, ts in sets.items()}
         assert p["fitness"] == pytest.approx(fits["inverse"], rel=1e-12)
         assert fits["inverse"] != pytest.approx(fits["inverse_square"], rel=1e-3)
+
+
+def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
+    run = reproduce("pendulum", proxies=1, iterations=100, sims=3, jobs=1, ceiling=True, out=str(tmp_path), progress=False)
+    data = validate_results(json.loads((tmp_path / "results.json").read_text()))
+    ceiling, best = data["ceiling"], data["proxies"][data["best"]]["methods"]["HybridGrid"]
+    for rec_c, rec_b, rec_h in ((ceiling, data["baseline"], best), (ceiling["heldout"], data["baseline"]["heldout"], best["heldout"])):
+        c = np.array(rec_c["returns"])
+        assert np.all(c >= np.array(rec_b["returns"]) - 1e-9) and np.all(c >= np.array(rec_h["returns"]) - 1e-9)
+        assert rec_c["average_pr"] == pytest.approx(np.mean(np.array(rec_b["returns"]) / c))
+    assert 0 < ceiling["improved"] <= 1 and run.results["timings"]["ceiling"] > 0
+    assert "Optimal-control ceiling" in (tmp_path / "table.md").read_text()
+    broken = json.loads(json.dumps(data))
+    del broken["ceiling"]["heldout"]["average_pr"]
+    with pytest.raises(ValueError, match="ceiling.heldout.average_pr"):
+        validate_results(broken)

@@ -50,6 +50,17 @@ def format_table(results: dict) -> str:
         row("paper: average P_r", [_pct(paper[c]["average_pr"]) for c in cols])
         row("paper: coverage", ["—"] + [_pct(paper["coverage"])] * len(METHODS))
         lines.append("")
+        if "ceiling" in results:
+            ceil, hg = pick(results["ceiling"]), pick(best["methods"]["HybridGrid"])
+            room = ceil["average_return"] - base["average_return"]
+            share = f"{100 * (hg['average_return'] - base['average_return']) / room:.0f} %" if room > 0 else "n/a"
+            lines += [
+                f"Optimal-control ceiling ({results['ceiling']['method']}): average return "
+                f"{ceil['average_return']:.2f}, average P_r {_pct(ceil['average_pr'])}, median P_r "
+                f"{_pct(ceil['median_pr'])}; the best proxy's HybridGrid gains {share} of the "
+                "ceiling's gain in average return over the Baseline.",
+                "",
+            ]
     lines.append(
         "Absolute returns depend on details the paper does not give (initial-state distribution, domain, "
         "integration); compare ratios, orderings and coverage."

@@ -90,6 +90,8 @@ class ReproduceConfig:
     #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
     jobs: int | None = None
     out: str | None = None
+    #: also compute the optimal-control ceiling (direct multiple shooting) on both evaluation sets: minutes
+    ceiling: bool = False
     #: reuse the proxies checkpointed in ``out`` by an earlier (maybe interrupted) run with the same settings
     resume: bool = True
     quick: bool = False
@@ -248,7 +250,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     split = cfg.sims
 
     t0 = time.perf_counter()
-    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all)
+    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all, keep=cfg.ceiling)
     fine = action_grid(plant, cfg.grid_points)
     proxies_out = []
     bar = _bar(cfg, len(evolved), "evaluating")
@@ -267,6 +269,11 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     timings["evaluation"] = time.perf_counter() - t0
 
     best = int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in proxies_out]))
+    ceiling = None
+    if cfg.ceiling:
+        t0 = time.perf_counter()
+        ceiling = _ceiling(plant, vf, ts, evolved[best], X_all, base, fine, split, cfg)
+        timings["ceiling"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     results = {
         "format": RESULTS_FORMAT,
@@ -295,12 +302,28 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
         # proxies loaded from checkpoints of an earlier run instead of evolved (timings then exclude them)
         "resumed_proxies": resumed,
     }
+    if ceiling is not None:
+        results["ceiling"] = ceiling
     out = ReproduceResult(cfg, results, plant, vf, ts, evolved, X_eval, X_held)
     if write and cfg.out is not None:
         from .report import write_report
 
         write_report(out, Path(cfg.out))
         _log(cfg, f"wrote {cfg.out}")
+    return out
+
+
+def _ceiling(plant, vf, ts, best: EvolvedProxy, X_all, base, fine, split: int, cfg: ReproduceConfig) -> dict:
+    """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
+    from .evaluate import performance_ratio
+    from .optimal_control import optimal_control
+
+    _log(cfg, "optimal-control ceiling (direct multiple shooting)")
+    hg = evaluate_policy(plant, HybridPolicy(plant, best.proxy, vf, ts.states, best.fitted, actions=fine), X_all, keep=True)
+    oc = optimal_control(plant, X_all, [base.trajectories, hg.trajectories], progress=cfg.progress)
+    out = _split_summary(oc.returns, performance_ratio(base.returns, oc.returns), split)
+    out["improved"] = float(np.mean(oc.start >= 0))
+    out["method"] = "direct multiple shooting (IPOPT), continuous actions, from the Baseline and best HybridGrid runs"
     return out
 
 

@@ -55,4 +55,9 @@ def validate_results(data: dict) -> dict:
     if not 0 <= best < len(proxies):
         raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
     _need(data, "timings", dict, "")
+    if "ceiling" in data:  # optional: the optimal-control ceiling of `--ceiling`
+        ceiling = _need(data, "ceiling", dict, "")
+        for where, rec in (("ceiling.", ceiling), ("ceiling.heldout.", _need(ceiling, "heldout", dict, "ceiling."))):
+            for key, kind in _METHOD_FIELDS.items():
+                _need(rec, key, kind, where)
     return data
