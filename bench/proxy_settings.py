@@ -32,6 +32,10 @@ SETTINGS = {
     "no-head-60k-restart3000": {"head_fraction": 0.0, "iterations": 60000, "restart_after": 3000},
     "no-head-20k-inverse": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse"},
     "no-head-20k-uniform": {"head_fraction": 0.0, "iterations": 20000, "weighting": "uniform"},
+    # the 2015 SNGP paper's extras, on reproduce's 1/d weights
+    "no-head-20k-inverse-move-left": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "move_best": "left"},
+    "no-head-20k-inverse-move-right": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "move_best": "right"},
+    "no-head-20k-inverse-3-mutations": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "mutations_per_iteration": 3},
 }
 DEFAULT_SETTINGS = ("paper", "head-0.25", "head-0.05", "no-head", "uniform", "no-head-20k")
 

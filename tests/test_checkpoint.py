@@ -124,3 +124,15 @@ def test_history_steps_round_trip(history):
 def test_bad_history_steps_are_rejected(steps):
     with pytest.raises(ValueError, match="'history' steps"):
         _unsteps(steps)
+
+
+def test_cli_resumes_by_default_and_not_with_no_resume(first_run, monkeypatch, capsys):
+    from casadi_sngp.cli import main
+
+    out, _ = first_run
+    args = ["reproduce", "magman", "--proxies", "2", "--iterations", "150", "--sims", "3", "--jobs", "1",
+            "--out", str(out), "--no-progress"]
+    calls = _count_evolutions(monkeypatch)
+    assert main(args) == 0 and calls == []
+    assert main([*args, "--no-resume"]) == 0 and len(calls) == 2
+    assert "| magman | Baseline | Raw | Hybrid | HybridGrid |" in capsys.readouterr().out
