@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--selection", choices=["depthwise", "uniform"], help="SNGP node selection (default depthwise)")
     r.add_argument("--features", choices=["affine", "periodic"], help="what SNGP searches on (default affine)")
     r.add_argument("--restart-after", type=_positive, help="restart SNGP after this many iterations without gain")
+    r.add_argument("--move-best", choices=["left", "right"],
+                   help="copy the best expression to the start/end of the population every 50 iterations (default off)")
     r.add_argument("--weighting", choices=["inverse_square", "inverse", "uniform"],
                    help="sample weights of the fitness: 1/d² (the paper), 1/d (default) or uniform")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
@@ -88,6 +90,7 @@ def _reproduce(args) -> int:
         selection=args.selection,
         features=args.features,
         restart_after=args.restart_after,
+        move_best=args.move_best,
         weighting=args.weighting,
         out=out,
         resume=not args.no_resume,

@@ -73,7 +73,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_pat
 
 @pytest.mark.parametrize(
     "change,expected",
-    [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"resume": False}, 2), ({}, 0)],
+    [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"move_best": "left"}, 2), ({"resume": False}, 2), ({}, 0)],
 )
 def test_other_settings_or_no_resume_evolve_anew(first_run, tmp_path, monkeypatch, change, expected):
     out, _ = first_run

@@ -85,6 +85,7 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "selection": "best"}, "selection must be 'depthwise' or 'uniform'"),
         ({"benchmark": "pendulum", "jobs": 0}, "jobs must be an integer >= 1"),
         ({"benchmark": "pendulum", "restart_after": 0}, "restart_after must be an integer >= 1"),
+        ({"benchmark": "pendulum", "move_best": "up"}, "move_best must be one of"),
         ({"benchmark": "pendulum", "features": "fourier"}, "features must be one of"),
         ({"benchmark": "magman", "weighting": "gauss"}, "weighting must be one of"),
     ],

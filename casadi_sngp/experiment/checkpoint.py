@@ -29,15 +29,17 @@ import numpy as np
 from ..proxy.evolve import EvolvedProxy
 from ..proxy.fitness import fitted_flags
 
-__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
+__all__ = ["SNGP_FIELDS", "EVOLUTION_FIELDS", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
 
 CHECKPOINT_FORMAT = "casadi_sngp.checkpoint.proxy"
 CHECKPOINT_VERSION = 1
 
-#: the ReproduceConfig fields that change what a proxy's evolution produces
-EVOLUTION_FIELDS = (
-    "iterations", "time_limit", "population_size", "head_fraction", "selection", "features", "restart_after", "weighting",
+#: the ReproduceConfig fields passed on to evolve_proxy (same names there)
+SNGP_FIELDS = (
+    "iterations", "time_limit", "population_size", "head_fraction", "selection", "features", "restart_after", "move_best",
 )
+#: ... and with the training set's weighting, everything in a run's configuration a proxy depends on
+EVOLUTION_FIELDS = (*SNGP_FIELDS, "weighting")
 
 
 def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:

@@ -23,7 +23,7 @@ from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.training import WEIGHTINGS, make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
-from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
+from .checkpoint import SNGP_FIELDS, checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
 from .evaluate import evaluate_policy
 from .simulate import sample_initial_states
 
@@ -81,6 +81,9 @@ class ReproduceConfig:
     features: str = "affine"
     #: restart SNGP from a fresh population after this many iterations without improvement (None: never)
     restart_after: int | None = None
+    #: the 2015 SNGP paper's moveLeft/moveRight: a compact copy of the best expression to the start
+    #: ("left") or end ("right") of the population every 50 iterations (None: off)
+    move_best: str | None = None
     #: sample weights of the fitness: "inverse_square" (w = 1/d², SPEC §4, the paper), "inverse" (1/d)
     #: or "uniform". 1/d² leaves the states far from the goal almost out of the fitness (a corner state
     #: weighs ~1/200 of a goal neighbour) and the proxies cover only ~81–84 % of the training states;
@@ -107,6 +110,8 @@ class ReproduceConfig:
             check_positive_int(self.jobs, "jobs")
         if self.restart_after is not None:
             check_positive_int(self.restart_after, "restart_after")
+        if self.move_best is not None:
+            check_choice(self.move_best, ("left", "right"), "move_best")
         check_choice(self.weighting, WEIGHTINGS, "weighting")
         check_choice(self.features, SEARCH_FEATURES, "features")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
@@ -151,17 +156,7 @@ def _log(cfg: ReproduceConfig, msg: str) -> None:
 
 def _evolve_one(training_set, seed, cfg: ReproduceConfig, checkpoint=None) -> EvolvedProxy:
     """Evolve one proxy; with ``checkpoint = (path, key)`` write it there as soon as it is done."""
-    evolved = evolve_proxy(
-        training_set,
-        seed=seed,
-        iterations=cfg.iterations,
-        time_limit=cfg.time_limit,
-        population_size=cfg.population_size,
-        head_fraction=cfg.head_fraction,
-        selection=cfg.selection,
-        features=cfg.features,
-        restart_after=cfg.restart_after,
-    )
+    evolved = evolve_proxy(training_set, seed=seed, **{name: getattr(cfg, name) for name in SNGP_FIELDS})
     if checkpoint is not None:
         save_checkpoint(*checkpoint, evolved)
     return evolved
