@@ -1,0 +1,98 @@
+"""The shipped reference runs in models/ as regression fixtures: the current code must reproduce them.
+
+Regenerate after an intended change of results with the commands in models/README.md
+(``casadi-sngp reproduce <benchmark> --ceiling --out models/<benchmark> --no-resume``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy
+
+from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path, load_checkpoint
+from casadi_sngp.experiment.evaluate import evaluate_policy
+from casadi_sngp.experiment.reproduce import ReproduceConfig
+from casadi_sngp.experiment.results_schema import validate_results
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid
+from casadi_sngp.proxy import make_training_set
+from casadi_sngp.proxy.fitness import fitted_flags
+from casadi_sngp.proxy.proxy import Proxy
+from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+BENCHMARKS = ("pendulum", "magman")
+
+
+def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
+    actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    diff = np.abs(actual - expected)
+    worst = int(np.argmax(diff - rtol * np.abs(expected)))
+    assert np.all(diff <= atol + rtol * np.abs(expected)), (
+        f"{what}: worst difference {diff.flat[worst]:.3e} at index {worst} "
+        f"(got {actual.flat[worst]!r}, shipped {expected.flat[worst]!r})"
+    )
+
+
+@pytest.fixture(scope="module", params=BENCHMARKS)
+def shipped(request):
+    name = request.param
+    folder = MODELS / name
+    results = validate_results(json.loads((folder / "results.json").read_text()))
+    plant = get_plant(name)
+    vf = ValueFunction.load(folder / "value_function.npz")
+    cfg = {k: v for k, v in results["config"].items() if k in ReproduceConfig.__dataclass_fields__}
+    ts = make_training_set(plant, vf, weighting=cfg["weighting"])
+    return name, folder, results, plant, vf, ts, ReproduceConfig(**cfg)
+
+
+def test_value_function_is_what_v_iteration_computes(shipped):
+    _, _, _, plant, vf, _, _ = shipped
+    fresh = fuzzy_v_iteration(plant)
+    assert fresh.iterations == vf.iterations
+    _close(fresh.theta, vf.theta, "θ of V̂", rtol=1e-12, atol=1e-12)
+
+
+def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipped):
+    _, folder, results, plant, _, ts, _ = shipped
+    for k, p in enumerate(results["proxies"]):
+        proxy = Proxy.from_dict(p["expression_graph"])
+        fitted = fitted_flags(proxy.scores(plant, ts.states, ts.actions, ts.next_states), ts.best)
+        assert fitted.mean() == p["coverage"], f"proxy {k}"
+    best = results["proxies"][results["best"]]
+    assert Proxy.load(folder / "best_proxy.json").to_dict() == best["expression_graph"]
+    assert results["best"] == int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in results["proxies"]]))
+    # the printed expression alone (SymPy) scores the same coverage
+    symbols = sympy.symbols(results["state_names"])
+    f = sympy.lambdify(symbols, sympy.sympify(best["expression"], locals=dict(zip(results["state_names"], symbols))), "numpy")
+    Xn = ts.next_states
+    P = np.broadcast_to(f(*(Xn[..., j] for j in range(Xn.shape[-1]))), Xn.shape[:-1])
+    assert fitted_flags(P, ts.best).mean() == pytest.approx(best["coverage"], abs=2 / ts.n_samples)
+
+
+def test_closed_loop_returns_are_reproduced(shipped):
+    _, _, results, plant, vf, ts, cfg = shipped
+    X = np.array(results["initial_states"][:6])
+    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
+    _close(base.returns, results["baseline"]["returns"][:6], "Baseline returns")
+    best = results["proxies"][results["best"]]
+    proxy = Proxy.from_dict(best["expression_graph"])
+    fitted = fitted_flags(proxy.scores(plant, ts.states, ts.actions, ts.next_states), ts.best)
+    hg = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=action_grid(plant, cfg.grid_points))
+    _close(evaluate_policy(plant, hg, X).returns, best["methods"]["HybridGrid"]["returns"][:6], "HybridGrid returns")
+    # the ceiling started from these two runs, so it is never below either
+    for ceiling, b, h in ((results["ceiling"], results["baseline"], best["methods"]["HybridGrid"]),
+                          (results["ceiling"]["heldout"], results["baseline"]["heldout"], best["methods"]["HybridGrid"]["heldout"])):
+        assert np.all(np.array(ceiling["returns"]) >= np.maximum(b["returns"], h["returns"]) - 1e-9)
+
+
+def test_checkpoints_match_the_run_so_rerunning_skips_the_evolution(shipped):
+    _, folder, results, plant, _, ts, cfg = shipped
+    for k, p in enumerate(results["proxies"]):
+        ev = load_checkpoint(checkpoint_path(folder, k), checkpoint_key(cfg, plant, p["seed"]), ts)
+        assert ev is not None, f"checkpoint {k} does not belong to the shipped run"
+        assert ev.coverage == p["coverage"] and ev.fitness == p["fitness"]
