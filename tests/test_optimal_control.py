@@ -71,7 +71,7 @@ def test_benchmark_solution_is_a_plant_trajectory_and_beats_its_guess(name):
     guess = simulate(plant, ConstantPolicy(plant, plant.actions[len(plant.actions) // 2]), X0, steps=steps)
     oc = optimal_control(plant, X0, [guess], steps=steps)
     tr = oc.trajectories
-    assert (oc.returns >= guess.returns - 1e-12).all() and (oc.returns > guess.returns + 1e-3).any()
+    assert (oc.returns > guess.returns + 0.05 * np.abs(guess.returns)).all()  # far better than doing nothing
     assert np.all(tr.actions >= plant.action_lower - 1e-12) and np.all(tr.actions <= plant.action_upper + 1e-12)
     # every step of the kept trajectory is one step of the real plant (wrapped), within the defect
     flat_x, flat_u = tr.states[:, :-1].reshape(-1, plant.n_states), tr.actions.reshape(-1, plant.n_actions)
