@@ -95,7 +95,10 @@ def _figures(run, best, out: Path) -> None:
     plant, vf, ts = run.plant, run.value_function, run.training_set
     rec = res["proxies"][res["best"]]
     pr = {m: np.asarray(rec["methods"][m]["pr"]) for m in METHODS}
-    _save(figures.plot_pr(pr, f"{plant.name}: $P_r$ per simulation, best proxy"), out / "fig_pr.png")
+    shown = dict(pr)
+    if "ceiling" in res:
+        shown["optimal control (ceiling)"] = np.asarray(res["ceiling"]["pr"])
+    _save(figures.plot_pr(shown, f"{plant.name}: $P_r$ per simulation, best proxy"), out / "fig_pr.png")
     _save(figures.plot_coverage(plant, ts.states, best.fitted, f"{plant.name}: coverage {best.coverage:.1%}"), out / "fig_coverage.png")
     # the evaluation state on which the Baseline does worst relative to HybridGrid: where the difference shows
     k = int(np.argmax(pr["HybridGrid"]))
