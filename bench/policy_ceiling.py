@@ -49,22 +49,24 @@ def main(argv=None) -> None:
         fine_actions = action_grid(plant, args.points)
         t0 = time.perf_counter()
         vf_fine = fuzzy_v_iteration(plant, grid=(args.grid,) * plant.n_states, method="policy")
-        rows = [("Baseline", vf, plant.actions, base)]
+        def grid_of(v):
+            return "×".join(map(str, v.grid.counts))
+
+        rows = [("Baseline", grid_of(vf), len(plant.actions), base)]
         for label, v, acts in (("fine V̂", vf_fine, plant.actions), ("fine actions", vf, fine_actions),
                                ("fine V̂ + fine actions", vf_fine, fine_actions)):
-            rows.append((label, v, acts, evaluate_policy(plant, BaselinePolicy(plant, v, acts), X, base.returns, keep=True)))
+            rows.append((label, grid_of(v), len(acts), evaluate_policy(plant, BaselinePolicy(plant, v, acts), X, base.returns, keep=True)))
         if args.optimal_control:
             t1 = time.perf_counter()
             guesses = [base.trajectories, max(rows, key=lambda row: row[3].average_return)[3].trajectories]
             oc = optimal_control(plant, X, guesses, progress=True)
             ev = MethodEvaluation(returns=oc.returns, pr=performance_ratio(base.returns, oc.returns))
-            rows.append(("optimal control", vf_fine, [None], ev))
+            rows.append(("optimal control", "—", "continuous", ev))
             print(f"<!-- {name}: optimal control {time.perf_counter() - t1:.0f} s; improved on both guesses in "
                   f"{np.mean(oc.start >= 0):.0%} of the runs, IPOPT converged there in {np.mean(oc.converged[oc.start >= 0]):.0%} -->")
         s = args.sims
-        for label, v, acts, ev in rows:
+        for label, grid, n_acts, ev in rows:
             r, pr = ev.returns, ev.pr
-            grid, n_acts = ("—", "continuous") if label == "optimal control" else ("×".join(map(str, v.grid.counts)), len(acts))
             print(f"| {name} | {label} | {grid} | {n_acts} | "
                   f"{r[:s].mean():.1f} / {r[s:].mean():.1f} | {pr[:s].mean():.1%} / {pr[s:].mean():.1%} | "
                   f"{np.median(pr[:s]):.1%} / {np.median(pr[s:]):.1%} |", flush=True)

@@ -61,7 +61,7 @@ def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipp
     _, folder, results, plant, _, ts, _ = shipped
     for k, p in enumerate(results["proxies"]):
         proxy = Proxy.from_dict(p["expression_graph"])
-        fitted = fitted_flags(proxy.scores(plant, ts.states, ts.actions, ts.next_states), ts.best)
+        fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
         assert fitted.mean() == p["coverage"], f"proxy {k}"
     best = results["proxies"][results["best"]]
     assert Proxy.load(folder / "best_proxy.json").to_dict() == best["expression_graph"]
@@ -81,7 +81,7 @@ def test_closed_loop_returns_are_reproduced(shipped):
     _close(base.returns, results["baseline"]["returns"][:6], "Baseline returns")
     best = results["proxies"][results["best"]]
     proxy = Proxy.from_dict(best["expression_graph"])
-    fitted = fitted_flags(proxy.scores(plant, ts.states, ts.actions, ts.next_states), ts.best)
+    fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
     hg = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=action_grid(plant, cfg.grid_points))
     _close(evaluate_policy(plant, hg, X).returns, best["methods"]["HybridGrid"]["returns"][:6], "HybridGrid returns")
     # the ceiling started from these two runs, so it is never below either

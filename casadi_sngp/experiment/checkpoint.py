@@ -87,8 +87,7 @@ def load_checkpoint(path: Path, key: dict, training_set) -> EvolvedProxy | None:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         warnings.warn(f"ignoring damaged checkpoint {path}: {exc}", RuntimeWarning, stacklevel=2)
         return None
-    ts = training_set
-    fitted = fitted_flags(evolved.proxy.scores(ts.plant, ts.states, ts.actions, ts.next_states), ts.best)
+    fitted = fitted_flags(training_set.proxy_scores(evolved.proxy), training_set.best)
     if fitted.shape != evolved.fitted.shape or not np.array_equal(fitted, evolved.fitted):
         warnings.warn(f"ignoring stale checkpoint {path}: its proxy no longer fits the training set as stored", RuntimeWarning, stacklevel=2)
         return None

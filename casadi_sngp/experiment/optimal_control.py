@@ -129,10 +129,10 @@ class MultipleShooting:
         defect = float(np.max(np.abs(np.asarray(sol["g"])))) if T else 0.0
         return X, U, bool(self._solver.stats()["success"]), defect
 
-    def score(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Rewards of a trajectory (T + 1, n_x), (T, n_u) with the plant's reward on wrapped states."""
+    def score(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The wrapped states of a trajectory (T + 1, n_x), (T, n_u) and their rewards (the plant's own)."""
         Xw = self.plant.project(X)
-        return self.plant.reward_unchecked(Xw[:-1], U, Xw[1:])
+        return Xw, self.plant.reward_unchecked(Xw[:-1], U, Xw[1:])
 
 
 def optimal_control(
@@ -173,9 +173,9 @@ def optimal_control(
             X, U, ok, d = ms.solve(X0[i], guess.states[i], guess.actions[i])
             if d > max_defect:
                 continue
-            r = ms.score(X, U)
+            Xw, r = ms.score(X, U)
             if r.sum() > rb.sum():
-                Xb, Ub, rb = plant.project(X), U, r
+                Xb, Ub, rb = Xw, U, r
                 converged[i], defect[i], start[i] = ok, d, g
         states[i], actions[i], rewards[i] = Xb, Ub, rb
         if progress:

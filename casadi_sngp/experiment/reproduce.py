@@ -24,7 +24,8 @@ from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_se
 from ..proxy.training import WEIGHTINGS, make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from .checkpoint import SNGP_FIELDS, checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
-from .evaluate import evaluate_policy
+from .evaluate import evaluate_policy, performance_ratio
+from .optimal_control import optimal_control
 from .simulate import sample_initial_states
 
 __all__ = ["ReproduceConfig", "reproduce", "evaluation_states", "PAPER_RESULTS", "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION"]
@@ -310,9 +311,6 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
 
 def _ceiling(plant, vf, ts, best: EvolvedProxy, X_all, base, fine, split: int, cfg: ReproduceConfig) -> dict:
     """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
-    from .evaluate import performance_ratio
-    from .optimal_control import optimal_control
-
     _log(cfg, "optimal-control ceiling (direct multiple shooting)")
     hg = evaluate_policy(plant, HybridPolicy(plant, best.proxy, vf, ts.states, best.fitted, actions=fine), X_all, keep=True)
     oc = optimal_control(plant, X_all, [base.trajectories, hg.trajectories], progress=cfg.progress)

@@ -134,7 +134,7 @@ def evolve_proxy(
     seconds = time.perf_counter() - t0
     expression = result.best_expression.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
-    P = proxy.scores(training_set.plant, training_set.states, training_set.actions, training_set.next_states)
+    P = training_set.proxy_scores(proxy)
     fitted = fitted_flags(P, training_set.best)
     return EvolvedProxy(
         proxy=proxy,

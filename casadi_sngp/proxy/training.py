@@ -104,6 +104,10 @@ class ProxyTrainingSet:
     def variable_names(self) -> tuple[str, ...]:
         return self.plant.state_names
 
+    def proxy_scores(self, proxy) -> np.ndarray:
+        """P(f(x^i, u^j)) of ``proxy`` on the stored next states, shape (N, M)."""
+        return proxy.scores(self.plant, self.states, self.actions, self.next_states)
+
     def inputs(self) -> np.ndarray:
         """The proxy's inputs f(x^i, u^j) flattened *action-major* (all states for u^1, then for u^2 …),
         shape (M·N, n_x): the fitness then reduces over actions with contiguous element-wise maxima."""
