@@ -45,6 +45,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--restart-after", type=_positive, help="restart SNGP after this many iterations without gain")
     r.add_argument("--move-best", choices=["left", "right"],
                    help="copy the best expression to the start/end of the population every 50 iterations (default off)")
+    r.add_argument("--tune-constants", type=_nonneg, metavar="ROUNDS",
+                   help="hill-climb each proxy's constants for ROUNDS rounds after SNGP (default 0: off)")
     r.add_argument("--weighting", choices=["inverse_square", "inverse", "uniform"],
                    help="sample weights of the fitness: 1/d² (the paper), 1/d (default) or uniform")
     r.add_argument("--out", default=None, help="output directory (default runs/<benchmark>)")
@@ -91,6 +93,7 @@ def _reproduce(args) -> int:
         features=args.features,
         restart_after=args.restart_after,
         move_best=args.move_best,
+        tune_constants=args.tune_constants,
         weighting=args.weighting,
         out=out,
         resume=not args.no_resume,

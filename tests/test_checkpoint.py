@@ -48,6 +48,8 @@ def test_every_proxy_is_checkpointed(first_run):
         assert data["format"] == "casadi_sngp.checkpoint.proxy" and data["version"] == 1
         assert data["key"]["proxy_seed"] == p["seed"] and data["key"]["iterations"] == 150
         assert data["evolved"]["coverage"] == p["coverage"]
+        # an option added later stays out of the key while off, so older checkpoints still match
+        assert "tune_constants" not in data["key"]
 
 
 def test_rerun_loads_the_checkpoints_and_gives_the_same_results(first_run, monkeypatch):
@@ -73,7 +75,8 @@ def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_pat
 
 @pytest.mark.parametrize(
     "change,expected",
-    [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"move_best": "left"}, 2), ({"resume": False}, 2), ({}, 0)],
+    [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"move_best": "left"}, 2), ({"tune_constants": 20}, 2),
+     ({"resume": False}, 2), ({}, 0)],
 )
 def test_other_settings_or_no_resume_evolve_anew(first_run, tmp_path, monkeypatch, change, expected):
     out, _ = first_run

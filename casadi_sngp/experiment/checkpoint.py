@@ -37,15 +37,20 @@ CHECKPOINT_VERSION = 1
 #: the ReproduceConfig fields passed on to evolve_proxy (same names there)
 SNGP_FIELDS = (
     "iterations", "time_limit", "population_size", "head_fraction", "selection", "features", "restart_after", "move_best",
+    "tune_constants",
 )
 #: ... and with the training set's weighting, everything in a run's configuration a proxy depends on
 EVOLUTION_FIELDS = (*SNGP_FIELDS, "weighting")
+#: fields added after checkpoints were first written, with the value that means "off": at that value they
+#: stay out of the key, so checkpoints written before the field existed still match
+ADDED_FIELDS = {"tune_constants": 0}
 
 
 def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON."""
     key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
-    key.update({name: getattr(cfg, name) for name in EVOLUTION_FIELDS})
+    key.update({name: getattr(cfg, name) for name in EVOLUTION_FIELDS
+                if name not in ADDED_FIELDS or getattr(cfg, name) != ADDED_FIELDS[name]})
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))

@@ -85,6 +85,8 @@ class ReproduceConfig:
     #: the 2015 SNGP paper's moveLeft/moveRight: a compact copy of the best expression to the start
     #: ("left") or end ("right") of the population every 50 iterations (None: off)
     move_best: str | None = None
+    #: rounds of hill climbing on the best expression's constants after SNGP (0: off); README, "Constant tuning"
+    tune_constants: int = 0
     #: sample weights of the fitness: "inverse_square" (w = 1/d², SPEC §4, the paper), "inverse" (1/d)
     #: or "uniform". 1/d² leaves the states far from the goal almost out of the fitness (a corner state
     #: weighs ~1/200 of a goal neighbour) and the proxies cover only ~81–84 % of the training states;
@@ -111,6 +113,7 @@ class ReproduceConfig:
             check_positive_int(self.jobs, "jobs")
         if self.restart_after is not None:
             check_positive_int(self.restart_after, "restart_after")
+        check_positive_int(self.tune_constants, "tune_constants", minimum=0)
         if self.move_best is not None:
             check_choice(self.move_best, ("left", "right"), "move_best")
         check_choice(self.weighting, WEIGHTINGS, "weighting")

@@ -8,13 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import check_choice
+from ..sngp.constants import tune_constants as _tune
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
 from .proxy import Proxy
 from .training import ProxyTrainingSet
 
-__all__ = ["EvolvedProxy", "evolve_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES"]
+__all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES"]
 
 
 def proxy_seed(seed: int, index: int) -> int:
@@ -115,13 +116,17 @@ def evolve_proxy(
     time_limit: float = 300.0,
     progress: bool = False,
     features: str = "affine",
+    tune_constants: int = 0,
     **sngp_options,
 ) -> EvolvedProxy:
     """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node.
 
     ``sngp_options`` go to :class:`~casadi_sngp.sngp.SNGP` (population_size, selection, constants …).
     ``features`` chooses what SNGP sees (see :func:`search_features`); the stored proxy is always an
-    expression of the physical next state.
+    expression of the physical next state. ``tune_constants`` > 0 then hill-climbs the best expression's
+    constants for that many rounds (:func:`~casadi_sngp.sngp.constants.tune_constants`, seeded from
+    ``seed``); the result is kept only if it scores a lower fitness, and ``proxy.info["constant_tuning"]``
+    records the fitness and coverage before tuning.
     """
     fitness = OrderClassFitness(training_set)
     engine = SNGP(max_iterations=iterations, time_limit=time_limit, random_state=seed, progress=progress, **sngp_options)
@@ -131,15 +136,19 @@ def evolve_proxy(
     Z = np.column_stack([f.evaluate(X) for _, f in feats])
     t0 = time.perf_counter()
     result = engine.run(Z, fitness, variable_names=names)
-    seconds = time.perf_counter() - t0
     expression = result.best_expression.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
-    P = training_set.proxy_scores(proxy)
-    fitted = fitted_flags(P, training_set.best)
+    if tune_constants:
+        proxy, fitted, score = tune_proxy(proxy, training_set, fitness, rounds=tune_constants, seed=seed)
+    else:
+        P = training_set.proxy_scores(proxy)
+        fitted = fitted_flags(P, training_set.best)
+        score = float(fitness(P.T.reshape(1, -1))[0])
+    seconds = time.perf_counter() - t0
     return EvolvedProxy(
         proxy=proxy,
         seed=int(seed),
-        fitness=float(fitness(P.T.reshape(1, -1))[0]),
+        fitness=score,
         coverage=float(fitted.mean()),
         fitted=fitted,
         history=np.asarray(result.history, dtype=float),
@@ -147,3 +156,31 @@ def evolve_proxy(
         seconds=seconds,
         stopped_by=str(result.stopped_by),
     )
+
+
+#: stream tag of the constant-tuning random numbers (apart from SNGP's own stream of the same seed)
+_TUNE_STREAM = 7
+
+
+def tune_proxy(proxy: Proxy, training_set: ProxyTrainingSet, fitness=None, *, rounds: int = 250, seed: int = 0):
+    """Tune ``proxy``'s constants on the order-class fitness; returns ``(proxy, fitted flags, fitness)``.
+
+    The tuned proxy is returned only if the training set scores it a lower fitness than the start
+    (otherwise the start comes back); its ``info["constant_tuning"]`` holds the start's fitness and
+    coverage. A pure function of ``seed``.
+    """
+    fitness = OrderClassFitness(training_set) if fitness is None else fitness
+    P = training_set.proxy_scores(proxy)
+    fitted = fitted_flags(P, training_set.best)
+    score = float(fitness(P.T.reshape(1, -1))[0])
+    before = {"fitness": score, "coverage": float(fitted.mean()), "rounds": int(rounds)}
+    info = {**proxy.info, "constant_tuning": before}
+    stream = np.random.SeedSequence([int(seed), _TUNE_STREAM])
+    tuning = _tune(proxy.expression, training_set.inputs(), fitness, rounds=int(rounds), seed=stream)
+    if tuning.expression is not proxy.expression:
+        candidate = Proxy(tuning.expression, inputs=proxy.inputs, info=info)
+        P_new = training_set.proxy_scores(candidate)
+        score_new = float(fitness(P_new.T.reshape(1, -1))[0])
+        if score_new < score:
+            return candidate, fitted_flags(P_new, training_set.best), score_new
+    return Proxy(proxy.expression, inputs=proxy.inputs, info=info), fitted, score

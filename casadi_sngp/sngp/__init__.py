@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .constants import ConstantTuning, tune_constants
 from .engine import DEFAULT_CONSTANTS, SNGP, Population, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import Fitness, MSEFitness
@@ -23,4 +24,6 @@ __all__ = [
     "TAIL_FUNCTIONS",
     "HEAD_LIMIT",
     "get_primitive",
+    "tune_constants",
+    "ConstantTuning",
 ]

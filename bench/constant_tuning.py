@@ -1,0 +1,99 @@
+"""What tuning the constants of evolved proxies changes: fit on the training set and the closed loop.
+
+Run:  python bench/constant_tuning.py RUN_DIR [RUN_DIR ...] [--rounds 250]
+
+Each RUN_DIR is the output of a ``casadi-sngp reproduce`` run made without tuning (``models/pendulum``
+for instance). For every proxy of the run the bench tunes the constants
+(``casadi_sngp.sngp.constants.tune_constants``, as ``reproduce --tune-constants`` does after SNGP),
+re-evaluates Raw / Hybrid / HybridGrid on the run's own evaluation and held-out states, and prints, per
+run, the best proxy (chosen by HybridGrid average P_r on the evaluation set, as reproduce does) and the
+median over proxies, untuned (as stored in results.json) against tuned.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from casadi_sngp.experiment.evaluate import evaluate_policy
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy.baseline import BaselinePolicy
+from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
+from casadi_sngp.proxy import make_training_set
+from casadi_sngp.proxy.proxy import Proxy
+from casadi_sngp.proxy.evolve import tune_proxy
+from casadi_sngp.proxy.fitness import OrderClassFitness
+from casadi_sngp.value import fuzzy_v_iteration
+
+METHODS = ("Raw", "Hybrid", "HybridGrid")
+
+
+def _pr(record: dict, method: str) -> tuple[float, float]:
+    m = record["methods"][method]
+    return m["average_pr"], m["heldout"]["average_pr"]
+
+
+def run(path: Path, rounds: int) -> list[str]:
+    results = json.loads((path / "results.json").read_text())
+    cfg = results["config"]
+    if cfg.get("tune_constants"):
+        raise SystemExit(f"{path}: this run already tuned its constants; give an untuned run")
+    plant = get_plant(results["benchmark"])
+    vf = fuzzy_v_iteration(plant)
+    ts = make_training_set(plant, vf, weighting=cfg["weighting"])
+    fitness = OrderClassFitness(ts)
+    X = np.vstack([results["initial_states"], results["heldout_initial_states"]])
+    split = len(results["initial_states"])
+    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
+    fine = action_grid(plant, cfg["grid_points"])
+    tuned, seconds = [], []
+    for record in results["proxies"]:
+        proxy = Proxy.from_dict(record["expression_graph"])
+        t0 = time.perf_counter()
+        new, fitted, score = tune_proxy(proxy, ts, fitness, rounds=rounds, seed=record["seed"])
+        seconds.append(time.perf_counter() - t0)
+        policies = {
+            "Raw": RawPolicy(plant, new),
+            "Hybrid": HybridPolicy(plant, new, vf, ts.states, fitted),
+            "HybridGrid": HybridPolicy(plant, new, vf, ts.states, fitted, actions=fine),
+        }
+        entry = {"coverage": float(fitted.mean()), "fitness": score, "methods": {}}
+        for m, p in policies.items():
+            pr = evaluate_policy(plant, p, X, base.returns).pr
+            entry["methods"][m] = {"average_pr": float(pr[:split].mean()), "heldout": {"average_pr": float(pr[split:].mean())}}
+        tuned.append(entry)
+    rows = []
+    label = f"{results['benchmark']} seed {cfg['seed']}"
+    for name, records in (("untuned", results["proxies"]), ("tuned", tuned)):
+        best = int(np.argmax([_pr(r, "HybridGrid")[0] for r in records]))
+        cells = [f"{records[best]['coverage']:.1%}", f"{np.median([r['coverage'] for r in records]):.1%}",
+                 f"{np.median([r['fitness'] for r in records]):.3f}"]
+        for m in METHODS:
+            b, bh = _pr(records[best], m)
+            med = np.median([_pr(r, m)[0] for r in records])
+            medh = np.median([_pr(r, m)[1] for r in records])
+            cells.append(f"{b:.1%} / {bh:.1%} ({med:.1%} / {medh:.1%})")
+        rows.append(f"| {label} | {name} | " + " | ".join(cells) + " |")
+    rows[-1] += f" tuning {np.median(seconds):.1f} s / proxy"
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="output directories of untuned reproduce runs")
+    ap.add_argument("--rounds", type=int, default=250)
+    args = ap.parse_args(argv)
+    print("| run | constants | best coverage | median coverage | median fitness | Raw best (median), eval / held-out "
+          "| Hybrid best (median) | HybridGrid best (median) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for path in args.runs:
+        for row in run(path, args.rounds):
+            print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,118 @@
+"""Constant tuning: hill climbing on the numeric constants of a finished expression.
+
+SNGP builds its constants from a small terminal set (and the head), so an evolved expression's constants
+are only roughly right. Tuning keeps the expression's structure and moves its constants, one at a time, by
+random relative steps of log-uniform size; a step is kept iff the fitness does not get worse (the same
+acceptance as SNGP's). Each round proposes ``batch`` such steps and evaluates them together in one pass over
+the graph, so a round costs about one vectorised evaluation. The result is a pure function of the seed, and
+never worse than the start: :func:`tune_constants` returns the start itself if nothing improved it.
+
+A constant shared by several operations in the DAG stays shared: it is one parameter. Any SNGP fitness
+plug-in works (a callable mapping outputs of shape (k, n) to k fitness values, lower is better).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .._checks import check_positive_int
+from .expression import Expression
+from .primitives import HEAD_LIMIT, PRIMITIVES
+
+__all__ = ["ConstantTuning", "tune_constants", "expression_constants", "with_constants"]
+
+#: relative step sizes are drawn log-uniformly from this range (10^-4 … 10^-1)
+STEP_RANGE = (-4.0, -1.0)
+#: a step also moves a constant by STEP_ABSOLUTE · step in absolute terms, so zero constants can move
+STEP_ABSOLUTE = 0.1
+
+
+@dataclass(frozen=True)
+class ConstantTuning:
+    expression: Expression
+    #: fitness of the start and of the result (≤ start)
+    fitness_before: float
+    fitness_after: float
+    #: rounds run and rounds whose best step was kept
+    rounds: int
+    accepted: int
+
+
+def expression_constants(expression: Expression) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the expression's 'const' nodes and their values."""
+    index = np.array([i for i, node in enumerate(expression.nodes) if node.op == "const"], dtype=int)
+    return index, np.array([expression.nodes[i].value for i in index], dtype=float)
+
+
+def with_constants(expression: Expression, index: np.ndarray, values: np.ndarray) -> Expression:
+    """The same graph with the 'const' nodes at ``index`` set to ``values``."""
+    nodes = list(expression.nodes)
+    for i, v in zip(index, values):
+        nodes[int(i)] = replace(nodes[int(i)], value=float(v))
+    return Expression(tuple(nodes), expression.variables)
+
+
+def _evaluate_batch(expression: Expression, X: np.ndarray, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The expression at X (n, d) for k constant vectors ``values`` (k, c) at once: shape (k, n).
+
+    Same operations as :meth:`Expression.evaluate`, with every constant a (k, 1) column.
+    """
+    k, n = values.shape[0], X.shape[0]
+    column = {int(i): values[:, [j]] for j, i in enumerate(index)}
+    vals: list[np.ndarray] = []
+    with np.errstate(all="ignore"):
+        for i, node in enumerate(expression.nodes):
+            if node.op == "const":
+                v = column[i]
+            elif node.op == "var":
+                v = X[None, :, node.var]
+            else:
+                v = PRIMITIVES[node.op].numpy(*(vals[a] for a in node.args))
+                if node.head:
+                    v = np.clip(v, -HEAD_LIMIT, HEAD_LIMIT)
+            vals.append(v)
+    return np.broadcast_to(vals[-1], (k, n))
+
+
+def tune_constants(
+    expression: Expression,
+    X,
+    fitness,
+    *,
+    rounds: int = 250,
+    batch: int = 8,
+    seed: int | np.random.SeedSequence = 0,
+) -> ConstantTuning:
+    """Hill-climb the constants of ``expression`` on ``fitness`` of its outputs at X (n, n_variables).
+
+    ``rounds`` × ``batch`` candidate steps in all. Returns the tuned expression (the start if no step
+    improved it or it has no constants) with both fitness values.
+    """
+    check_positive_int(rounds, "rounds")
+    check_positive_int(batch, "batch")
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[1] != len(expression.variables):
+        raise ValueError(f"X must have shape (n, {len(expression.variables)}); got {X.shape}")
+    index, current = expression_constants(expression)
+    start = float(np.asarray(fitness(_evaluate_batch(expression, X, index, current[None, :])))[0])
+    if index.size == 0:
+        return ConstantTuning(expression, start, start, 0, 0)
+    rng = np.random.default_rng(seed)
+    best, accepted = start, 0
+    rows = np.arange(batch)
+    for _ in range(rounds):
+        which = rng.integers(index.size, size=batch)
+        step = 10.0 ** rng.uniform(*STEP_RANGE, size=batch)
+        noise = rng.standard_normal((2, batch))
+        cand = np.repeat(current[None, :], batch, axis=0)
+        cand[rows, which] = cand[rows, which] * (1.0 + step * noise[0]) + STEP_ABSOLUTE * step * noise[1]
+        f = np.asarray(fitness(_evaluate_batch(expression, X, index, cand)), dtype=float)
+        f = np.where(np.isfinite(f), f, np.inf)
+        j = int(np.argmin(f))
+        if f[j] <= best:
+            best, current = float(f[j]), cand[j]
+            accepted += 1
+    tuned = with_constants(expression, index, current) if best < start else expression
+    return ConstantTuning(tuned, start, min(best, start), rounds, accepted)
