@@ -77,8 +77,8 @@ def run(path: Path, rounds: int) -> list[str]:
             med = np.median([_pr(r, m)[0] for r in records])
             medh = np.median([_pr(r, m)[1] for r in records])
             cells.append(f"{b:.1%} / {bh:.1%} ({med:.1%} / {medh:.1%})")
+        cells.append(f"{np.median(seconds):.1f}" if name == "tuned" else "—")
         rows.append(f"| {label} | {name} | " + " | ".join(cells) + " |")
-    rows[-1] += f" tuning {np.median(seconds):.1f} s / proxy"
     return rows
 
 
@@ -88,8 +88,8 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=250)
     args = ap.parse_args(argv)
     print("| run | constants | best coverage | median coverage | median fitness | Raw best (median), eval / held-out "
-          "| Hybrid best (median) | HybridGrid best (median) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| Hybrid best (median) | HybridGrid best (median) | tuning s / proxy |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for path in args.runs:
         for row in run(path, args.rounds):
             print(row, flush=True)

@@ -88,6 +88,7 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "move_best": "up"}, "move_best must be one of"),
         ({"benchmark": "pendulum", "features": "fourier"}, "features must be one of"),
         ({"benchmark": "magman", "weighting": "gauss"}, "weighting must be one of"),
+        ({"benchmark": "magman", "tune_constants": -1}, "tune_constants must be an integer >= 0"),
     ],
 )
 def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
@@ -157,3 +158,16 @@ def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
     del broken["ceiling"]["heldout"]["average_pr"]
     with pytest.raises(ValueError, match="ceiling.heldout.average_pr"):
         validate_results(broken)
+
+
+def test_tuned_run_records_the_untuned_fit_and_never_fits_worse():
+    kw = dict(proxies=2, iterations=120, sims=2, jobs=1, progress=False, write=False)
+    plain = reproduce("magman", **kw).results
+    tuned = reproduce("magman", tune_constants=30, **kw).results
+    assert tuned["config"]["tune_constants"] == 30
+    for p, t in zip(plain["proxies"], tuned["proxies"]):
+        before = t["expression_graph"]["info"]["constant_tuning"]
+        # the record of the start is the untuned run's proxy, and tuning never fits worse
+        assert before == {"fitness": p["fitness"], "coverage": p["coverage"], "rounds": 30}
+        assert t["fitness"] <= p["fitness"]
+        assert (t["fitness"] < p["fitness"]) == (t["expression"] != p["expression"])
