@@ -14,7 +14,17 @@ def _figure(*args, **kwargs):
     # the object-oriented API: no pyplot state, safe in scripts, tests and notebooks alike
     from matplotlib.figure import Figure
 
-    return Figure(*args, **kwargs)
+    class _ShownFigure(Figure):
+        """A Figure that Jupyter shows as PNG whatever the matplotlib backend (no pyplot needed)."""
+
+        def _repr_png_(self) -> bytes:
+            from io import BytesIO
+
+            buf = BytesIO()
+            self.savefig(buf, format="png")
+            return buf.getvalue()
+
+    return _ShownFigure(*args, **kwargs)
 
 
 def plot_pr(pr_by_method: dict[str, np.ndarray], title: str = ""):
@@ -48,6 +58,13 @@ def plot_coverage(plant, states: np.ndarray, fitted: np.ndarray, title: str = ""
     return fig
 
 
+def _break_at_wraps(plant, xs: np.ndarray) -> np.ndarray:
+    """The path with a NaN row wherever a wrapped state jumps across its domain (no line drawn there)."""
+    wrap = np.array([b == "wrap" for b in plant.boundary[: xs.shape[1]]])
+    jumps = np.any(wrap & (np.abs(np.diff(xs, axis=0)) > plant.span[: xs.shape[1]] / 2), axis=1)
+    return np.insert(xs, np.flatnonzero(jumps) + 1, np.nan, axis=0)
+
+
 def plot_value_trajectory(plant, value_function, trajectory_states: np.ndarray, zoom: float = 0.08):
     """A closed-loop trajectory on the V̂ surface (left) and near the goal (right), paper Fig. 1."""
     fig = _figure(figsize=(10, 4.2), layout="constrained")
@@ -60,7 +77,7 @@ def plot_value_trajectory(plant, value_function, trajectory_states: np.ndarray, 
     for k, ax in enumerate(axes):
         cs = ax.contourf(A0, A1, V, levels=30, cmap="viridis")
         xs = trajectory_states
-        ax.plot(xs[:, 0], xs[:, 1], ".-", color="w", ms=2.5, lw=0.7)
+        ax.plot(*_break_at_wraps(plant, xs[:, :2]).T, ".-", color="w", ms=2.5, lw=0.7)
         ax.plot(xs[0, 0], xs[0, 1], "o", color="tab:red", ms=6, label="start")
         ax.plot(*plant.goal, "k*", ms=10, label="goal")
         ax.set_xlabel(plant.state_names[0])

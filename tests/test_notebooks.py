@@ -1,0 +1,76 @@
+"""The notebooks in notebooks/: stored without outputs, and every code cell runs on a small budget.
+
+The code cells run in order in one namespace, from the notebook's own folder (as Jupyter would run
+them), with matplotlib's non-interactive backend. No Jupyter kernel is needed: the notebooks use no
+magics. The checks at the end look at what the cells computed.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+ALL = sorted(NOTEBOOKS.glob("*.ipynb"))
+
+
+def _code_cells(path: Path) -> list[str]:
+    nb = json.loads(path.read_text())
+    assert nb["nbformat"] == 4
+    return ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+
+
+def run_notebook(path: Path, monkeypatch, **env) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    for k, v in env.items():
+        monkeypatch.setenv(k, str(v))
+    monkeypatch.chdir(path.parent)
+    namespace: dict = {"__name__": "__main__"}
+    for k, source in enumerate(_code_cells(path)):
+        try:
+            exec(compile(source, f"{path.name}[cell {k}]", "exec"), namespace)
+        except Exception as exc:  # report which cell failed, with its source
+            raise AssertionError(f"{path.name}: code cell {k} failed: {exc!r}\n{source}") from exc
+    return namespace
+
+
+def test_there_are_notebooks():
+    assert ALL, "notebooks/ holds no notebook"
+
+
+@pytest.mark.parametrize("path", ALL, ids=lambda p: p.name)
+def test_stored_without_outputs(path):
+    nb = json.loads(path.read_text())
+    for k, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] == "code":
+            assert cell["outputs"] == [] and cell["execution_count"] is None, f"{path.name}: cell {k} has stored output"
+
+
+def test_pendulum_walkthrough_runs_and_its_numbers_hold(monkeypatch):
+    ns = run_notebook(NOTEBOOKS / "pendulum_walkthrough.ipynb", monkeypatch, CASADI_SNGP_NOTEBOOK_ITERATIONS=150)
+    plant, vf, evolved = ns["plant"], ns["vf"], ns["evolved"]
+    assert vf.converged and evolved.iterations == 150
+    assert 0 < evolved.coverage <= 1 and evolved.fitted.mean() == pytest.approx(evolved.coverage)
+    # every policy acts inside its own candidate set
+    for name, policy in ns["policies"].items():
+        acts = policy(ns["states"])
+        assert acts.shape == (3, 1)
+        assert np.isin(acts, ns["fine"] if name == "HybridGrid" else plant.actions).all()
+    assert set(ns["evals"]) == {"Raw", "Hybrid", "HybridGrid"}
+    for e in ns["evals"].values():
+        assert e.pr.shape == (20,) and np.all(np.isfinite(e.pr)) and np.all(e.pr > 0)
+    # the notebook's CasADi derivative of P(f(x, u)) agrees with a finite difference of the NumPy path
+    shipped, x = ns["shipped"], np.array([ns["x_demo"]])
+
+    def P_of_u(u):
+        return shipped(plant.step(x, [[u]]))[0]
+
+    h = 1e-6
+    assert float(ns["value"]) == pytest.approx(P_of_u(0.0), rel=1e-12, abs=1e-12)
+    assert float(ns["slope"]) == pytest.approx((P_of_u(h) - P_of_u(-h)) / (2 * h), rel=1e-5, abs=1e-9)
+    assert ns["to_latex"](shipped.expression) and "pendulum_proxy" in ns["to_c"](shipped.expression, name="pendulum_proxy")
+    assert os.environ["CASADI_SNGP_NOTEBOOK_ITERATIONS"] == "150"
