@@ -38,6 +38,7 @@ def main(argv=None) -> None:
     ap.add_argument("--sims", type=int, default=50)
     ap.add_argument("--benchmarks", default="pendulum,magman")
     ap.add_argument("--optimal-control", action="store_true", help="add the multiple-shooting ceiling (minutes)")
+    ap.add_argument("--jobs", type=int, default=None, help="worker processes for the ceiling (default: one per core)")
     args = ap.parse_args(argv)
     print("| benchmark | policy | V-iteration grid | actions | average return (eval / held-out) | average P_r | median P_r |")
     print("|---|---|---|---|---|---|---|")
@@ -59,7 +60,7 @@ def main(argv=None) -> None:
         if args.optimal_control:
             t1 = time.perf_counter()
             guesses = [base.trajectories, max(rows, key=lambda row: row[3].average_return)[3].trajectories]
-            oc = optimal_control(plant, X, guesses, progress=True)
+            oc = optimal_control(plant, X, guesses, jobs=args.jobs, progress=True)
             ev = MethodEvaluation(returns=oc.returns, pr=performance_ratio(base.returns, oc.returns))
             rows.append(("optimal control", "—", "continuous", ev))
             print(f"<!-- {name}: optimal control {time.perf_counter() - t1:.0f} s; improved on both guesses in "

@@ -37,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--iterations", type=_positive, help="SNGP iterations per proxy (default 20000; the paper: 5000)")
     r.add_argument("--sims", type=_positive, help="initial states per evaluation set (default 50)")
     r.add_argument("--seed", type=_nonneg, default=0, help="master seed (default 0)")
-    r.add_argument("--jobs", type=_positive, help="parallel workers for the evolution (default: one per core)")
+    r.add_argument("--jobs", type=_positive, help="parallel workers for the evolution and the ceiling (default: one per core)")
     r.add_argument("--time-limit", type=float, help="seconds per SNGP run (default 300)")
     r.add_argument("--head-fraction", type=float, help="share of SNGP function nodes in the head (default 0; the paper: 0.5)")
     r.add_argument("--selection", choices=["depthwise", "uniform"], help="SNGP node selection (default depthwise)")

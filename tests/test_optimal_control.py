@@ -110,3 +110,20 @@ def test_bad_input():
     with pytest.raises(ValueError, match="smooth_reward must return a scalar"):
         integrator_plant(smooth_reward=lambda x, u, xn, s: ca.vertcat(xn[0], s))
     assert isinstance(short, Trajectories)
+
+
+def test_same_result_on_any_number_of_workers():
+    plant = get_plant("magman")
+    rng = np.random.default_rng(5)
+    X0 = plant.state_lower + (0.2 + 0.6 * rng.random((5, plant.n_states))) * plant.span
+    steps = 12
+    guesses = [simulate(plant, ConstantPolicy(plant, u), X0, steps=steps) for u in plant.actions[:2]]
+    one = optimal_control(plant, X0, guesses, steps=steps, jobs=1)
+    two = optimal_control(plant, X0, guesses, steps=steps, jobs=2)
+    for field in ("states", "actions", "rewards"):
+        np.testing.assert_array_equal(getattr(two.trajectories, field), getattr(one.trajectories, field))
+    for field in ("converged", "defect", "start"):
+        np.testing.assert_array_equal(getattr(two, field), getattr(one, field))
+    assert (one.start >= 0).any()  # some state was actually solved, not just a guess kept
+    with pytest.raises(ValueError, match="jobs must be an integer >= 1"):
+        optimal_control(plant, X0, guesses, steps=steps, jobs=0)

@@ -16,12 +16,14 @@ guesses are policy trajectories, at least as good as each of them.
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from .._checks import check_positive_int
 from ..plants.plant import Plant
 from .simulate import Trajectories, horizon_steps
 
@@ -143,6 +145,7 @@ def optimal_control(
     steps: int | None = None,
     max_iter: int = 500,
     max_defect: float = 1e-6,
+    jobs: int | None = 1,
     progress: bool = False,
 ) -> OptimalControlResult:
     """The best trajectory found from every row of X0, starting IPOPT from each guess in turn.
@@ -150,14 +153,45 @@ def optimal_control(
     ``guesses`` are trajectories from the same initial states (e.g. :func:`simulate` runs of several
     policies); each guess is also a candidate itself, so the result is never worse than any of them.
     A solution counts only if its largest scaled dynamics defect is at most ``max_defect``.
+    ``jobs`` > 1 (None: one per CPU core) shares the initial states between joblib worker processes,
+    each building the NLP once; every state is solved on its own, so the result does not depend on it.
     """
     X0 = plant.check_states(X0, "X0")
     if not guesses:
         raise ValueError("optimal_control needs at least one initial-guess trajectory per state")
+    if jobs is not None:
+        check_positive_int(jobs, "jobs")
     T = horizon_steps(plant) if steps is None else int(steps)
     for g in guesses:
         if g.states.shape != (X0.shape[0], T + 1, plant.n_states) or not np.allclose(g.states[:, 0], X0):
             raise ValueError(f"every guess must start at X0 and last {T} steps; got states of shape {g.states.shape}")
+    n = X0.shape[0]
+    jobs = min(n, jobs if jobs is not None else (os.cpu_count() or 1))
+    if jobs <= 1:
+        parts = [_solve_states(plant, T, max_iter, max_defect, X0, guesses, progress)]
+        order = np.arange(n)
+    else:
+        from joblib import Parallel, delayed
+
+        # interleaved shares balance the cheap and the hard states between the workers
+        shares = [np.arange(k, n, jobs) for k in range(jobs)]
+        parts = Parallel(n_jobs=jobs, verbose=5 if progress else 0)(
+            delayed(_solve_states)(plant, T, max_iter, max_defect, X0[idx], [_rows(g, idx) for g in guesses], False)
+            for idx in shares
+        )
+        order = np.concatenate(shares)
+    inverse = np.argsort(order)
+    states, actions, rewards, converged, defect, start = (np.concatenate(field)[inverse] for field in zip(*parts))
+    traj = Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
+    return OptimalControlResult(trajectories=traj, converged=converged, defect=defect, start=start)
+
+
+def _rows(traj: Trajectories, idx: np.ndarray) -> Trajectories:
+    return Trajectories(states=traj.states[idx], actions=traj.actions[idx], rewards=traj.rewards[idx], ts=traj.ts)
+
+
+def _solve_states(plant, T, max_iter, max_defect, X0, guesses, progress):
+    """Solve every row of X0 from every guess; per row the best of the guesses and the solutions."""
     ms = MultipleShooting(plant, T, max_iter=max_iter)
     n = X0.shape[0]
     states = np.empty((n, T + 1, plant.n_states))
@@ -182,5 +216,4 @@ def optimal_control(
             print(f"\r[{plant.name}] optimal control {i + 1}/{n}", end="", file=sys.stderr, flush=True)
     if progress:
         print(file=sys.stderr)
-    traj = Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
-    return OptimalControlResult(trajectories=traj, converged=converged, defect=defect, start=start)
+    return states, actions, rewards, converged, defect, start

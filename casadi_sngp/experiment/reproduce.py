@@ -93,7 +93,7 @@ class ReproduceConfig:
     #: 1/d raises that to ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
     weighting: str = "inverse"
     grid_points: int = 11
-    #: parallel workers for the evolution; None = one per CPU core (results do not depend on it)
+    #: parallel workers for the evolution and the ceiling; None = one per CPU core (results do not depend on it)
     jobs: int | None = None
     out: str | None = None
     #: also compute the optimal-control ceiling (direct multiple shooting) on both evaluation sets: minutes
@@ -316,7 +316,7 @@ def _ceiling(plant, vf, ts, best: EvolvedProxy, X_all, base, fine, split: int, c
     """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
     _log(cfg, "optimal-control ceiling (direct multiple shooting)")
     hg = evaluate_policy(plant, HybridPolicy(plant, best.proxy, vf, ts.states, best.fitted, actions=fine), X_all, keep=True)
-    oc = optimal_control(plant, X_all, [base.trajectories, hg.trajectories], progress=cfg.progress)
+    oc = optimal_control(plant, X_all, [base.trajectories, hg.trajectories], jobs=cfg.jobs, progress=cfg.progress)
     out = _split_summary(oc.returns, performance_ratio(base.returns, oc.returns), split)
     out["improved"] = float(np.mean(oc.start >= 0))
     out["method"] = "direct multiple shooting (IPOPT), continuous actions, from the Baseline and best HybridGrid runs"
