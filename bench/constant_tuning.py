@@ -13,21 +13,17 @@ median over proxies, untuned (as stored in results.json) against tuned.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+from _stored_runs import StoredRun, print_table
 
 from casadi_sngp.experiment.evaluate import evaluate_policy
-from casadi_sngp.plants import get_plant
-from casadi_sngp.policy.baseline import BaselinePolicy
 from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.proxy.evolve import tune_proxy
 from casadi_sngp.proxy.fitness import OrderClassFitness
-from casadi_sngp.value import fuzzy_v_iteration
 
 METHODS = ("Raw", "Hybrid", "HybridGrid")
 
@@ -38,17 +34,12 @@ def _pr(record: dict, method: str) -> tuple[float, float]:
 
 
 def run(path: Path, rounds: int) -> list[str]:
-    results = json.loads((path / "results.json").read_text())
-    cfg = results["config"]
+    stored = StoredRun.load(path)
+    results, cfg, plant, vf, ts = stored.results, stored.config, stored.plant, stored.value_function, stored.training_set
     if cfg.get("tune_constants"):
         raise SystemExit(f"{path}: this run already tuned its constants; give an untuned run")
-    plant = get_plant(results["benchmark"])
-    vf = fuzzy_v_iteration(plant)
-    ts = make_training_set(plant, vf, weighting=cfg["weighting"])
     fitness = OrderClassFitness(ts)
-    X = np.vstack([results["initial_states"], results["heldout_initial_states"]])
-    split = len(results["initial_states"])
-    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
+    X, split, base = stored.states, stored.split, stored.baseline
     fine = action_grid(plant, cfg["grid_points"])
     tuned, seconds = [], []
     for record in results["proxies"]:
@@ -67,7 +58,7 @@ def run(path: Path, rounds: int) -> list[str]:
             entry["methods"][m] = {"average_pr": float(pr[:split].mean()), "heldout": {"average_pr": float(pr[split:].mean())}}
         tuned.append(entry)
     rows = []
-    label = f"{results['benchmark']} seed {cfg['seed']}"
+    label = stored.label
     for name, records in (("untuned", results["proxies"]), ("tuned", tuned)):
         best = int(np.argmax([_pr(r, "HybridGrid")[0] for r in records]))
         cells = [f"{records[best]['coverage']:.1%}", f"{np.median([r['coverage'] for r in records]):.1%}",
@@ -87,13 +78,9 @@ def main(argv=None) -> None:
     ap.add_argument("runs", nargs="+", type=Path, help="output directories of untuned reproduce runs")
     ap.add_argument("--rounds", type=int, default=250)
     args = ap.parse_args(argv)
-    print("| run | constants | best coverage | median coverage | median fitness | Raw best (median), eval / held-out "
-          "| Hybrid best (median) | HybridGrid best (median) | tuning s / proxy |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for path in args.runs:
-        for row in run(path, args.rounds):
-            print(row, flush=True)
-
+    header = ["run", "constants", "best coverage", "median coverage", "median fitness", "Raw best (median), eval / held-out",
+              "Hybrid best (median)", "HybridGrid best (median)", "tuning s / proxy"]
+    print_table(header, args.runs, lambda path: run(path, args.rounds))
 
 if __name__ == "__main__":
     main()

@@ -2,6 +2,7 @@
 
 from .base import ArgmaxPolicy, Policy, candidate_next_states
 from .baseline import BaselinePolicy, baseline_policy, rhs_values
+from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
 from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy
 
 __all__ = [
@@ -17,4 +18,7 @@ __all__ = [
     "raw_policy",
     "hybrid_policy",
     "hybrid_grid_policy",
+    "ContinuousProxyPolicy",
+    "hybrid_continuous_policy",
+    "proxy_objective",
 ]
