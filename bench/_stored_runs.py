@@ -34,7 +34,7 @@ class StoredRun:
         return f"{self.results['benchmark']} seed {self.config['seed']}"
 
     @classmethod
-    def load(cls, path: Path) -> "StoredRun":
+    def load(cls, path: Path) -> StoredRun:
         results = json.loads((Path(path) / "results.json").read_text())
         cfg = results["config"]
         plant = get_plant(results["benchmark"])

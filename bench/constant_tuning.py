@@ -21,9 +21,9 @@ from _stored_runs import StoredRun, print_table
 
 from casadi_sngp.experiment.evaluate import evaluate_policy
 from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.proxy.evolve import tune_proxy
 from casadi_sngp.proxy.fitness import OrderClassFitness
+from casadi_sngp.proxy.proxy import Proxy
 
 METHODS = ("Raw", "Hybrid", "HybridGrid")
 

@@ -7,7 +7,12 @@ from casadi_sngp import fuzzy_v_iteration, magman
 from casadi_sngp.proxy import OrderClassFitness, make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, tune_proxy
 from casadi_sngp.proxy.proxy import Proxy
-from casadi_sngp.sngp.constants import _evaluate_batch, expression_constants, tune_constants, with_constants
+from casadi_sngp.sngp.constants import (
+    _evaluate_batch,
+    expression_constants,
+    tune_constants,
+    with_constants,
+)
 from casadi_sngp.sngp.expression import Expression, ExprNode
 
 X = np.linspace(-1.0, 1.0, 41)[:, None]
@@ -110,6 +115,6 @@ def test_tune_proxy_keeps_a_proxy_it_cannot_improve(training_set):
     ts = training_set
     # a constant proxy ranks every action alike; moving its one constant changes nothing
     flat = Proxy(Expression((ExprNode("const", value=1.0),), tuple(ts.plant.state_names)))
-    proxy, fitted, score = tune_proxy(flat, ts, rounds=20, seed=0)
+    proxy, _, score = tune_proxy(flat, ts, rounds=20, seed=0)
     assert proxy.expression is flat.expression
     assert score == OrderClassFitness(ts)(flat(ts.inputs()).reshape(1, -1))[0]

@@ -8,7 +8,11 @@ import pytest
 from casadi_sngp import fuzzy_v_iteration, magman
 from casadi_sngp.plants import make_plant
 from casadi_sngp.policy import HybridPolicy, RawPolicy, action_grid
-from casadi_sngp.policy.continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
+from casadi_sngp.policy.continuous import (
+    ContinuousProxyPolicy,
+    hybrid_continuous_policy,
+    proxy_objective,
+)
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy

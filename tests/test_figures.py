@@ -3,7 +3,11 @@
 import numpy as np
 
 from casadi_sngp import fuzzy_v_iteration, magman, pendulum
-from casadi_sngp.experiment.figures import _break_at_wraps, plot_pr, plot_value_trajectory
+from casadi_sngp.experiment.figures import (
+    _break_at_wraps,
+    plot_pr,
+    plot_value_trajectory,
+)
 
 
 def test_a_wrapping_angle_breaks_the_path_and_nothing_else_does():
