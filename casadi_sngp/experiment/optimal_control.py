@@ -16,6 +16,7 @@ guesses are policy trajectories, at least as good as each of them.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from dataclasses import dataclass
@@ -173,9 +174,11 @@ def optimal_control(
     else:
         from joblib import Parallel, delayed
 
-        # interleaved shares balance the cheap and the hard states between the workers
-        shares = [np.arange(k, n, jobs) for k in range(jobs)]
-        parts = Parallel(n_jobs=jobs, verbose=5 if progress else 0)(
+        # interleaved shares balance the cheap and the hard states; several per worker so that progress
+        # shows while they run (a worker builds the NLP once and keeps it for its later shares)
+        tasks = min(n, _TASKS_PER_WORKER * jobs)
+        shares = [np.arange(k, n, tasks) for k in range(tasks)]
+        parts = Parallel(n_jobs=jobs, verbose=10 if progress else 0)(
             delayed(_solve_states)(plant, T, max_iter, max_defect, X0[idx], [_rows(g, idx) for g in guesses], False)
             for idx in shares
         )
@@ -190,9 +193,28 @@ def _rows(traj: Trajectories, idx: np.ndarray) -> Trajectories:
     return Trajectories(states=traj.states[idx], actions=traj.actions[idx], rewards=traj.rewards[idx], ts=traj.ts)
 
 
+#: tasks per worker process when the states are shared out (progress granularity)
+_TASKS_PER_WORKER = 5
+#: the NLPs built in this process, by what they are built from (a worker reuses its NLP across tasks)
+_NLP_CACHE: dict[str, MultipleShooting] = {}
+
+
+def _multiple_shooting(plant: Plant, T: int, max_iter: int) -> MultipleShooting:
+    parts = [plant.raw_transition.serialize(), plant.reward_function.serialize(),
+             plant.smooth_reward_function.serialize() if plant.smooth_reward_function is not None else "",
+             repr((plant.boundary, plant.state_lower.tolist(), plant.state_upper.tolist(),
+                   plant.action_lower.tolist(), plant.action_upper.tolist(), T, max_iter))]
+    key = hashlib.sha256("\n".join(parts).encode()).hexdigest()
+    ms = _NLP_CACHE.get(key)
+    if ms is None:
+        _NLP_CACHE.clear()  # one NLP at a time is what a run needs; do not pile them up
+        ms = _NLP_CACHE[key] = MultipleShooting(plant, T, max_iter=max_iter)
+    return ms
+
+
 def _solve_states(plant, T, max_iter, max_defect, X0, guesses, progress):
     """Solve every row of X0 from every guess; per row the best of the guesses and the solutions."""
-    ms = MultipleShooting(plant, T, max_iter=max_iter)
+    ms = _multiple_shooting(plant, T, max_iter)
     n = X0.shape[0]
     states = np.empty((n, T + 1, plant.n_states))
     actions = np.empty((n, T, plant.n_actions))
