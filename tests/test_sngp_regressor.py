@@ -93,6 +93,7 @@ _Y = _X[:, 0]
         ({"constants": ()}, _X, _Y, "at least one constant"),
         ({"linear_scaling": "yes"}, _X, _Y, "linear_scaling"),
         ({"max_iterations": -1}, _X, _Y, "max_iterations"),
+        ({"tune_constants": -1}, _X, _Y, "tune_constants must be an integer >= 0"),
     ],
 )
 def test_bad_input(params, X, y, match):
@@ -132,3 +133,22 @@ def test_export_delegation(fitted, data):
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
     F = fitted.to_casadi(kind="MX", name="m")
     assert F.name() == "m"
+
+
+@pytest.mark.parametrize("linear_scaling", [True, False])
+def test_constant_tuning_fits_better_and_stays_seeded(linear_scaling):
+    X = np.linspace(-2.0, 2.0, 60)[:, None]
+    y = 1.7 * np.sin(0.8 * X[:, 0]) + 0.3
+    kw = dict(max_iterations=300, random_state=4, linear_scaling=linear_scaling)
+    plain = SNGPRegressor(**kw).fit(X, y)
+    tuned = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
+    again = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
+    assert plain.constant_tuning_ is None
+    t = tuned.constant_tuning_
+    assert t.fitness_before == pytest.approx(plain.fitness_, rel=1e-9)
+    # same search, then a strictly better fit, reported as the model's own training MSE
+    assert tuned.result_.best_fitness == plain.result_.best_fitness
+    assert tuned.fitness_ < plain.fitness_
+    assert tuned.fitness_ == pytest.approx(np.mean((tuned.predict(X) - y) ** 2), rel=1e-6)
+    assert again.expression_ == tuned.expression_ and again.fitness_ == tuned.fitness_
+    assert "tune_constants" in tuned.get_params()

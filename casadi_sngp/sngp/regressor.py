@@ -12,7 +12,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .._checks import check_finite, check_kwargs
+from .._checks import check_finite, check_kwargs, check_positive_int
+from .constants import tune_constants
 from .engine import SNGP, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
@@ -29,10 +30,12 @@ class SNGPRegressor:
     ``time_limit`` (s), ``target_fitness`` (stop when the training (scaled) MSE ≤ it), ``linear_scaling``,
     ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
     ``head_functions`` (None → SPEC F_e), ``mutations_per_iteration``, ``move_best``, ``selection``,
-    ``random_state``, ``progress``, ``callback``.
+    ``tune_constants`` (rounds of hill climbing on the evolved shape's constants on the same fitness,
+    after the search, then the scaling refitted; 0: off), ``random_state``, ``progress``, ``callback``.
 
     Fitted attributes: ``expression_``, ``fitness_`` (training MSE), ``history_``, ``n_features_in_``,
-    ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling).
+    ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling),
+    ``constant_tuning_`` (the :class:`~casadi_sngp.sngp.constants.ConstantTuning` of the shape, or None).
     """
 
     def __init__(
@@ -50,6 +53,7 @@ class SNGPRegressor:
         mutations_per_iteration: int = 1,
         move_best: str | None = None,
         selection: str = "depthwise",
+        tune_constants: int = 0,
         random_state: int | None = None,
         progress: bool = False,
         callback: Callable[[int, float], bool] | None = None,
@@ -68,6 +72,7 @@ class SNGPRegressor:
         self.mutations_per_iteration = mutations_per_iteration
         self.move_best = move_best
         self.selection = selection
+        self.tune_constants = tune_constants
         self.random_state = random_state
         self.progress = progress
         self.callback = callback
@@ -75,7 +80,7 @@ class SNGPRegressor:
     _PARAMS = (
         "population_size", "head_fraction", "max_iterations", "time_limit", "target_fitness",
         "linear_scaling", "constants", "functions", "head_functions", "mutations_per_iteration",
-        "move_best", "selection", "random_state", "progress", "callback",
+        "move_best", "selection", "tune_constants", "random_state", "progress", "callback",
     )
 
     # scikit-learn compatibility (no sklearn import needed)
@@ -150,20 +155,29 @@ class SNGPRegressor:
         check_finite(y, "y")
         if not isinstance(self.linear_scaling, (bool, np.bool_)):
             raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
+        check_positive_int(self.tune_constants, "tune_constants", minimum=0)
         engine = self._engine()
         engine.sizes(X.shape[1])  # L too small for the terminals -> ValueError before any work
         fitness = MSEFitness(y, linear_scaling=bool(self.linear_scaling))
         result = engine.run(X, fitness)
-        best_out = result.population.outputs[result.best_index]
+        shape, best = result.best_expression, float(result.best_fitness)
+        self.constant_tuning_ = None
+        if self.tune_constants:
+            # tune the evolved shape on the search's own fitness (with linear scaling, a and b stay closed-form)
+            seed = None if self.random_state is None else np.random.SeedSequence([int(self.random_state), 7])
+            tuning = tune_constants(shape, X, fitness, rounds=int(self.tune_constants), seed=seed)
+            self.constant_tuning_ = tuning
+            shape, best = tuning.expression, min(best, tuning.fitness_after)
+        out = shape.evaluate(X) if shape is not result.best_expression else result.population.outputs[result.best_index]
         if self.linear_scaling:
-            a, b = fitness.scaling(best_out[None, :])
+            a, b = fitness.scaling(out[None, :])
             a, b = float(a[0]), float(b[0])
         else:
             a, b = 0.0, 1.0
         self.result_: SNGPResult = result
         self.scaling_ = (a, b)
-        self.expression_: Expression = _scaled(result.best_expression, a, b)
-        self.fitness_ = float(result.best_fitness)
+        self.expression_: Expression = _scaled(shape, a, b)
+        self.fitness_ = best
         self.history_ = result.history
         self.n_features_in_ = X.shape[1]
         return self
