@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import io
+
 import numpy as np
 
 __all__ = ["plot_pr", "plot_coverage", "plot_value_trajectory", "plot_time_response"]
@@ -10,21 +13,25 @@ _COLORS = {"Baseline": "0.3", "Raw": "tab:orange", "Hybrid": "tab:blue", "Hybrid
            "optimal control (ceiling)": "tab:purple"}
 
 
-def _figure(*args, **kwargs):
-    # the object-oriented API: no pyplot state, safe in scripts, tests and notebooks alike
+@functools.cache
+def _shown_figure_class():
+    # matplotlib loads on first use only; one subclass for every figure
     from matplotlib.figure import Figure
 
-    class _ShownFigure(Figure):
+    class ShownFigure(Figure):
         """A Figure that Jupyter shows as PNG whatever the matplotlib backend (no pyplot needed)."""
 
         def _repr_png_(self) -> bytes:
-            from io import BytesIO
-
-            buf = BytesIO()
+            buf = io.BytesIO()
             self.savefig(buf, format="png")
             return buf.getvalue()
 
-    return _ShownFigure(*args, **kwargs)
+    return ShownFigure
+
+
+def _figure(*args, **kwargs):
+    # the object-oriented API: no pyplot state, safe in scripts, tests and notebooks alike
+    return _shown_figure_class()(*args, **kwargs)
 
 
 def plot_pr(pr_by_method: dict[str, np.ndarray], title: str = ""):

@@ -17,7 +17,6 @@ guesses are policy trajectories, at least as good as each of them.
 from __future__ import annotations
 
 import hashlib
-import os
 import sys
 from dataclasses import dataclass
 
@@ -26,6 +25,7 @@ import numpy as np
 
 from .._checks import check_positive_int
 from ..plants.plant import Plant
+from ._parallel import worker_count
 from .simulate import Trajectories, horizon_steps
 
 __all__ = ["OptimalControlResult", "optimal_control", "MultipleShooting", "SMOOTHING"]
@@ -167,7 +167,7 @@ def optimal_control(
         if g.states.shape != (X0.shape[0], T + 1, plant.n_states) or not np.allclose(g.states[:, 0], X0):
             raise ValueError(f"every guess must start at X0 and last {T} steps; got states of shape {g.states.shape}")
     n = X0.shape[0]
-    jobs = min(n, jobs if jobs is not None else (os.cpu_count() or 1))
+    jobs = worker_count(jobs, n)
     if jobs <= 1:
         parts = [_solve_states(plant, T, max_iter, max_defect, X0, guesses, progress)]
         order = np.arange(n)

@@ -7,7 +7,6 @@ joblib when ``jobs > 1`` — same results for any number of workers.
 
 from __future__ import annotations
 
-import os
 import sys
 import tempfile
 import time
@@ -23,6 +22,7 @@ from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import SEARCH_FEATURES, EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.training import WEIGHTINGS, make_training_set
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
+from ._parallel import worker_count
 from .checkpoint import SNGP_FIELDS, checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
@@ -181,7 +181,7 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> tuple[list[Evolved
     resumed = len(seeds) - len(todo)
     if resumed:
         _log(cfg, f"resumed {resumed} of {len(seeds)} proxies from {Path(cfg.out) / 'checkpoints'}")
-    jobs = min(len(todo), cfg.jobs if cfg.jobs is not None else (os.cpu_count() or 1))
+    jobs = worker_count(cfg.jobs, len(todo))
     if jobs <= 1:
         bar = _bar(cfg, len(todo), "evolving proxies") if todo else None
         for k in todo:

@@ -9,6 +9,7 @@ import numpy as np
 
 from .._checks import check_choice
 from ..sngp.constants import tune_constants as _tune
+from ..sngp.constants import tuning_seed
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
@@ -158,10 +159,6 @@ def evolve_proxy(
     )
 
 
-#: stream tag of the constant-tuning random numbers (apart from SNGP's own stream of the same seed)
-_TUNE_STREAM = 7
-
-
 def tune_proxy(proxy: Proxy, training_set: ProxyTrainingSet, fitness=None, *, rounds: int = 250, seed: int = 0):
     """Tune ``proxy``'s constants on the order-class fitness; returns ``(proxy, fitted flags, fitness)``.
 
@@ -175,8 +172,7 @@ def tune_proxy(proxy: Proxy, training_set: ProxyTrainingSet, fitness=None, *, ro
     score = float(fitness(P.T.reshape(1, -1))[0])
     before = {"fitness": score, "coverage": float(fitted.mean()), "rounds": int(rounds)}
     info = {**proxy.info, "constant_tuning": before}
-    stream = np.random.SeedSequence([int(seed), _TUNE_STREAM])
-    tuning = _tune(proxy.expression, training_set.inputs(), fitness, rounds=int(rounds), seed=stream)
+    tuning = _tune(proxy.expression, training_set.inputs(), fitness, rounds=int(rounds), seed=tuning_seed(seed))
     if tuning.expression is not proxy.expression:
         candidate = Proxy(tuning.expression, inputs=proxy.inputs, info=info)
         P_new = training_set.proxy_scores(candidate)

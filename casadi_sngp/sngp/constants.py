@@ -21,12 +21,19 @@ from .._checks import check_positive_int
 from .expression import Expression
 from .primitives import HEAD_LIMIT, PRIMITIVES
 
-__all__ = ["ConstantTuning", "tune_constants", "expression_constants", "with_constants"]
+__all__ = ["ConstantTuning", "tune_constants", "tuning_seed", "expression_constants", "with_constants"]
 
 #: relative step sizes are drawn log-uniformly from this range (10^-4 … 10^-1)
 STEP_RANGE = (-4.0, -1.0)
 #: a step also moves a constant by STEP_ABSOLUTE · step in absolute terms, so zero constants can move
 STEP_ABSOLUTE = 0.1
+#: stream tag of the tuning random numbers, apart from the search's own stream of the same seed
+TUNE_STREAM = 7
+
+
+def tuning_seed(seed: int | None) -> np.random.SeedSequence | None:
+    """The tuning stream of a search seeded ``seed`` (None stays None: fresh entropy)."""
+    return None if seed is None else np.random.SeedSequence([int(seed), TUNE_STREAM])
 
 
 @dataclass(frozen=True)
@@ -83,7 +90,7 @@ def tune_constants(
     *,
     rounds: int = 250,
     batch: int = 8,
-    seed: int | np.random.SeedSequence = 0,
+    seed: int | np.random.SeedSequence | None = 0,
 ) -> ConstantTuning:
     """Hill-climb the constants of ``expression`` on ``fitness`` of its outputs at X (n, n_variables).
 

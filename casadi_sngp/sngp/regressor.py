@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .._checks import check_finite, check_kwargs, check_positive_int
-from .constants import tune_constants
+from .constants import tune_constants, tuning_seed
 from .engine import SNGP, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
@@ -164,11 +164,12 @@ class SNGPRegressor:
         self.constant_tuning_ = None
         if self.tune_constants:
             # tune the evolved shape on the search's own fitness (with linear scaling, a and b stay closed-form)
-            seed = None if self.random_state is None else np.random.SeedSequence([int(self.random_state), 7])
-            tuning = tune_constants(shape, X, fitness, rounds=int(self.tune_constants), seed=seed)
+            tuning = tune_constants(shape, X, fitness, rounds=int(self.tune_constants), seed=tuning_seed(self.random_state))
             self.constant_tuning_ = tuning
-            shape, best = tuning.expression, min(best, tuning.fitness_after)
-        out = shape.evaluate(X) if shape is not result.best_expression else result.population.outputs[result.best_index]
+        tuned = self.constant_tuning_ is not None and self.constant_tuning_.expression is not shape
+        if tuned:
+            shape, best = self.constant_tuning_.expression, self.constant_tuning_.fitness_after
+        out = shape.evaluate(X) if tuned else result.population.outputs[result.best_index]
         if self.linear_scaling:
             a, b = fitness.scaling(out[None, :])
             a, b = float(a[0]), float(b[0])
