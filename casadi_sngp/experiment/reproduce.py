@@ -251,7 +251,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     t0 = time.perf_counter()
     base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all, keep=cfg.ceiling)
     fine = action_grid(plant, cfg.grid_points)
-    proxies_out = []
+    proxies_out, hybrid_grid_runs = [], []
     bar = _bar(cfg, len(evolved), "evaluating")
     for ev in evolved:
         policies = {
@@ -259,8 +259,11 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
             "Hybrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted),
             "HybridGrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted, actions=fine),
         }
-        evals = {m: evaluate_policy(plant, p, X_all, base.returns) for m, p in policies.items()}
+        # the ceiling starts from the best proxy's HybridGrid runs: keep them rather than simulate again
+        evals = {m: evaluate_policy(plant, p, X_all, base.returns, keep=cfg.ceiling and m == "HybridGrid")
+                 for m, p in policies.items()}
         proxies_out.append(_proxy_record(ev, evals, split))
+        hybrid_grid_runs.append(evals["HybridGrid"].trajectories)
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -271,7 +274,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     ceiling = None
     if cfg.ceiling:
         t0 = time.perf_counter()
-        ceiling = _ceiling(plant, vf, ts, evolved[best], X_all, base, fine, split, cfg)
+        ceiling = _ceiling(plant, X_all, base, hybrid_grid_runs[best], split, cfg)
         timings["ceiling"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     results = {
@@ -312,11 +315,10 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, **kwar
     return out
 
 
-def _ceiling(plant, vf, ts, best: EvolvedProxy, X_all, base, fine, split: int, cfg: ReproduceConfig) -> dict:
+def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceConfig) -> dict:
     """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
     _log(cfg, "optimal-control ceiling (direct multiple shooting)")
-    hg = evaluate_policy(plant, HybridPolicy(plant, best.proxy, vf, ts.states, best.fitted, actions=fine), X_all, keep=True)
-    oc = optimal_control(plant, X_all, [base.trajectories, hg.trajectories], jobs=cfg.jobs, progress=cfg.progress)
+    oc = optimal_control(plant, X_all, [base.trajectories, best_hybrid_grid], jobs=cfg.jobs, progress=cfg.progress)
     out = _split_summary(oc.returns, performance_ratio(base.returns, oc.returns), split)
     out["improved"] = float(np.mean(oc.start >= 0))
     out["method"] = "direct multiple shooting (IPOPT), continuous actions, from the Baseline and best HybridGrid runs"
