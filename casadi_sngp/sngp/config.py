@@ -1,0 +1,159 @@
+"""``SNGPConfig``: every setting of an SNGP search in one frozen, validated object.
+
+The defaults are the paper's (SPEC §5: L = 200, head and tail halves, 5000 iterations, 300 s). The
+engine (:class:`~casadi_sngp.sngp.SNGP`), :class:`~casadi_sngp.sngp.SNGPRegressor`,
+:func:`~casadi_sngp.proxy.evolve_proxy`, the experiment's configuration, its checkpoint key and the
+command line all read the search settings from here: a new option is one new field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._checks import check_choice, check_finite, check_positive_int
+from .._settings import names, nonnegative_int, number, numbers, positive_int, setting
+from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS, get_primitive
+
+__all__ = ["SNGPConfig", "DEFAULT_CONSTANTS", "SELECTIONS", "MOVE_SIDES", "paper_config"]
+
+#: default constant terminals (the paper does not list its constants; the head builds others from these)
+DEFAULT_CONSTANTS: tuple[float, ...] = (-1.0, 0.1, 0.5, 1.0, 2.0, 3.0, 10.0)
+SELECTIONS = ("depthwise", "uniform")
+MOVE_SIDES = ("left", "right")
+
+#: settings that were in every proxy checkpoint key from the start; any other field enters the key only
+#: when it differs from its default, so checkpoints written before the field existed still match
+_ALWAYS_KEYED = ("max_iterations", "time_limit", "population_size", "head_fraction", "selection",
+                 "restart_after", "move_best")
+#: the checkpoint key's name of a field, where it differs
+_KEY_NAMES = {"max_iterations": "iterations"}
+
+
+def _optional_positive_int(text: str):
+    return None if text.strip().lower() in ("none", "off", "") else positive_int(text)
+
+
+def _function_names(funcs, name: str) -> tuple[str, ...]:
+    if isinstance(funcs, str):
+        raise ValueError(f"{name} must be a sequence of function names, not the string {funcs!r}")
+    try:
+        funcs = tuple(funcs)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of function names; got {funcs!r}") from None
+    for f in funcs:
+        if not isinstance(f, str):
+            raise ValueError(f"{name}: function names must be strings; got {f!r}")
+        get_primitive(f)  # ValueError with a did-you-mean hint
+    return tuple(dict.fromkeys(funcs))  # duplicates dropped, order kept
+
+
+def _real(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class SNGPConfig:
+    """Settings of one SNGP search (validated on construction; ``ValueError`` names the bad field)."""
+
+    population_size: int = setting(200, "SNGP population size L (every node, terminals included)", parse=positive_int)
+    head_fraction: float = setting(
+        0.5, "share of the function nodes in the constant-valued head, in [0, 1) (the paper: 0.5)", parse=number)
+    head_functions: tuple[str, ...] = setting(HEAD_FUNCTIONS, "head function set F_e, comma-separated", parse=names)
+    tail_functions: tuple[str, ...] = setting(TAIL_FUNCTIONS, "tail function set F_s, comma-separated", parse=names)
+    constants: tuple[float, ...] = setting(DEFAULT_CONSTANTS, "constant terminals, comma-separated", parse=numbers)
+    max_iterations: int = setting(5000, "SNGP iterations per run (the paper: 5000)", flag="--iterations",
+                                  parse=nonnegative_int)
+    time_limit: float | None = setting(300.0, "seconds per SNGP run (None: no limit)", parse=number)
+    target_fitness: float | None = setting(None, "stop a run once its best fitness is at most this", parse=number)
+    mutations_per_iteration: int = setting(1, "smut mutations per iteration, accepted or undone together",
+                                           parse=positive_int)
+    selection: str = setting("depthwise", "node selection: depthwise (SPEC §5) or uniform (Jackson's SNGP)",
+                             choices=SELECTIONS)
+    restart_after: int | None = setting(None, "restart from a fresh population after this many iterations "
+                                        "without gain (off: never)", parse=_optional_positive_int)
+    move_best: str | None = setting(None, "copy the best expression to the start (left) or end (right) of "
+                                    "the population every move-interval iterations (off by default)",
+                                    choices=MOVE_SIDES)
+    move_interval: int = setting(50, "iterations between two moves of the best expression", parse=positive_int)
+    tune_constants: int = setting(0, "rounds of hill climbing on the best expression's constants after the "
+                                  "search (0: off)", metavar="ROUNDS", parse=nonnegative_int)
+
+    def __post_init__(self) -> None:
+        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 (frozen)
+        set_("population_size", check_positive_int(self.population_size, "population_size", minimum=2))
+        hf = self.head_fraction
+        if not _real(hf) or not 0.0 <= hf < 1.0:
+            raise ValueError(f"head_fraction must be a number in [0, 1); got {hf!r}")
+        set_("head_fraction", float(hf))
+        set_("head_functions", _function_names(self.head_functions, "head_functions"))
+        set_("tail_functions", _function_names(self.tail_functions, "tail_functions"))
+        if not self.tail_functions:
+            raise ValueError("tail_functions is empty: the tail needs at least one function")
+        consts = np.atleast_1d(np.asarray(self.constants if self.constants is not None else (), dtype=float))
+        if consts.ndim != 1:
+            raise ValueError(f"constants must be a 1-D sequence of numbers; got shape {consts.shape}")
+        check_finite(consts, "constants")
+        set_("constants", tuple(float(c) for c in consts))
+        set_("max_iterations", check_positive_int(self.max_iterations, "max_iterations", minimum=0))
+        tl = self.time_limit
+        if tl is not None and (not _real(tl) or not tl > 0 or math.isnan(tl)):
+            raise ValueError(f"time_limit must be a positive number of seconds or None; got {tl!r}")
+        set_("time_limit", None if tl is None else float(tl))
+        tf = self.target_fitness
+        if tf is not None and (not _real(tf) or math.isnan(tf)):
+            raise ValueError(f"target_fitness must be a number or None; got {tf!r}")
+        set_("target_fitness", None if tf is None else float(tf))
+        set_("mutations_per_iteration", check_positive_int(self.mutations_per_iteration, "mutations_per_iteration"))
+        check_choice(self.selection, SELECTIONS, "selection")
+        if self.restart_after is not None:
+            set_("restart_after", check_positive_int(self.restart_after, "restart_after"))
+        if self.move_best is not None:
+            check_choice(self.move_best, MOVE_SIDES, "move_best")
+        set_("move_interval", check_positive_int(self.move_interval, "move_interval"))
+        set_("tune_constants", check_positive_int(self.tune_constants, "tune_constants", minimum=0))
+        # the head needs constants and functions: checked here so a bad configuration fails before data arrive
+        if self.head_fraction > 0 and not self.constants:
+            raise ValueError("the head needs at least one constant: pass constants or head_fraction=0")
+        if self.head_fraction > 0 and not self.head_functions:
+            raise ValueError("head_functions is empty: pass functions or head_fraction=0")
+
+    def replace(self, **changes) -> "SNGPConfig":
+        """A copy with ``changes`` (validated; unknown names get a "did you mean" hint)."""
+        from .._checks import check_kwargs
+
+        check_kwargs(changes, [f.name for f in dataclasses.fields(self)], "SNGPConfig")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON (tuples as lists)."""
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SNGPConfig":
+        if not isinstance(data, dict):
+            raise ValueError(f"an SNGP configuration must be a JSON object; got {type(data).__name__}")
+        from .._settings import build
+
+        return build(cls, "SNGPConfig", dict(data))
+
+    def key(self) -> dict[str, Any]:
+        """The settings a search result depends on, as plain JSON, for checkpoint keys. The fields that
+        were keyed from the start always appear (under their original names); every other field only
+        when it differs from its default, so keys written before it existed still match."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in _ALWAYS_KEYED or value != f.default:
+                out[_KEY_NAMES.get(f.name, f.name)] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+def paper_config(**changes) -> SNGPConfig:
+    """The paper's settings (SPEC §5), with ``changes``."""
+    return SNGPConfig().replace(**changes)
