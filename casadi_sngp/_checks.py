@@ -7,7 +7,17 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-__all__ = ["UnknownKeywordError", "check_kwargs", "as_batch", "check_positive_int", "check_finite", "check_choice"]
+__all__ = [
+    "UnknownKeywordError", "check_kwargs", "did_you_mean", "as_batch", "check_positive_int", "check_number",
+    "is_real", "check_finite", "check_choice",
+]
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest known name, else ``"; known: a, b, c"``."""
+    known = [str(k) for k in known]
+    close = difflib.get_close_matches(str(name), known, n=1)
+    return f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(sorted(known))}"
 
 
 def check_kwargs(given: Mapping[str, object], allowed: Iterable[str], where: str) -> None:
@@ -15,9 +25,7 @@ def check_kwargs(given: Mapping[str, object], allowed: Iterable[str], where: str
     allowed = list(allowed)
     for name in given:
         if name not in allowed:
-            close = difflib.get_close_matches(name, allowed, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; allowed: {', '.join(sorted(allowed))}"
-            raise UnknownKeywordError(f"{where}: unknown keyword argument {name!r}{hint}")
+            raise UnknownKeywordError(f"{where}: unknown keyword argument {name!r}{did_you_mean(name, allowed)}")
 
 
 class UnknownKeywordError(ValueError, TypeError):
@@ -48,6 +56,40 @@ def check_positive_int(value, name: str, *, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
     return int(value)
+
+
+def is_real(value) -> bool:
+    """A real number (Python or NumPy), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_number(
+    value,
+    name: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    strict_minimum: bool = False,
+    strict_maximum: bool = False,
+    allow_none: bool = False,
+) -> float | None:
+    """``value`` as a finite float inside the given bounds (``None`` passes when ``allow_none``);
+    otherwise a ``ValueError`` that names ``name``, the accepted range and the value."""
+    if value is None and allow_none:
+        return None
+    lo = "" if minimum is None else ("> " if strict_minimum else ">= ") + f"{minimum:g}"
+    hi = "" if maximum is None else ("< " if strict_maximum else "<= ") + f"{maximum:g}"
+    what = "a finite number" + (f" {lo}" if lo else "") + (" and" if lo and hi else "") + (f" {hi}" if hi else "")
+    if allow_none:
+        what += " or None"
+    ok = is_real(value) and np.isfinite(value)
+    if ok and minimum is not None:
+        ok = value > minimum if strict_minimum else value >= minimum
+    if ok and maximum is not None:
+        ok = value < maximum if strict_maximum else value <= maximum
+    if not ok:
+        raise ValueError(f"{name} must be {what}; got {value!r}")
+    return float(value)
 
 
 def check_choice(value, choices: Iterable[str], name: str) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .._checks import check_choice, check_finite, check_positive_int
+from .._checks import check_choice, check_finite, check_kwargs, check_positive_int, is_real
 from .._settings import names, nonnegative_int, number, numbers, positive_int, setting
 from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS, get_primitive
 
@@ -52,10 +52,6 @@ def _function_names(funcs, name: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(funcs))  # duplicates dropped, order kept
 
 
-def _real(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 @dataclass(frozen=True)
 class SNGPConfig:
     """Settings of one SNGP search (validated on construction; ``ValueError`` names the bad field)."""
@@ -87,7 +83,7 @@ class SNGPConfig:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 (frozen)
         set_("population_size", check_positive_int(self.population_size, "population_size", minimum=2))
         hf = self.head_fraction
-        if not _real(hf) or not 0.0 <= hf < 1.0:
+        if not is_real(hf) or not 0.0 <= hf < 1.0:
             raise ValueError(f"head_fraction must be a number in [0, 1); got {hf!r}")
         set_("head_fraction", float(hf))
         set_("head_functions", _function_names(self.head_functions, "head_functions"))
@@ -101,11 +97,11 @@ class SNGPConfig:
         set_("constants", tuple(float(c) for c in consts))
         set_("max_iterations", check_positive_int(self.max_iterations, "max_iterations", minimum=0))
         tl = self.time_limit
-        if tl is not None and (not _real(tl) or not tl > 0 or math.isnan(tl)):
+        if tl is not None and (not is_real(tl) or not tl > 0 or math.isnan(tl)):
             raise ValueError(f"time_limit must be a positive number of seconds or None; got {tl!r}")
         set_("time_limit", None if tl is None else float(tl))
         tf = self.target_fitness
-        if tf is not None and (not _real(tf) or math.isnan(tf)):
+        if tf is not None and (not is_real(tf) or math.isnan(tf)):
             raise ValueError(f"target_fitness must be a number or None; got {tf!r}")
         set_("target_fitness", None if tf is None else float(tf))
         set_("mutations_per_iteration", check_positive_int(self.mutations_per_iteration, "mutations_per_iteration"))
@@ -124,8 +120,6 @@ class SNGPConfig:
 
     def replace(self, **changes) -> "SNGPConfig":
         """A copy with ``changes`` (validated; unknown names get a "did you mean" hint)."""
-        from .._checks import check_kwargs
-
         check_kwargs(changes, [f.name for f in dataclasses.fields(self)], "SNGPConfig")
         return dataclasses.replace(self, **changes)
 
