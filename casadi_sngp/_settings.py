@@ -43,8 +43,15 @@ def cli_fields(cls) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.metadata.get("cli", False)]
 
 
+def _negated(f: dataclasses.Field) -> bool:
+    """A switch that is on by default appears as ``--no-<name>``."""
+    return f.metadata.get("parse") is bool and f.default is True
+
+
 def _flag(f: dataclasses.Field) -> str:
-    return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+    if f.metadata.get("flag"):
+        return f.metadata["flag"]
+    return ("--no-" if _negated(f) else "--") + f.name.replace("_", "-")
 
 
 def _default_text(value) -> str:
@@ -68,10 +75,10 @@ def add_arguments(parser: argparse.ArgumentParser, cls, *, defaults=None, title:
                 kwargs["type"] = meta["parse"]
             if meta.get("choices"):
                 kwargs["choices"] = list(meta["choices"])
-            if meta.get("metavar"):
-                kwargs["metavar"] = meta["metavar"]
+            if not meta.get("choices"):
+                kwargs["metavar"] = meta.get("metavar") or _flag(f).lstrip("-").replace("-", "_").upper()
         text = meta.get("help", "")
-        if shown is not None:
+        if shown is not None and meta.get("parse") is not bool and "default" not in text:
             text += f" (default {_default_text(getattr(shown, f.name))})"
         kwargs["help"] = text.replace("%", "%%")
         group.add_argument(_flag(f), **kwargs)
@@ -84,7 +91,7 @@ def given_arguments(namespace: argparse.Namespace, cls) -> dict[str, Any]:
         value = getattr(namespace, f.name, None)
         if value is None or (f.metadata.get("parse") is bool and value is False):
             continue
-        out[f.name] = value
+        out[f.name] = (not value) if _negated(f) else value
     return out
 
 

@@ -24,7 +24,7 @@ def _comparable(results):
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ckpt")
-    return out, reproduce("magman", out=str(out), **SMALL).results
+    return out, reproduce("magman", out=str(out), **SMALL).results.to_dict()
 
 
 def _count_evolutions(monkeypatch, fail_at=None):
@@ -55,7 +55,7 @@ def test_every_proxy_is_checkpointed(first_run):
 def test_rerun_loads_the_checkpoints_and_gives_the_same_results(first_run, monkeypatch):
     out, results = first_run
     calls = _count_evolutions(monkeypatch)
-    again = reproduce("magman", out=str(out), write=False, **SMALL).results
+    again = reproduce("magman", out=str(out), write=False, **SMALL).results.to_dict()
     assert calls == [] and again["resumed_proxies"] == 2
     assert _comparable(again) == _comparable(results)
 
@@ -68,7 +68,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_pat
     assert checkpoint_path(tmp_path, 0).exists() and not checkpoint_path(tmp_path, 1).exists()
     assert not list((tmp_path / "checkpoints").glob(".*.tmp"))
     calls = _count_evolutions(monkeypatch)
-    resumed = reproduce("magman", out=str(tmp_path), **SMALL).results
+    resumed = reproduce("magman", out=str(tmp_path), **SMALL).results.to_dict()
     assert calls == [results["proxies"][1]["seed"]] and resumed["resumed_proxies"] == 1
     assert _comparable(resumed) == _comparable(results)
 
@@ -99,7 +99,7 @@ def test_damaged_or_stale_checkpoint_is_evolved_again_with_a_warning(first_run, 
     checkpoint_path(copy, 1).write_text(json.dumps(stale))
     calls = _count_evolutions(monkeypatch)
     with pytest.warns(RuntimeWarning) as record:
-        again = reproduce("magman", out=str(copy), write=False, **SMALL).results
+        again = reproduce("magman", out=str(copy), write=False, **SMALL).results.to_dict()
     messages = " ".join(str(w.message) for w in record)
     assert "damaged checkpoint" in messages and "stale checkpoint" in messages
     assert len(calls) == 2 and _comparable(again) == _comparable(results)

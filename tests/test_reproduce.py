@@ -9,10 +9,11 @@ import sympy
 from casadi_sngp.cli import main
 from casadi_sngp.experiment import reproduce as reproduce_module
 from casadi_sngp.experiment.reproduce import ReproduceConfig, reproduce
-from casadi_sngp.experiment.results_schema import validate_results
+from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.plants import get_plant
+from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.value import ValueFunction
 
 
@@ -63,12 +64,12 @@ def test_best_expression_string_reproduces_coverage(quick_run):
 
 def test_same_seed_same_results_any_number_of_workers():
     kw = dict(quick=True, sims=3, iterations=60, progress=False, write=False)
-    a = reproduce("magman", jobs=1, **kw).results
-    b = reproduce("magman", jobs=2, **kw).results
+    a = reproduce("magman", jobs=1, **kw).results.to_dict()
+    b = reproduce("magman", jobs=2, **kw).results.to_dict()
     for pa, pb in zip(a["proxies"], b["proxies"]):
         assert pa["expression"] == pb["expression"] and pa["seed"] == pb["seed"]
         assert pa["methods"]["HybridGrid"]["returns"] == pb["methods"]["HybridGrid"]["returns"]
-    c = reproduce("magman", jobs=1, seed=5, **kw).results
+    c = reproduce("magman", jobs=1, seed=5, **kw).results.to_dict()
     assert [p["seed"] for p in c["proxies"]] != [p["seed"] for p in a["proxies"]]
 
 
@@ -80,15 +81,18 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "sims": -3}, "sims must be an integer >= 1"),
         ({"benchmark": "pendulum", "iterations": 0}, "iterations must be an integer >= 1"),
         ({"benchmark": "pendulum", "seed": -1}, "seed must be a non-negative integer"),
-        ({"benchmark": "pendulum", "time_limit": 0.0}, "time_limit must be positive"),
-        ({"benchmark": "pendulum", "head_fraction": 1.0}, r"head_fraction must lie in \[0, 1\)"),
-        ({"benchmark": "pendulum", "selection": "best"}, "selection must be 'depthwise' or 'uniform'"),
+        ({"benchmark": "pendulum", "time_limit": 0.0}, "time_limit must be a positive number"),
+        ({"benchmark": "pendulum", "head_fraction": 1.0}, r"head_fraction must be a number in \[0, 1\)"),
+        ({"benchmark": "pendulum", "selection": "best"}, "selection must be one of"),
         ({"benchmark": "pendulum", "jobs": 0}, "jobs must be an integer >= 1"),
         ({"benchmark": "pendulum", "restart_after": 0}, "restart_after must be an integer >= 1"),
         ({"benchmark": "pendulum", "move_best": "up"}, "move_best must be one of"),
         ({"benchmark": "pendulum", "features": "fourier"}, "features must be one of"),
         ({"benchmark": "magman", "weighting": "gauss"}, "weighting must be one of"),
         ({"benchmark": "magman", "tune_constants": -1}, "tune_constants must be an integer >= 0"),
+        ({"benchmark": "magman", "mutations_per_iteration": 0}, "mutations_per_iteration must be an integer >= 1"),
+        ({"benchmark": "magman", "iteratoins": 5}, "did you mean 'iterations'"),
+        ({"benchmark": "magman", "tail_functions": ("add", "sinh")}, "did you mean 'sin'"),
     ],
 )
 def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
@@ -123,9 +127,12 @@ def test_cli_rejects_bad_input(capsys, tmp_path):
 
 def test_quick_budget_and_explicit_override():
     cfg = ReproduceConfig.make("magman", quick=True, iterations=50)
-    assert (cfg.proxies, cfg.iterations) == (2, 50)
+    assert (cfg.proxies, cfg.sngp.max_iterations) == (2, 50)
     default = ReproduceConfig.make("magman")
-    assert (default.proxies, default.iterations, default.head_fraction, default.sims) == (10, 20000, 0.0, 50)
+    assert (default.proxies, default.sngp.max_iterations, default.sngp.head_fraction, default.sims) == (10, 20000, 0.0, 50)
+    # the paper's SNGP settings stay one flag each away
+    paper = ReproduceConfig.make("magman", head_fraction=0.5, iterations=5000)
+    assert paper.sngp == SNGPConfig()
 
 
 def test_stored_fitness_uses_the_configured_weighting(quick_run):
@@ -152,7 +159,7 @@ def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
         c = np.array(rec_c["returns"])
         assert np.all(c >= np.array(rec_b["returns"]) - 1e-9) and np.all(c >= np.array(rec_h["returns"]) - 1e-9)
         assert rec_c["average_pr"] == pytest.approx(np.mean(np.array(rec_b["returns"]) / c))
-    assert 0 < ceiling["improved"] <= 1 and run.results["timings"]["ceiling"] > 0
+    assert 0 < ceiling["improved"] <= 1 and run.results.timings["ceiling"] > 0
     assert "Optimal-control ceiling" in (tmp_path / "table.md").read_text()
     broken = json.loads(json.dumps(data))
     del broken["ceiling"]["heldout"]["average_pr"]
@@ -162,9 +169,9 @@ def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
 
 def test_tuned_run_records_the_untuned_fit_and_never_fits_worse():
     kw = dict(proxies=2, iterations=120, sims=2, jobs=1, progress=False, write=False)
-    plain = reproduce("magman", **kw).results
-    tuned = reproduce("magman", tune_constants=30, **kw).results
-    assert tuned["config"]["tune_constants"] == 30
+    plain = reproduce("magman", **kw).results.to_dict()
+    tuned = reproduce("magman", tune_constants=30, **kw).results.to_dict()
+    assert tuned["config"]["sngp"]["tune_constants"] == 30
     for p, t in zip(plain["proxies"], tuned["proxies"]):
         before = t["expression_graph"]["info"]["constant_tuning"]
         # the record of the start is the untuned run's proxy, and tuning never fits worse

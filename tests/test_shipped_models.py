@@ -16,7 +16,7 @@ import sympy
 from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path, load_checkpoint
 from casadi_sngp.experiment.evaluate import evaluate_policy
 from casadi_sngp.experiment.reproduce import ReproduceConfig
-from casadi_sngp.experiment.results_schema import validate_results
+from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid
 from casadi_sngp.proxy import make_training_set
@@ -45,9 +45,9 @@ def shipped(request):
     results = validate_results(json.loads((folder / "results.json").read_text()))
     plant = get_plant(name)
     vf = ValueFunction.load(folder / "value_function.npz")
-    cfg = {k: v for k, v in results["config"].items() if k in ReproduceConfig.__dataclass_fields__}
-    ts = make_training_set(plant, vf, weighting=cfg["weighting"])
-    return name, folder, results, plant, vf, ts, ReproduceConfig(**cfg)
+    cfg = ReproduceConfig.from_dict(results["config"])
+    ts = make_training_set(plant, vf, weighting=cfg.weighting)
+    return name, folder, results, plant, vf, ts, cfg
 
 
 def test_value_function_is_what_v_iteration_computes(shipped):

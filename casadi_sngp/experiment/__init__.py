@@ -1,4 +1,9 @@
-"""Experiments: closed-loop simulation, evaluation and the paper's reproduction."""
+"""Experiments: closed-loop simulation, evaluation, the paper's reproduction and its typed results.
+
+``config`` (the run's settings) → ``reproduce`` (the pipeline, with ``checkpoint``) → ``results``
+(typed results and the results.json schema) → ``report`` (files and figures, a pure view);
+``paper`` holds the paper's own numbers for its two benchmarks.
+"""
 
 from .optimal_control import OptimalControlResult, optimal_control
 from .simulate import Trajectories, horizon_steps, sample_initial_states, simulate

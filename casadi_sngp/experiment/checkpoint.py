@@ -6,7 +6,7 @@ same evolution settings loads those files instead of evolving again; since a pro
 of its seed and settings (unless the time limit stopped it), the resumed run gives the same results.
 
 A checkpoint is used only if its ``key`` (benchmark, plant parameters, value-function and fitness
-settings, SNGP settings, the proxy's seed) matches and its stored coverage is what the proxy scores on
+settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) matches and its stored coverage is what the proxy scores on
 the current training set; anything else — another setting, a stale or damaged file — is evolved anew.
 
 Schema (version 1)::
@@ -29,28 +29,20 @@ import numpy as np
 from ..proxy.evolve import EvolvedProxy
 from ..proxy.fitness import fitted_flags
 
-__all__ = ["SNGP_FIELDS", "EVOLUTION_FIELDS", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
 
 CHECKPOINT_FORMAT = "casadi_sngp.checkpoint.proxy"
 CHECKPOINT_VERSION = 1
 
-#: the ReproduceConfig fields passed on to evolve_proxy (same names there)
-SNGP_FIELDS = (
-    "iterations", "time_limit", "population_size", "head_fraction", "selection", "features", "restart_after", "move_best",
-    "tune_constants",
-)
-#: ... and with the training set's weighting, everything in a run's configuration a proxy depends on
-EVOLUTION_FIELDS = (*SNGP_FIELDS, "weighting")
-#: fields added after checkpoints were first written, with the value that means "off": at that value they
-#: stay out of the key, so checkpoints written before the field existed still match
-ADDED_FIELDS = {"tune_constants": 0}
-
 
 def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
-    """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON."""
+    """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON: the
+    plant, the value function's settings, the SNGP settings (:meth:`SNGPConfig.key`: a setting added
+    later enters only when it differs from its default, so older checkpoints still match), what SNGP
+    searches on and the fitness weights."""
     key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
-    key.update({name: getattr(cfg, name) for name in EVOLUTION_FIELDS
-                if name not in ADDED_FIELDS or getattr(cfg, name) != ADDED_FIELDS[name]})
+    key.update(cfg.sngp.key())
+    key.update(features=cfg.features, weighting=cfg.weighting)
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))

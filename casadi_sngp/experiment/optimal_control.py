@@ -17,7 +17,6 @@ guesses are policy trajectories, at least as good as each of them.
 from __future__ import annotations
 
 import hashlib
-import sys
 from dataclasses import dataclass
 
 import casadi as ca
@@ -25,7 +24,7 @@ import numpy as np
 
 from .._checks import check_positive_int
 from ..plants.plant import Plant
-from ._parallel import worker_count
+from ._parallel import run_tasks, worker_count
 from .simulate import Trajectories, horizon_steps
 
 __all__ = ["OptimalControlResult", "optimal_control", "MultipleShooting", "SMOOTHING"]
@@ -167,22 +166,14 @@ def optimal_control(
         if g.states.shape != (X0.shape[0], T + 1, plant.n_states) or not np.allclose(g.states[:, 0], X0):
             raise ValueError(f"every guess must start at X0 and last {T} steps; got states of shape {g.states.shape}")
     n = X0.shape[0]
-    jobs = worker_count(jobs, n)
-    if jobs <= 1:
-        parts = [_solve_states(plant, T, max_iter, max_defect, X0, guesses, progress)]
-        order = np.arange(n)
-    else:
-        from joblib import Parallel, delayed
-
-        # interleaved shares balance the cheap and the hard states; several per worker so that progress
-        # shows while they run (a worker builds the NLP once and keeps it for its later shares)
-        tasks = min(n, _TASKS_PER_WORKER * jobs)
-        shares = [np.arange(k, n, tasks) for k in range(tasks)]
-        parts = Parallel(n_jobs=jobs, verbose=10 if progress else 0)(
-            delayed(_solve_states)(plant, T, max_iter, max_defect, X0[idx], [_rows(g, idx) for g in guesses], False)
-            for idx in shares
-        )
-        order = np.concatenate(shares)
+    # interleaved shares balance the cheap and the hard states; several per worker so that progress
+    # shows while they run (a worker builds the NLP once and keeps it for its later shares)
+    tasks = min(n, _TASKS_PER_WORKER * worker_count(jobs, n))
+    shares = [np.arange(k, n, tasks) for k in range(tasks)]
+    parts = run_tasks(_solve_states, [(plant, T, max_iter, max_defect, X0[idx], [_rows(g, idx) for g in guesses])
+                                      for idx in shares],
+                      jobs=jobs, progress=progress, desc=f"[{plant.name}] optimal control")
+    order = np.concatenate(shares)
     inverse = np.argsort(order)
     states, actions, rewards, converged, defect, start = (np.concatenate(field)[inverse] for field in zip(*parts))
     traj = Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
@@ -212,7 +203,7 @@ def _multiple_shooting(plant: Plant, T: int, max_iter: int) -> MultipleShooting:
     return ms
 
 
-def _solve_states(plant, T, max_iter, max_defect, X0, guesses, progress):
+def _solve_states(plant, T, max_iter, max_defect, X0, guesses):
     """Solve every row of X0 from every guess; per row the best of the guesses and the solutions."""
     ms = _multiple_shooting(plant, T, max_iter)
     n = X0.shape[0]
@@ -234,8 +225,4 @@ def _solve_states(plant, T, max_iter, max_defect, X0, guesses, progress):
                 Xb, Ub, rb = Xw, U, r
                 converged[i], defect[i], start[i] = ok, d, g
         states[i], actions[i], rewards[i] = Xb, Ub, rb
-        if progress:
-            print(f"\r[{plant.name}] optimal control {i + 1}/{n}", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
     return states, actions, rewards, converged, defect, start

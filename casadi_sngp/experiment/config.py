@@ -1,0 +1,117 @@
+"""``ReproduceConfig``: the settings of one experiment run, with the SNGP search settings nested.
+
+Every field is declared once (:func:`casadi_sngp._settings.setting`): the command line's options, the
+``config`` of ``results.json`` and the proxy checkpoint key all come from these declarations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from .._checks import check_choice, check_kwargs, check_positive_int
+from .._settings import int_at_least, nonnegative_int, positive_int, setting, settings_to_dict
+from ..plants import PLANTS, get_plant
+from ..proxy.evolve import SEARCH_FEATURES
+from ..proxy.training import WEIGHTINGS
+from ..sngp.config import SNGPConfig
+
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES"]
+
+#: the reproduction's SNGP settings. The paper ran 5000 iterations under a 300 s limit; 20000 of ours
+#: take ~30 s, still inside the paper's time budget, and fit markedly better (README, "SNGP settings").
+#: The paper splits head/tail in halves (0.5); measured on the proxy fitness, a population that spends
+#: its function nodes on the tail fits far better, so the reproduction uses no head: constants are then
+#: the terminal constants and what the tail builds from them. ``--head-fraction 0.5 --iterations 5000``
+#: gives the paper's settings.
+REPRODUCTION_SNGP = SNGPConfig(max_iterations=20000, head_fraction=0.0)
+#: `--quick`: first contact and smoke tests, well under a minute
+QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
+#: other names accepted for SNGP settings in the Python API (the command line's names)
+SNGP_ALIASES = {"iterations": "max_iterations"}
+_SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """Settings of a run (validated on construction, before any work)."""
+
+    benchmark: str = setting(help="built-in plant", cli=False)
+    proxies: int = setting(10, "number of proxies to evolve", parse=positive_int)
+    sims: int = setting(50, "initial states per evaluation set", parse=positive_int)
+    seed: int = setting(0, "master seed: proxies and evaluation states come from its streams", parse=nonnegative_int)
+    #: what SNGP searches on: "affine" (every state scaled to [-1, 1]) or "periodic" (wrapped states as
+    #: sin/cos of their phase); the stored proxy is an expression of the physical next state either way
+    features: str = setting("affine", "what SNGP searches on: every state scaled to [-1, 1] (affine), or "
+                            "angles as sin/cos (periodic)", choices=SEARCH_FEATURES)
+    #: 1/d² leaves the states far from the goal almost out of the fitness (a corner state weighs ~1/200 of
+    #: a goal neighbour) and the proxies cover only ~81–84 % of the training states; 1/d raises that to
+    #: ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
+    weighting: str = setting("inverse", "sample weights of the fitness: 1/d² (inverse_square, the paper), "
+                             "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS))
+    grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
+                               parse=int_at_least(2))
+    jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling "
+                               "(default one per core; results do not depend on it)", parse=positive_int)
+    out: str | None = setting(None, "output directory (default runs/<benchmark>)")
+    ceiling: bool = setting(False, "also compute the optimal-control ceiling by direct multiple shooting (minutes)",
+                            parse=bool)
+    resume: bool = setting(True, "evolve every proxy anew instead of loading those checkpointed in --out by "
+                           "an earlier run with the same settings (which it does by default)", parse=bool)
+    quick: bool = setting(False, "small budget for a first look (2 proxies, 300 iterations)", parse=bool)
+    progress: bool = setting(True, "no progress output (by default it goes to stderr)", parse=bool)
+    sngp: SNGPConfig = setting(help="SNGP search settings", cli=False, default_factory=lambda: REPRODUCTION_SNGP)
+
+    def __post_init__(self) -> None:
+        if self.benchmark not in PLANTS:
+            get_plant(self.benchmark)  # raises ValueError with a did-you-mean hint
+        for name in ("proxies", "sims"):
+            check_positive_int(getattr(self, name), name)
+        if self.jobs is not None:
+            check_positive_int(self.jobs, "jobs")
+        check_choice(self.weighting, WEIGHTINGS, "weighting")
+        check_choice(self.features, SEARCH_FEATURES, "features")
+        check_positive_int(self.grid_points, "grid_points", minimum=2)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if not isinstance(self.sngp, SNGPConfig):
+            raise ValueError(f"sngp must be an SNGPConfig; got {type(self.sngp).__name__}")
+        # a run needs at least one iteration per proxy; the time limit is what bounds a run in any case
+        check_positive_int(self.sngp.max_iterations, "iterations")
+        if self.sngp.time_limit is None:
+            raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
+
+    @classmethod
+    def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, **kwargs) -> "ReproduceConfig":
+        """Defaults, then `--quick` budgets, then explicit arguments (None means "not given").
+
+        SNGP settings may be given flat (``iterations=…``, ``head_fraction=…``) or as ``sngp``."""
+        given = {SNGP_ALIASES.get(k, k): v for k, v in kwargs.items() if v is not None}
+        known = [f.name for f in dataclasses.fields(cls) if f.name not in ("benchmark", "quick", "sngp")]
+        check_kwargs(given, [*known, *_SNGP_FIELDS, *SNGP_ALIASES], "reproduce")
+        merged = {**(QUICK if quick else {}), **given}
+        search = {k: merged.pop(k) for k in list(merged) if k in _SNGP_FIELDS}
+        base = REPRODUCTION_SNGP if sngp is None else sngp
+        return cls(benchmark=benchmark, quick=quick, sngp=base.replace(**search) if search else base, **merged)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON, the SNGP settings nested under ``sngp``."""
+        return settings_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ReproduceConfig":
+        """From :meth:`to_dict`'s form, or from results.json version 1's flat form (SNGP settings beside
+        the run's, ``iterations`` for ``max_iterations``)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"a run configuration must be a JSON object; got {type(data).__name__}")
+        own = {f.name for f in dataclasses.fields(cls)}
+        data = dict(data)
+        sngp = data.pop("sngp", None)
+        if sngp is None:
+            flat = {SNGP_ALIASES.get(k, k): data.pop(k) for k in list(data) if SNGP_ALIASES.get(k, k) in _SNGP_FIELDS}
+            search = REPRODUCTION_SNGP.replace(**flat)
+        else:
+            search = SNGPConfig.from_dict(sngp)
+        check_kwargs(data, own, "ReproduceConfig")
+        return cls(sngp=search, **data)

@@ -1,0 +1,309 @@
+"""The results of an experiment as types, and their ``results.json`` schema.
+
+:class:`ExperimentResults` is what :func:`~casadi_sngp.experiment.reproduce` computes; ``to_dict`` is
+the ``results.json`` document and :func:`load_results` / :meth:`ExperimentResults.from_dict` read one
+back, checking every field first (:func:`validate_results`: a ``ValueError`` naming the first field
+that is missing or of the wrong type).
+
+Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's); version 2 nests
+the SNGP settings under ``config.sngp``. Both load.
+"""
+
+from __future__ import annotations
+
+import json
+import numbers
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
+    "CeilingSummary", "ProxyRecord", "ExperimentResults", "validate_results", "load_results",
+]
+
+RESULTS_FORMAT = "casadi_sngp.reproduce"
+RESULTS_VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
+#: the policies derived from every proxy (the Baseline is evaluated once per run)
+METHODS = ("Raw", "Hybrid", "HybridGrid")
+
+
+# ----------------------------------------------------------------------------- summaries
+@dataclass(frozen=True, eq=False)
+class RunSummary:
+    """One policy on one set of initial states: the return and P_r of every run."""
+
+    returns: np.ndarray
+    pr: np.ndarray
+
+    @property
+    def average_return(self) -> float:
+        return float(np.mean(self.returns))
+
+    @property
+    def average_pr(self) -> float:
+        return float(np.mean(self.pr))
+
+    @property
+    def median_pr(self) -> float:
+        # beside the paper's average: a few runs near the goal dominate the average
+        return float(np.median(self.pr))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"average_return": self.average_return, "average_pr": self.average_pr, "median_pr": self.median_pr,
+                "returns": np.asarray(self.returns).tolist(), "pr": np.asarray(self.pr).tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "RunSummary":
+        return cls(returns=np.asarray(data["returns"], dtype=float), pr=np.asarray(data["pr"], dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class SplitSummary:
+    """A policy on the evaluation set and on the held-out set."""
+
+    evaluation: RunSummary
+    heldout: RunSummary
+
+    @classmethod
+    def split(cls, returns: np.ndarray, pr: np.ndarray, at: int) -> "SplitSummary":
+        """The first ``at`` runs are the evaluation set, the rest the held-out set."""
+        return cls(RunSummary(returns[:at], pr[:at]), RunSummary(returns[at:], pr[at:]))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.evaluation.to_dict(), "heldout": self.heldout.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SplitSummary":
+        return cls(RunSummary.from_dict(data), RunSummary.from_dict(data["heldout"]))
+
+
+@dataclass(frozen=True, eq=False)
+class CeilingSummary(SplitSummary):
+    """The optimal-control ceiling on both sets."""
+
+    #: share of the initial states where a solve beat every initial guess
+    improved: float = 0.0
+    method: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**super().to_dict(), "improved": self.improved, "method": self.method}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "CeilingSummary":
+        base = SplitSummary.from_dict(data)
+        return cls(base.evaluation, base.heldout, improved=float(data["improved"]), method=str(data["method"]))
+
+
+@dataclass(frozen=True, eq=False)
+class ProxyRecord:
+    """One evolved proxy: its expression, fit and the closed loop of every method derived from it."""
+
+    seed: int
+    #: SymPy's string of the expression (parse it with ``sympy.parse_expr`` and a symbol table)
+    expression: str
+    #: the versioned expression graph (``casadi_sngp.proxy.Proxy.from_dict``)
+    expression_graph: dict
+    coverage: float
+    fitness: float
+    iterations: int
+    stopped_by: str
+    seconds: float
+    methods: dict[str, SplitSummary]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seed": self.seed, "expression": self.expression, "expression_graph": self.expression_graph,
+                "coverage": self.coverage, "fitness": self.fitness, "iterations": self.iterations,
+                "stopped_by": self.stopped_by, "seconds": self.seconds,
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ProxyRecord":
+        return cls(seed=int(data["seed"]), expression=str(data["expression"]),
+                   expression_graph=data["expression_graph"], coverage=float(data["coverage"]),
+                   fitness=float(data["fitness"]), iterations=int(data["iterations"]),
+                   stopped_by=str(data["stopped_by"]), seconds=float(data["seconds"]),
+                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()})
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentResults:
+    """Everything a run measured; ``to_dict()`` is ``results.json``."""
+
+    benchmark: str
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    n_sims: int
+    #: the run's settings as plain JSON (:meth:`ReproduceConfig.to_dict`)
+    config: dict
+    plant_params: dict
+    #: V-iteration: iterations, converged, gamma, epsilon, grid
+    value_function: dict
+    initial_states: np.ndarray
+    heldout_initial_states: np.ndarray
+    baseline: SplitSummary
+    proxies: tuple[ProxyRecord, ...]
+    #: index of the chosen proxy
+    best: int
+    timings: dict
+    #: proxies loaded from checkpoints of an earlier run instead of evolved (timings then exclude them)
+    resumed_proxies: int = 0
+    #: the paper's table for its benchmarks, None for any other plant
+    paper: dict | None = None
+    ceiling: CeilingSummary | None = None
+    version: int = field(default=RESULTS_VERSION)
+
+    @property
+    def best_proxy(self) -> ProxyRecord:
+        return self.proxies[self.best]
+
+    def median(self) -> dict[str, Any]:
+        """Median over the proxies of coverage and of every method's average return and P_r."""
+        out: dict[str, Any] = {"coverage": float(np.median([p.coverage for p in self.proxies]))}
+        keys = ("average_return", "average_pr")
+        for m in METHODS:
+            out[m] = {k: float(np.median([getattr(p.methods[m].evaluation, k) for p in self.proxies])) for k in keys}
+            out[m]["heldout"] = {k: float(np.median([getattr(p.methods[m].heldout, k) for p in self.proxies])) for k in keys}
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {
+            "format": RESULTS_FORMAT,
+            "version": self.version,
+            "benchmark": self.benchmark,
+            "state_names": list(self.state_names),
+            "action_names": list(self.action_names),
+            "n_sims": self.n_sims,
+            "config": self.config,
+            "plant_params": dict(self.plant_params),
+            "value_function": dict(self.value_function),
+            "initial_states": np.asarray(self.initial_states).tolist(),
+            "heldout_initial_states": np.asarray(self.heldout_initial_states).tolist(),
+            "baseline": self.baseline.to_dict(),
+            "proxies": [p.to_dict() for p in self.proxies],
+            "best": self.best,
+            "median": self.median(),
+            "paper": self.paper,
+            "timings": dict(self.timings),
+            "resumed_proxies": self.resumed_proxies,
+        }
+        if self.ceiling is not None:
+            out["ceiling"] = self.ceiling.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ExperimentResults":
+        validate_results(data)
+        return cls(
+            benchmark=data["benchmark"],
+            state_names=tuple(data["state_names"]),
+            action_names=tuple(data.get("action_names", ())),
+            n_sims=int(data["n_sims"]),
+            config=data.get("config", {}),
+            plant_params=data.get("plant_params", {}),
+            value_function=data.get("value_function", {}),
+            initial_states=np.asarray(data["initial_states"], dtype=float),
+            heldout_initial_states=np.asarray(data.get("heldout_initial_states", []), dtype=float),
+            baseline=SplitSummary.from_dict(data["baseline"]),
+            proxies=tuple(ProxyRecord.from_dict(p) for p in data["proxies"]),
+            best=int(data["best"]),
+            timings=data["timings"],
+            resumed_proxies=int(data.get("resumed_proxies", 0)),
+            paper=data.get("paper"),
+            ceiling=CeilingSummary.from_dict(data["ceiling"]) if "ceiling" in data else None,
+            version=int(data["version"]),
+        )
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=1))
+        return path
+
+
+def load_results(path) -> ExperimentResults:
+    """Read a ``results.json`` (any supported version)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read results file {str(path)!r}: {exc}") from exc
+    return ExperimentResults.from_dict(data)
+
+
+# ----------------------------------------------------------------------------- the schema check
+_SUMMARY_FIELDS = {"average_return": numbers.Real, "average_pr": numbers.Real}
+
+
+def _need(obj, key, kind, where):
+    if not isinstance(obj, dict) or key not in obj:
+        raise ValueError(f"results.json: missing field {where}{key}")
+    value = obj[key]
+    if kind is numbers.Real:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+    if not ok:
+        raise ValueError(f"results.json: {where}{key} must be {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
+    return value
+
+
+def _need_summary(rec, where: str, runs: int | None = None) -> None:
+    for key, kind in _SUMMARY_FIELDS.items():
+        _need(rec, key, kind, where)
+    for key in ("returns", "pr"):
+        values = _need(rec, key, list, where)
+        if runs is not None and len(values) != runs:
+            raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
+
+
+def validate_results(data: dict) -> dict:
+    """Raise ``ValueError`` naming the first field that is missing or of the wrong type; return ``data``."""
+    if not isinstance(data, dict):
+        raise ValueError(f"results.json must be a JSON object, got {type(data).__name__}")
+    if _need(data, "format", str, "") != RESULTS_FORMAT:
+        raise ValueError(f"results.json: format must be {RESULTS_FORMAT!r}")
+    if _need(data, "version", int, "") not in SUPPORTED_VERSIONS:
+        raise ValueError(f"results.json: unsupported version {data['version']!r} (this version reads {SUPPORTED_VERSIONS})")
+    _need(data, "benchmark", str, "")
+    names = _need(data, "state_names", list, "")
+    n = _need(data, "n_sims", int, "")
+    states = _need(data, "initial_states", list, "")
+    if len(states) != n or any(not isinstance(s, list) or len(s) != len(names) for s in states):
+        raise ValueError(f"results.json: initial_states must be {n} rows of {len(names)} numbers")
+    baseline = _need(data, "baseline", dict, "")
+    _need_summary(baseline, "baseline.", n)
+    _need_summary(_need(baseline, "heldout", dict, "baseline."), "baseline.heldout.")
+    proxies = _need(data, "proxies", list, "")
+    if not proxies:
+        raise ValueError("results.json: proxies is empty")
+    for k, p in enumerate(proxies):
+        where = f"proxies[{k}]."
+        _need(p, "seed", int, where)
+        _need(p, "expression", str, where)
+        _need(p, "expression_graph", dict, where)
+        _need(p, "coverage", numbers.Real, where)
+        _need(p, "fitness", numbers.Real, where)
+        _need(p, "iterations", int, where)
+        _need(p, "stopped_by", str, where)
+        _need(p, "seconds", numbers.Real, where)
+        methods = _need(p, "methods", dict, where)
+        for m in METHODS:
+            rec = _need(methods, m, dict, where + "methods.")
+            _need_summary(rec, f"{where}methods.{m}.", n)
+            _need_summary(_need(rec, "heldout", dict, f"{where}methods.{m}."), f"{where}methods.{m}.heldout.")
+    best = _need(data, "best", int, "")
+    if not 0 <= best < len(proxies):
+        raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
+    _need(data, "timings", dict, "")
+    if data.get("paper") is not None:
+        _need(data, "paper", dict, "")
+    if "ceiling" in data:  # optional: the optimal-control ceiling of `--ceiling`
+        ceiling = _need(data, "ceiling", dict, "")
+        _need_summary(ceiling, "ceiling.")
+        _need_summary(_need(ceiling, "heldout", dict, "ceiling."), "ceiling.heldout.")
+        _need(ceiling, "improved", numbers.Real, "ceiling.")
+        _need(ceiling, "method", str, "ceiling.")
+    return data
