@@ -9,7 +9,7 @@ import pytest
 
 from casadi_sngp import ValueFunction, fuzzy_v_iteration, magman, pendulum
 from casadi_sngp.experiment import horizon_steps, sample_initial_states, simulate
-from casadi_sngp.policy import BaselinePolicy, rhs_values
+from casadi_sngp.policy import BaselinePolicy
 from casadi_sngp.value import make_grid
 
 PLANTS = {"pendulum": pendulum, "magman": magman}
@@ -28,10 +28,10 @@ def setup(request):
     return solved(request.param)
 
 
-def test_rhs_values_match_a_direct_loop(setup):
+def test_value_function_rhs_matches_a_direct_loop(setup):
     plant, vf, _ = setup
     X = sample_initial_states(plant, 5, seed=11)
-    got = rhs_values(plant, vf, X, plant.actions)
+    got = vf.rhs(plant, X, plant.actions)
     assert got.shape == (5, len(plant.actions))
     for i, x in enumerate(X):
         for j, u in enumerate(plant.actions):
@@ -43,12 +43,12 @@ def test_rhs_values_match_a_direct_loop(setup):
 def test_baseline_picks_the_argmax_of_rhs(setup):
     plant, vf, policy = setup
     X = sample_initial_states(plant, 40, seed=12)
-    rhs = rhs_values(plant, vf, X, plant.actions)
+    rhs = vf.rhs(plant, X, plant.actions)
     np.testing.assert_array_equal(policy.choose(X), rhs.argmax(axis=1))
     np.testing.assert_array_equal(policy(X), plant.actions[rhs.argmax(axis=1)])
     # a direct loop over a few states
     for x in X[:4]:
-        best = max(range(len(plant.actions)), key=lambda j: rhs_values(plant, vf, x[None], plant.actions[j : j + 1])[0, 0])
+        best = max(range(len(plant.actions)), key=lambda j: vf.rhs(plant, x, plant.actions[j : j + 1])[0, 0])
         np.testing.assert_array_equal(policy(x)[0], plant.actions[best])
 
 

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from casadi_sngp import UnknownKeywordError, fuzzy_v_iteration, magman, make_plant, pendulum
 from casadi_sngp.experiment import simulate
 from casadi_sngp.plants import plant as plant_module
-from casadi_sngp.plants import rk4_transition
+from casadi_sngp.plants import get_plant, rk4_transition
 from casadi_sngp.policy import BaselinePolicy
 
 # ----------------------------------------------------------------------------- independent NumPy ODEs
@@ -115,6 +115,58 @@ def test_batched_step_equals_single_steps_and_is_reused(plant):
     np.testing.assert_array_equal(plant.step_unchecked(Xf, U), batch)
     # one action row is broadcast to every state
     np.testing.assert_array_equal(plant.step(X, U[:1]), plant.step(X, np.repeat(U[:1], 7, axis=0)))
+
+
+def test_step_all_equals_step_per_action_row_by_row(plant):
+    X, _ = random_pairs(plant, 9, seed=6)
+    _, A = random_pairs(plant, 4, seed=7)
+    A = np.vstack([plant.actions, A])  # the plant's set and off-set actions
+    got = plant.step_all(X, A)
+    assert got.shape == (9, len(A), plant.n_states)
+    for i, x in enumerate(X):
+        for j, u in enumerate(A):
+            np.testing.assert_array_equal(got[i, j], plant.step(x, u)[0])
+    np.testing.assert_array_equal(plant.step_all_unchecked(X, A), got)
+    # a single state (1-D) is a batch of one
+    np.testing.assert_array_equal(plant.step_all(X[0], A), got[:1])
+
+
+def test_reward_all_equals_reward_per_action_row_by_row(plant):
+    X, _ = random_pairs(plant, 6, seed=8)
+    A = plant.actions
+    Xn = plant.step_all(X, A)
+    got = plant.reward_all(X, A)
+    assert got.shape == (6, len(A))
+    for i, x in enumerate(X):
+        for j, u in enumerate(A):
+            assert got[i, j] == plant.reward(x, u, Xn[i, j])[0]
+    np.testing.assert_array_equal(plant.reward_all(X, A, Xn), got)
+    np.testing.assert_array_equal(plant.reward_all_unchecked(X, A, Xn), got)
+
+
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda p: p.step_all(np.zeros((3, 5)), p.actions), r"X must have shape \(n, 2\); got \(3, 5\)"),
+        (lambda p: p.step_all(np.full((1, 2), np.nan), p.actions), "X contains NaN or inf"),
+        (lambda p: p.step_all(np.zeros((1, 2)), p.actions + 10.0), r"actions\[0, 0\] = .* is outside the bounds of action"),
+        (lambda p: p.step_all(np.zeros((1, 2)), np.zeros((2, 3))), r"actions must have shape \(n, 1\)"),
+        (lambda p: p.reward_all(np.zeros((2, 2)), p.actions, np.zeros((2, 3, 2))),
+         r"next_states must have shape \(2, 7, 2\); got \(2, 3, 2\)"),
+        (lambda p: p.reward_all(np.zeros((1, 2)), p.actions, np.full((1, 7, 2), np.inf)), "next_states contains NaN or inf"),
+    ],
+)
+def test_step_all_and_reward_all_validate_like_step(call, match):
+    with pytest.raises(ValueError, match=match):
+        call(pendulum())
+
+
+def test_get_plant_by_name_with_a_hint():
+    assert get_plant("magman", max_current=0.5).action_upper.tolist() == [0.5, 0.5]
+    with pytest.raises(ValueError, match="unknown benchmark 'pendullum'; did you mean 'pendulum'"):
+        get_plant("pendullum")
+    with pytest.raises(ValueError, match="unknown benchmark 'cartpole'; known: magman, pendulum"):
+        get_plant("cartpole")
 
 
 def test_jit_modes_give_identical_transitions(monkeypatch):
@@ -294,7 +346,7 @@ def test_custom_action_set():
         (magman, {"cc1": 1e-9}, "did you mean 'c1'"),
         (magman, {"max_curent": 0.5}, "did you mean 'max_current'"),
         # no close match: the message lists what is allowed
-        (pendulum, {"masss": 1.0}, "unknown keyword argument 'masss'; allowed: J, K, R"),
+        (pendulum, {"masss": 1.0}, "unknown keyword argument 'masss'; known: J, K, R"),
     ],
 )
 def test_unknown_override_is_rejected_with_a_hint(factory, kwargs, match):
@@ -348,8 +400,9 @@ def test_user_plant_end_to_end():
         ({"state_bounds": [(1.0, -1.0), (-1.0, 1.0)]}, "state bounds must be finite with lo < hi"),
         ({"state_bounds": [(-np.inf, 1.0), (-1.0, 1.0)]}, "state bounds must be finite"),
         ({"action_bounds": [(0.0, 0.0)]}, "action bounds must be finite with lo < hi"),
-        ({"ts": 0.0}, "ts must be a positive"),
-        ({"ts": float("nan")}, "ts must be a positive"),
+        ({"ts": 0.0}, "ts must be a finite number > 0; got 0.0"),
+        ({"ts": float("nan")}, "ts must be a finite number > 0; got nan"),
+        ({"ts": True}, "ts must be a finite number > 0; got True"),
         ({"substeps": 0}, "substeps must be an integer >= 1"),
         ({"substeps": 2.5}, "substeps must be an integer >= 1"),
         ({"boundary": ("clip", "bounce")}, "boundary must give one of"),

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 
-from casadi_sngp import ConvergenceWarning, ValueFunction, fuzzy_v_iteration, magman, pendulum
+from casadi_sngp import ConvergenceWarning, ValueFunction, fuzzy_v_iteration, magman, make_plant, pendulum
 from casadi_sngp.value import grid_transitions, make_grid
 from casadi_sngp.value.fuzzy_v_iteration import _plant_grid
 
@@ -105,8 +105,8 @@ def test_basis_wraps_and_clips():
 @pytest.mark.parametrize(
     "args,match",
     [
-        (([0.0, 0.0], [1.0, 1.0], [1, 5]), "grid dimension 0 needs at least 2 points; got 1"),
-        (([0.0, 0.0], [1.0, 1.0], [5, 0]), "grid dimension 1 needs at least 2 points; got 0"),
+        (([0.0, 0.0], [1.0, 1.0], [1, 5]), "grid dimension 0's point count must be an integer >= 2; got 1"),
+        (([0.0, 0.0], [1.0, 1.0], [5, 0]), "grid dimension 1's point count must be an integer >= 2; got 0"),
         (([0.0, 0.0], [1.0, 1.0], [5]), r"one point count per dimension \(2\); got 1"),
         (([0.0, 1.0], [1.0, 1.0], [5, 5]), "lower < upper"),
         (([0.0, 0.0], [1.0, np.inf], [5, 5]), "finite"),
@@ -219,17 +219,21 @@ def test_plain_stops_exactly_at_max_iter():
         ({"gama": 0.9}, r"unknown keyword argument 'gama'; did you mean 'gamma'\?"),
         ({"epsilom": 1e-3}, "did you mean 'epsilon'"),
         ({"max_iters": 10}, "did you mean 'max_iter'"),
-        ({"grid": (1, 21)}, "grid dimension 0 needs at least 2 points; got 1"),
-        ({"grid": (21, 1)}, "grid dimension 1 needs at least 2 points"),
+        ({"grid": (1, 21)}, "grid dimension 0's point count must be an integer >= 2; got 1"),
+        ({"grid": (21, 1)}, "grid dimension 1.s point count must be an integer >= 2"),
         ({"grid": (21,)}, "one point count per dimension"),
         ({"grid": (21, 21, 21)}, "one point count per dimension"),
-        ({"gamma": 1.0}, r"gamma must lie in \(0, 1\); got 1.0"),
-        ({"gamma": 0.0}, r"gamma must lie in \(0, 1\)"),
-        ({"gamma": -0.5}, r"gamma must lie in \(0, 1\)"),
-        ({"gamma": 1.5}, r"gamma must lie in \(0, 1\)"),
-        ({"gamma": float("nan")}, r"gamma must lie in \(0, 1\)"),
-        ({"epsilon": 0.0}, "epsilon must be positive"),
-        ({"epsilon": -1e-3}, "epsilon must be positive"),
+        ({"gamma": 1.0}, "gamma must be a finite number > 0 and < 1; got 1.0"),
+        ({"gamma": 0.0}, "gamma must be a finite number > 0 and < 1"),
+        ({"gamma": -0.5}, "gamma must be a finite number > 0 and < 1"),
+        ({"gamma": 1.5}, "gamma must be a finite number > 0 and < 1"),
+        ({"gamma": float("nan")}, "gamma must be a finite number > 0 and < 1"),
+        ({"epsilon": 0.0}, "epsilon must be a finite number > 0"),
+        ({"epsilon": -1e-3}, "epsilon must be a finite number > 0"),
+        ({"grid": (2.5, 21)}, "grid dimension 0.s point count must be an integer >= 2; got 2.5"),
+        ({"grid": (True, 21)}, "grid dimension 0.s point count must be an integer >= 2; got True"),
+        ({"gamma": True}, "gamma must be a finite number > 0 and < 1; got True"),
+        ({"gamma": "0.9"}, "gamma must be a finite number > 0 and < 1; got '0.9'"),
         ({"max_iter": 0}, "max_iter must be an integer >= 1"),
         ({"max_iter": 2.5}, "max_iter must be an integer >= 1"),
         ({"method": "newton"}, r"method must be one of \('plain', 'policy'\); got 'newton'"),
@@ -260,6 +264,79 @@ def test_value_function_call_rejects_bad_states(X, match):
     vf = fuzzy_v_iteration(pendulum(), grid=(5, 5), gamma=0.9)
     with pytest.raises(ValueError, match=match):
         vf(X)
+
+
+# ----------------------------------------------------------------------------- the Bellman right-hand side
+
+
+def test_rhs_equals_reward_plus_discounted_value_by_hand():
+    """RHS(x, u) = r + γ V̂(f(x, u)) with r and V̂ written out: the pendulum reward −5 α'² and V̂ as the
+    multilinear interpolation of θ between the four grid points around f(x, u)."""
+    p = pendulum()
+    vf = fuzzy_v_iteration(p, grid=(5, 5), gamma=0.9, epsilon=1e-6)
+    X = np.array([[0.3, -2.0], [-3.0, 10.0], [1.5, 29.0]])
+    A = np.array([[-2.0], [0.0], [1.0]])
+    got = vf.rhs(p, X, A)
+    assert got.shape == (3, 3)
+    (alpha_axis, omega_axis), T = vf.grid.axes, vf.theta_grid
+    for i, x in enumerate(X):
+        for j, u in enumerate(A):
+            a, w = p.step(x, u)[0]
+            r = -5.0 * a**2
+            ia = min(np.searchsorted(alpha_axis, a, side="right") - 1, 3)
+            iw = min(np.searchsorted(omega_axis, w, side="right") - 1, 3)
+            ta = (a - alpha_axis[ia]) / (alpha_axis[ia + 1] - alpha_axis[ia])
+            tw = (w - omega_axis[iw]) / (omega_axis[iw + 1] - omega_axis[iw])
+            v = ((1 - ta) * (1 - tw) * T[ia, iw] + ta * (1 - tw) * T[ia + 1, iw]
+                 + (1 - ta) * tw * T[ia, iw + 1] + ta * tw * T[ia + 1, iw + 1])
+            assert got[i, j] == pytest.approx(r + 0.9 * v, rel=1e-12, abs=1e-12)
+
+
+def test_rhs_with_and_without_next_states_and_unchecked_agree():
+    p = magman()
+    vf = fuzzy_v_iteration(p, grid=(7, 7), gamma=0.95, epsilon=1e-6)
+    rng = np.random.default_rng(3)
+    X = p.state_lower + rng.random((20, 2)) * p.span
+    Xn = p.step_all(X, p.actions)
+    got = vf.rhs(p, X, p.actions)
+    np.testing.assert_array_equal(vf.rhs(p, X, p.actions, next_states=Xn), got)
+    np.testing.assert_array_equal(vf.rhs_unchecked(p, X, p.actions, Xn), got)
+    np.testing.assert_array_equal(vf.rhs_unchecked(p, X, p.actions), got)
+    # on the grid states and the plant's actions it is V-iteration's Q-table
+    tr = grid_transitions(p, vf.grid)
+    np.testing.assert_allclose(vf.rhs(p, vf.grid.points, p.actions), tr.q_values(vf.theta, vf.gamma), rtol=1e-13, atol=1e-13)
+
+
+def test_grid_transitions_are_the_plants_step_all_and_reward_all():
+    p = pendulum()
+    g = _plant_grid(p, (6, 5))
+    tr = grid_transitions(p, g)
+    np.testing.assert_array_equal(tr.next_states, p.step_all(g.points, p.actions))
+    np.testing.assert_array_equal(tr.rewards, p.reward_all(g.points, p.actions))
+
+
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda vf, p: vf.rhs(p, np.zeros((1, 3)), p.actions), r"X must have shape \(n, 2\)"),
+        (lambda vf, p: vf.rhs(p, np.zeros((1, 2)), [[3.0]]), "outside the bounds of action 'u'"),
+        (lambda vf, p: vf.rhs(p, np.zeros((2, 2)), p.actions, np.zeros((2, 7, 3))), r"next_states must have shape \(2, 7, 2\)"),
+    ],
+)
+def test_rhs_rejects_bad_input(call, match):
+    p = pendulum()
+    vf = fuzzy_v_iteration(p, grid=(5, 5), gamma=0.9)
+    with pytest.raises(ValueError, match=match):
+        call(vf, p)
+
+
+def test_rhs_rejects_a_plant_of_another_state_dimension():
+    vf = fuzzy_v_iteration(pendulum(), grid=(5, 5), gamma=0.9)
+    p3 = make_plant(name="three", ode=lambda x, u: x * u[0], state_names=("a", "b", "c"), action_names=("u",),
+                    state_bounds=[(-1.0, 1.0)] * 3, action_bounds=[(-1.0, 1.0)], actions=[[0.0]], goal=(0.0, 0.0, 0.0),
+                    ts=0.1, reward=lambda x, u, xn: -xn[0] ** 2)
+    with pytest.raises(ValueError, match="value function has 2 state dimensions, plant 'three' has 3"):
+        vf.rhs(p3, np.zeros((1, 3)), p3.actions)
 
 
 # ----------------------------------------------------------------------------- files
@@ -308,7 +385,7 @@ GOOD_META = {
         ({k: v for k, v in GOOD_META.items() if k != "version"}, np.zeros(4), "unsupported version None"),
         ({k: v for k, v in GOOD_META.items() if k != "gamma"}, np.zeros(4), "missing field 'gamma'"),
         (GOOD_META, np.zeros(5), r"theta has shape \(5,\), grid has 4 points"),
-        ({**GOOD_META, "grid": {**GOOD_META["grid"], "counts": [1, 4]}}, np.zeros(4), "at least 2 points"),
+        ({**GOOD_META, "grid": {**GOOD_META["grid"], "counts": [1, 4]}}, np.zeros(4), "point count must be an integer >= 2"),
     ],
 )
 def test_load_rejects_wrong_files(tmp_path, meta, theta, match):

@@ -1,5 +1,8 @@
-"""Plants: CasADi ODEs with their discrete transition, boundary rules, reward and action set."""
+"""Plants, the bottom layer: CasADi ODEs with their discrete transition, boundary rules, reward and
+action set. ``Plant.step`` / ``Plant.step_all`` give f(x, u) for rows or for every state under every
+candidate action, ``Plant.reward`` / ``Plant.reward_all`` the reward alike. Imports no other layer."""
 
+from .._checks import did_you_mean
 from .magman import MagmanParams, magman
 from .pendulum import PendulumParams, pendulum
 from .plant import BOUNDARY_RULES, Plant, make_plant, rk4_transition
@@ -22,10 +25,6 @@ PLANTS = {"pendulum": pendulum, "magman": magman}
 
 def get_plant(name: str, **overrides) -> Plant:
     """A benchmark plant by name ("pendulum" or "magman")."""
-    import difflib
-
     if name not in PLANTS:
-        close = difflib.get_close_matches(name, list(PLANTS), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"unknown benchmark {name!r}{hint} (available: {', '.join(PLANTS)})")
+        raise ValueError(f"unknown benchmark {name!r}{did_you_mean(name, PLANTS)}")
     return PLANTS[name](**overrides)

@@ -9,7 +9,11 @@ symbols:
 * ``reward_function``: r(x, u, x') — both benchmarks use the next state only, but the signature leaves
   room for rewards that penalise the input.
 
-``step(X, U)`` evaluates the transition on a batch of rows. Two backends, chosen by :data:`JIT`:
+``step(X, U)`` evaluates the transition on a batch of rows; ``step_all(X, actions)`` on every state
+under every candidate action, shape (n, M, n_x) — what value functions, proxies and policies rank
+actions by; ``reward`` / ``reward_all`` likewise. Each has an ``*_unchecked`` variant without input
+validation for inner loops. This module is the bottom layer: it imports no value, proxy, policy or
+experiment code. Two backends, chosen by :data:`JIT`:
 
 * CasADi's virtual machine: ``Function.map`` (cached per batch size) called in place on the NumPy
   arrays through ``Function.buffer()``; single-threaded; always available;
@@ -42,7 +46,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .._checks import as_batch
+from .._checks import as_batch, check_finite, check_number, check_positive_int
 from . import _batched
 
 __all__ = ["BOUNDARY_RULES", "Plant", "make_plant", "rk4_transition"]
@@ -305,8 +309,46 @@ class Plant:
         X, U = self._pair(X, U)
         return self.step_unchecked(X, U)
 
+    def step_all_unchecked(self, X: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``step_all`` without input validation, for inner loops (policies, training sets) that already
+        hold valid arrays."""
+        n, M = X.shape[0], actions.shape[0]
+        return self.step_unchecked(np.repeat(X, M, axis=0), np.tile(actions, (n, 1))).reshape(n, M, self.n_states)
+
+    def step_all(self, X, actions) -> np.ndarray:
+        """f(x, u) for every state of X (n, n_x) under every candidate action (M, n_u): shape (n, M, n_x),
+        entry [i, j] = ``step(X[i], actions[j])``. One batched call of n·M rows."""
+        X = self.check_states(X)
+        actions = self.check_actions(actions, "actions")
+        return self.step_all_unchecked(X, actions)
+
     def reward_unchecked(self, X: np.ndarray, U: np.ndarray, X_next: np.ndarray) -> np.ndarray:
         return self._evaluate(self.reward_function, 1, X, U, X_next).reshape(X.shape[0])
+
+    def reward_all_unchecked(self, X: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+        """``reward_all`` without input validation; ``next_states`` is required (shape (n, M, n_x))."""
+        n, M = X.shape[0], actions.shape[0]
+        flat = next_states.reshape(n * M, self.n_states)
+        return self.reward_unchecked(np.repeat(X, M, axis=0), np.tile(actions, (n, 1)), flat).reshape(n, M)
+
+    def reward_all(self, X, actions, next_states=None) -> np.ndarray:
+        """r(x, u, f(x, u)) for every state of X (n, n_x) and candidate action (M, n_u): shape (n, M).
+        ``next_states`` (n, M, n_x), e.g. from :meth:`step_all`, saves the transitions when at hand."""
+        X = self.check_states(X)
+        actions = self.check_actions(actions, "actions")
+        if next_states is None:
+            next_states = self.step_all_unchecked(X, actions)
+        else:
+            next_states = self.check_next_states(next_states, X.shape[0], actions.shape[0])
+        return self.reward_all_unchecked(X, actions, next_states)
+
+    def check_next_states(self, next_states, n: int, M: int, name: str = "next_states") -> np.ndarray:
+        """``next_states`` as a finite float array of shape (n, M, n_x), the layout of :meth:`step_all`."""
+        arr = np.asarray(next_states, dtype=float)
+        if arr.shape != (n, M, self.n_states):
+            raise ValueError(f"{name} must have shape ({n}, {M}, {self.n_states}); got {np.shape(next_states)}")
+        check_finite(arr, name)
+        return arr
 
     def reward(self, X, U, X_next=None) -> np.ndarray:
         """r(x, u, x') for a batch; x' = f(x, u) when not given."""
@@ -399,10 +441,8 @@ def make_plant(
     for what, b, names in (("state", sb, state_names), ("action", ab, action_names)):
         if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
             raise ValueError(f"{what} bounds must be finite with lo < hi; got {dict(zip(names, b.tolist()))}")
-    if not (np.isfinite(ts) and ts > 0):
-        raise ValueError(f"ts must be a positive sampling period; got {ts!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
+    ts = check_number(ts, "ts", minimum=0.0, strict_minimum=True)
+    substeps = check_positive_int(substeps, "substeps")
     boundary = tuple(boundary) if boundary is not None else ("clip",) * nx
     if len(boundary) != nx or any(b not in BOUNDARY_RULES for b in boundary):
         raise ValueError(f"boundary must give one of {BOUNDARY_RULES} for each of the {nx} states; got {boundary}")

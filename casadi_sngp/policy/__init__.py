@@ -1,17 +1,17 @@
-"""Policies: a batch of states in, a batch of actions out."""
+"""Policies, the layer above plants, value functions and proxies: a batch of states in, a batch of
+actions out. Next states come from ``Plant.step_all``, the Bellman right-hand side from
+``ValueFunction.rhs``, proxy scores from ``Proxy.scores``."""
 
-from .base import ArgmaxPolicy, Policy, candidate_next_states
-from .baseline import BaselinePolicy, baseline_policy, rhs_values
+from .base import ArgmaxPolicy, Policy
+from .baseline import BaselinePolicy, baseline_policy
 from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
 from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy
 
 __all__ = [
     "Policy",
     "ArgmaxPolicy",
-    "candidate_next_states",
     "BaselinePolicy",
     "baseline_policy",
-    "rhs_values",
     "RawPolicy",
     "HybridPolicy",
     "action_grid",

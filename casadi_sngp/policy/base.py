@@ -1,4 +1,9 @@
-"""One interface for every policy: a batch of states (n, n_x) in, a batch of actions (n, n_u) out."""
+"""One interface for every policy: a batch of states (n, n_x) in, a batch of actions (n, n_u) out.
+
+Policies are the layer above plants, value functions and proxies: they rank candidate actions by
+scores those layers compute (``ValueFunction.rhs``, ``Proxy.scores``, both over ``Plant.step_all``)
+and are imported by nothing below them.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import numpy as np
 
 from ..plants.plant import Plant
 
-__all__ = ["Policy", "ArgmaxPolicy", "candidate_next_states"]
+__all__ = ["Policy", "ArgmaxPolicy"]
 
 
 class Policy(ABC):
@@ -23,14 +28,6 @@ class Policy(ABC):
     def __call__(self, X) -> np.ndarray:
         X = self.plant.check_states(X)
         return self.act(X)
-
-
-def candidate_next_states(plant: Plant, X: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """f(x, u) for every state and every candidate action: shape (n, M, n_x)."""
-    n, M = X.shape[0], actions.shape[0]
-    Xr = np.repeat(X, M, axis=0)
-    Ur = np.tile(actions, (n, 1))
-    return plant.step_unchecked(Xr, Ur).reshape(n, M, plant.n_states)
 
 
 class ArgmaxPolicy(Policy):

@@ -1,4 +1,5 @@
-"""The Baseline policy of SPEC §6: h(x) = argmax_u r(x, u) + γ V̂(f(x, u))."""
+"""The Baseline policy of SPEC §6: h(x) = argmax_u RHS(x, u), RHS = r(x, u) + γ V̂(f(x, u)) from
+:meth:`casadi_sngp.value.ValueFunction.rhs`."""
 
 from __future__ import annotations
 
@@ -6,18 +7,9 @@ import numpy as np
 
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
-from .base import ArgmaxPolicy, candidate_next_states
+from .base import ArgmaxPolicy
 
-__all__ = ["BaselinePolicy", "rhs_values", "baseline_policy"]
-
-
-def rhs_values(plant: Plant, vf: ValueFunction, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
-    """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)) for every state and candidate action, shape (n, M)."""
-    n, M = X.shape[0], actions.shape[0]
-    Xn = candidate_next_states(plant, X, actions) if next_states is None else next_states
-    flat = Xn.reshape(n * M, -1)
-    r = plant.reward_unchecked(np.repeat(X, M, axis=0), np.tile(actions, (n, 1)), flat)
-    return (r + vf.gamma * vf(flat)).reshape(n, M)
+__all__ = ["BaselinePolicy", "baseline_policy"]
 
 
 class BaselinePolicy(ArgmaxPolicy):
@@ -25,14 +17,11 @@ class BaselinePolicy(ArgmaxPolicy):
 
     def __init__(self, plant: Plant, value_function: ValueFunction, actions: np.ndarray | None = None):
         super().__init__(plant, actions)
-        if value_function.grid.n_dims != plant.n_states:
-            raise ValueError(
-                f"value function has {value_function.grid.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}"
-            )
+        value_function.check_plant(plant)
         self.value_function = value_function
 
     def scores(self, X: np.ndarray) -> np.ndarray:
-        return rhs_values(self.plant, self.value_function, X, self.actions)
+        return self.value_function.rhs_unchecked(self.plant, X, self.actions)
 
     def __repr__(self) -> str:
         return f"BaselinePolicy({self.plant.name!r}, |U|={len(self.actions)})"

@@ -17,7 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._checks import check_positive_int
+from .._checks import check_number, check_positive_int
 from ..plants.plant import Plant
 from .base import Policy
 from .proxy_policies import HybridPolicy, action_grid
@@ -46,9 +46,8 @@ class ContinuousProxyPolicy(Policy):
         self.proxy = proxy
         self.start = start
         self.iterations = check_positive_int(iterations, "iterations")
-        if not 0 < initial_step <= 0.5:
-            raise ValueError(f"initial_step must lie in (0, 0.5] (a share of the action range); got {initial_step!r}")
-        self.initial_step = float(initial_step)
+        # a share of each action's range
+        self.initial_step = check_number(initial_step, "initial_step", minimum=0.0, maximum=0.5, strict_minimum=True)
         self.objective = proxy_objective(plant, proxy)
         self._maps: dict[int, ca.Function] = {}
 

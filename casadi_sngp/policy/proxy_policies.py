@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._checks import check_positive_int
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
 from .base import ArgmaxPolicy, Policy
@@ -16,9 +17,10 @@ __all__ = ["RawPolicy", "HybridPolicy", "action_grid", "raw_policy", "hybrid_pol
 def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
     """The fine action grid Ū_1 × … × Ū_m: ``points`` equidistant values per action dimension."""
     pts = (points,) * plant.n_actions if np.isscalar(points) else tuple(points)
-    if len(pts) != plant.n_actions or any(int(p) != p or p < 2 for p in pts):
-        raise ValueError(f"points must be an integer >= 2 per action dimension ({plant.n_actions}); got {points!r}")
-    axes = [np.linspace(lo, hi, int(p)) for lo, hi, p in zip(plant.action_lower, plant.action_upper, pts)]
+    if len(pts) != plant.n_actions:
+        raise ValueError(f"points must give one count per action dimension ({plant.n_actions}); got {points!r}")
+    pts = [check_positive_int(p, "points", minimum=2) for p in pts]
+    axes = [np.linspace(lo, hi, p) for lo, hi, p in zip(plant.action_lower, plant.action_upper, pts)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1)
 

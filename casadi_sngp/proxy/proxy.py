@@ -2,7 +2,8 @@
 
 ``inputs="next_state"`` (the paper's P(x')) reads the variables as the next state f(x, u) in physical
 units; ``inputs="state_action"`` reads them as [x, u] (a Q-function-like P(x, u)). Policies only call
-:meth:`Proxy.scores`, so they do not care which kind they hold.
+:meth:`Proxy.scores`, so they do not care which kind they hold. The next states come from the plant
+(``Plant.step_all``); the proxy layer imports no policy code.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import numpy as np
 
 from .._checks import check_choice
 from ..plants.plant import Plant
-from ..policy.base import candidate_next_states
 from ..sngp.expression import Expression
 
 __all__ = ["Proxy", "PROXY_INPUTS", "PROXY_FORMAT", "PROXY_VERSION"]
@@ -65,7 +65,7 @@ class Proxy:
         """P for every state and candidate action, shape (n, M)."""
         n, M = X.shape[0], actions.shape[0]
         if self.inputs == "next_state":
-            Xn = candidate_next_states(plant, X, actions) if next_states is None else next_states
+            Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
             Z = Xn.reshape(n * M, -1)
         else:
             Z = np.hstack([np.repeat(X, M, axis=0), np.tile(actions, (n, 1))])

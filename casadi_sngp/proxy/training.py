@@ -1,4 +1,5 @@
-"""The proxy's training set (SPEC §4): grid states, their candidate next states, RHS, order classes, weights."""
+"""The proxy's training set (SPEC §4): grid states, their candidate next states (``Plant.step_all``),
+RHS (``ValueFunction.rhs``), order classes and weights. Imports plants and value functions only."""
 
 from __future__ import annotations
 
@@ -8,8 +9,6 @@ import numpy as np
 
 from .._checks import check_choice
 from ..plants.plant import Plant
-from ..policy.base import candidate_next_states
-from ..policy.baseline import rhs_values
 from ..value.value_function import ValueFunction
 
 __all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "TIE_RTOL", "WEIGHTINGS"]
@@ -120,10 +119,11 @@ def make_training_set(
     """The training set of SPEC §4 on the value function's grid states (or on given states);
     ``weighting`` chooses the sample weights (:func:`goal_weights`)."""
     check_choice(weighting, WEIGHTINGS, "weighting")  # before the transitions, not after
+    value_function.check_plant(plant)
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
     actions = plant.actions
-    Xn = candidate_next_states(plant, X, actions)
-    rhs = rhs_values(plant, value_function, X, actions, next_states=Xn)
+    Xn = plant.step_all_unchecked(X, actions)
+    rhs = value_function.rhs_unchecked(plant, X, actions, next_states=Xn)
     return ProxyTrainingSet(
         plant=plant,
         states=X,

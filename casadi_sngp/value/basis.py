@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .._checks import check_positive_int
+
 __all__ = ["Grid", "make_grid"]
 
 
@@ -73,14 +75,12 @@ class Grid:
 
 
 def make_grid(lower: Sequence[float], upper: Sequence[float], counts: Sequence[int], wrap: Sequence[bool] | None = None) -> Grid:
-    counts = tuple(int(c) if not isinstance(c, bool) else -1 for c in counts)
+    counts = tuple(counts)
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     if len(counts) != lower.shape[0] or lower.shape != upper.shape:
         raise ValueError(f"grid needs one point count per dimension ({lower.shape[0]}); got {len(counts)}")
-    for j, c in enumerate(counts):
-        if c < 2:
-            raise ValueError(f"grid dimension {j} needs at least 2 points; got {c}")
+    counts = tuple(check_positive_int(c, f"grid dimension {j}'s point count", minimum=2) for j, c in enumerate(counts))
     if np.any(upper <= lower) or not np.all(np.isfinite(np.r_[lower, upper])):
         raise ValueError("grid bounds must be finite with lower < upper")
     wrap = tuple(bool(w) for w in (wrap if wrap is not None else [False] * len(counts)))

@@ -1,4 +1,8 @@
-"""Fuzzy V-iteration (Busoniu et al. 2010; SPEC §3) and a policy-iteration accelerator."""
+"""Fuzzy V-iteration (Busoniu et al. 2010; SPEC §3) and a policy-iteration accelerator.
+
+The plant supplies every transition and reward once (``Plant.step_all`` / ``reward_all`` on the grid
+states); the solvers then only work on those arrays and the grid's basis.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .._checks import check_choice, check_kwargs, check_positive_int
+from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from ..plants.plant import Plant
 from .basis import Grid, make_grid
 from .value_function import ValueFunction
@@ -51,13 +55,9 @@ def _plant_grid(plant: Plant, counts: Sequence[int]) -> Grid:
 def grid_transitions(plant: Plant, grid: Grid) -> GridTransitions:
     t0 = time.perf_counter()
     S = grid.points
-    N, M = S.shape[0], plant.actions.shape[0]
-    X = np.repeat(S, M, axis=0)
-    U = np.tile(plant.actions, (N, 1))
-    Xn = plant.step_unchecked(X, U)
-    R = plant.reward_unchecked(X, U, Xn).reshape(N, M)
-    Xn = Xn.reshape(N, M, -1)
-    phi = [grid.basis(Xn[:, j, :]) for j in range(M)]
+    Xn = plant.step_all_unchecked(S, plant.actions)
+    R = plant.reward_all_unchecked(S, plant.actions, Xn)
+    phi = [grid.basis(Xn[:, j, :]) for j in range(Xn.shape[1])]
     return GridTransitions(grid=grid, rewards=R, next_states=Xn, phi_next=phi, seconds=time.perf_counter() - t0)
 
 
@@ -144,12 +144,9 @@ def fuzzy_v_iteration(
     check_choice(method, METHODS, "method")
     d = plant.defaults
     counts = tuple(grid if grid is not None else d.get("grid", (21,) * plant.n_states))
-    gamma = float(d.get("gamma", 0.99) if gamma is None else gamma)
-    epsilon = float(d.get("epsilon", 1e-6) if epsilon is None else epsilon)
-    if not 0.0 < gamma < 1.0:
-        raise ValueError(f"gamma must lie in (0, 1); got {gamma}")
-    if not epsilon > 0.0:
-        raise ValueError(f"epsilon must be positive; got {epsilon}")
+    gamma = check_number(d.get("gamma", 0.99) if gamma is None else gamma, "gamma",
+                         minimum=0.0, maximum=1.0, strict_minimum=True, strict_maximum=True)
+    epsilon = check_number(d.get("epsilon", 1e-6) if epsilon is None else epsilon, "epsilon", minimum=0.0, strict_minimum=True)
     max_iter = check_positive_int(max_iter, "max_iter")
     g = _plant_grid(plant, counts)
     if transitions is None:

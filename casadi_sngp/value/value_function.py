@@ -1,4 +1,7 @@
-"""`ValueFunction`: V̂(x) = θᵀφ(x) on an equidistant grid, with CasADi export and a versioned NPZ file."""
+"""`ValueFunction`: V̂(x) = θᵀφ(x) on an equidistant grid, the Bellman right-hand side
+RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)) that Baseline maximises and the proxy's training set
+ranks, a CasADi export and a versioned NPZ file. The value layer imports only the plant layer.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from .._checks import as_batch
+from ..plants.plant import Plant
 from .basis import Grid, make_grid
 
 __all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION"]
@@ -34,14 +39,31 @@ class ValueFunction:
 
     def __call__(self, X) -> np.ndarray:
         """V̂ at a batch of states (n, n_x) → (n,). States outside the grid are wrapped/clipped first."""
-        X = np.asarray(X, dtype=float)
-        if X.ndim == 1 and X.shape[0] == self.grid.n_dims:
-            X = X[None, :]
-        if X.ndim != 2 or X.shape[1] != self.grid.n_dims:
-            raise ValueError(f"X must have shape (n, {self.grid.n_dims}); got {X.shape}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("X contains NaN or inf")
-        return self.grid.basis(X) @ self.theta
+        return self.grid.basis(as_batch(X, self.grid.n_dims, "X")) @ self.theta
+
+    def check_plant(self, plant: Plant) -> None:
+        """Refuse a plant whose state dimension differs from the grid's."""
+        if self.grid.n_dims != plant.n_states:
+            raise ValueError(
+                f"value function has {self.grid.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}"
+            )
+
+    def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
+        """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)) for every state of X (n, n_x) and every candidate
+        action (M, n_u), shape (n, M). ``next_states`` (n, M, n_x), as from ``plant.step_all``, saves the
+        transitions when already at hand."""
+        self.check_plant(plant)
+        X = plant.check_states(X)
+        actions = plant.check_actions(actions, "actions")
+        if next_states is not None:
+            next_states = plant.check_next_states(next_states, X.shape[0], actions.shape[0])
+        return self.rhs_unchecked(plant, X, actions, next_states)
+
+    def rhs_unchecked(self, plant: Plant, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
+        """:meth:`rhs` without input validation, for inner loops that already hold valid arrays."""
+        Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
+        n, M = Xn.shape[:2]
+        return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
 
     @property
     def theta_grid(self) -> np.ndarray:

@@ -1,0 +1,98 @@
+"""The package's layers import downwards only: plant → value function → proxy (SNGP) → policy → experiment.
+
+Every ``import`` / ``from … import`` statement of every module in a layer, at any depth (imports inside
+functions count too: they are how a lower layer would call a higher one lazily), is resolved to an
+absolute ``casadi_sngp.<subpackage>`` name and checked against the subpackages that layer must not use.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+import casadi_sngp
+
+PACKAGE = Path(casadi_sngp.__file__).parent
+
+#: layer -> the subpackages (and top-level modules) it must not import
+FORBIDDEN = {
+    "plants": {"value", "proxy", "sngp", "export", "policy", "experiment", "cli"},
+    "value": {"proxy", "sngp", "export", "policy", "experiment", "cli"},
+    "proxy": {"policy", "experiment", "cli"},
+    "sngp": {"export", "proxy", "policy", "experiment", "cli"},
+    "policy": {"experiment", "cli"},
+}
+
+
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in the file at ``path`` inside the package."""
+    package = ["casadi_sngp", *path.relative_to(PACKAGE).with_suffix("").parts[:-1]]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                base = node.module or ""
+            else:
+                # `from ..a import b` inside casadi_sngp/x/ is casadi_sngp.a; `from .. import a` is casadi_sngp.a
+                stem = package[: len(package) - node.level + 1]
+                base = ".".join(stem + ([node.module] if node.module else []))
+            if node.module is None:
+                found += [(node.lineno, f"{base}.{alias.name}") for alias in node.names]
+            else:
+                found.append((node.lineno, base))
+    return found
+
+
+def violations(layer: str) -> list[str]:
+    bad = []
+    for path in sorted((PACKAGE / layer).rglob("*.py")):
+        for line, module in imported_modules(path):
+            parts = module.split(".")
+            if parts[0] == "casadi_sngp" and len(parts) > 1 and parts[1] in FORBIDDEN[layer]:
+                bad.append(f"{path.relative_to(PACKAGE)}:{line} imports {module}")
+    return bad
+
+
+def test_the_resolver_sees_relative_absolute_and_nested_imports(tmp_path, monkeypatch):
+    layer = tmp_path / "value"
+    layer.mkdir()
+    (layer / "m.py").write_text(
+        "from ..plants.plant import Plant\n"
+        "from . import basis\n"
+        "from .. import policy\n"
+        "import casadi_sngp.proxy.training\n"
+        "def f():\n"
+        "    from ..experiment import simulate\n"
+    )
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", tmp_path)
+    assert [m for _, m in imported_modules(layer / "m.py")] == [
+        "casadi_sngp.plants.plant",
+        "casadi_sngp.value.basis",
+        "casadi_sngp.policy",
+        "casadi_sngp.proxy.training",
+        "casadi_sngp.experiment",
+    ]
+    assert violations("value") == [
+        "value/m.py:3 imports casadi_sngp.policy",
+        "value/m.py:4 imports casadi_sngp.proxy.training",
+        "value/m.py:6 imports casadi_sngp.experiment",
+    ]
+
+
+@pytest.mark.parametrize("layer", ["plants", "value", "proxy", "policy"])
+def test_layer_imports_only_lower_layers(layer):
+    assert violations(layer) == []
+
+
+@pytest.mark.xfail(
+    strict=False,
+    reason="sngp/regressor.py still imports casadi_sngp.export lazily for its export helpers; "
+    "the SNGP/export refactor in flight removes that",
+)
+def test_sngp_imports_no_export_proxy_policy_or_experiment():
+    assert violations("sngp") == []
