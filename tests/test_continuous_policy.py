@@ -102,8 +102,13 @@ def test_proxy_never_falls_and_only_moves_where_the_proxy_decides(shipped_magman
     np.testing.assert_array_equal(none(X), none.start(X))
 
 
-@pytest.mark.parametrize("kwargs, match", [({"iterations": 0}, "iterations"), ({"initial_step": 0.0}, "initial_step"),
-                                           ({"initial_step": 0.7}, "initial_step")])
+@pytest.mark.parametrize("kwargs, match", [
+    ({"iterations": 0}, "iterations must be an integer >= 1"),
+    ({"initial_step": 0.0}, "initial_step must be a finite number > 0 and <= 0.5; got 0.0"),
+    ({"initial_step": 0.7}, "initial_step must be a finite number > 0 and <= 0.5; got 0.7"),
+    ({"initial_step": True}, "initial_step must be a finite number > 0 and <= 0.5; got True"),
+    ({"initial_step": "0.1"}, "initial_step must be a finite number > 0 and <= 0.5; got '0.1'"),
+])
 def test_bad_arguments(kwargs, match):
     plant = integrator()
     proxy = Proxy(peak(0.0))

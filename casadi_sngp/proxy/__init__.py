@@ -1,9 +1,14 @@
-"""The symbolic proxy P of SPEC §4: its training set, the order-class fitness and the evolved proxy."""
+"""The symbolic proxy P of SPEC §4, the layer above value functions: its training set (next states
+from ``Plant.step_all``, RHS from ``ValueFunction.rhs``), the order-class fitness and the evolved proxy.
+Imports plants, value functions, SNGP and export; never policy or experiment code."""
 
 from .fitness import OrderClassFitness, coverage, fitted_flags, proxy_best, sample_penalties
+from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet, goal_weights, make_training_set, order_classes
 
 __all__ = [
+    "Proxy",
+    "PROXY_INPUTS",
     "ProxyTrainingSet",
     "make_training_set",
     "order_classes",

@@ -1,4 +1,6 @@
-"""Value functions: fuzzy V-iteration on an equidistant grid with a triangular basis."""
+"""Value functions, the layer above plants: fuzzy V-iteration on an equidistant grid with a triangular
+basis, and ``ValueFunction.rhs`` — RHS(x, u) = r(x, u) + γ V̂(f(x, u)) over ``Plant.step_all`` — which
+the Baseline policy maximises and the proxy's training set ranks. Imports only the plant layer."""
 
 from .basis import Grid, make_grid
 from .fuzzy_v_iteration import METHODS, ConvergenceWarning, GridTransitions, fuzzy_v_iteration, grid_transitions
