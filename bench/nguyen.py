@@ -109,9 +109,11 @@ def run_sngp(X, y, budget: float, seed: int, *, regressor_factory=None):
 
 
 def _describe_sngp(model) -> str:
+    from casadi_sngp.export.sympy import to_sympy
+
     try:
-        return str(model.sympy())
-    except Exception:  # the stand-in used by the tests has no sympy()
+        return str(to_sympy(model))
+    except ValueError:  # the stand-in used by the tests has no expression_
         return repr(model)
 
 

@@ -18,24 +18,25 @@ import numpy as np
 from casadi_sngp.plants import get_plant
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
+from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.value import fuzzy_v_iteration
 
 SETTINGS = {
-    "paper": {"head_fraction": 0.5, "iterations": 5000},
-    "head-0.25": {"head_fraction": 0.25, "iterations": 5000},
-    "head-0.05": {"head_fraction": 0.05, "iterations": 5000},
-    "no-head": {"head_fraction": 0.0, "iterations": 5000},
-    "uniform": {"head_fraction": 0.5, "iterations": 5000, "selection": "uniform"},
-    "no-head-20k": {"head_fraction": 0.0, "iterations": 20000},
-    "no-head-20k-L400": {"head_fraction": 0.0, "iterations": 20000, "population_size": 400},
-    "no-head-20k-periodic": {"head_fraction": 0.0, "iterations": 20000, "features": "periodic"},
-    "no-head-60k-restart3000": {"head_fraction": 0.0, "iterations": 60000, "restart_after": 3000},
-    "no-head-20k-inverse": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse"},
-    "no-head-20k-uniform": {"head_fraction": 0.0, "iterations": 20000, "weighting": "uniform"},
+    "paper": {"head_fraction": 0.5, "max_iterations": 5000},
+    "head-0.25": {"head_fraction": 0.25, "max_iterations": 5000},
+    "head-0.05": {"head_fraction": 0.05, "max_iterations": 5000},
+    "no-head": {"head_fraction": 0.0, "max_iterations": 5000},
+    "uniform": {"head_fraction": 0.5, "max_iterations": 5000, "selection": "uniform"},
+    "no-head-20k": {"head_fraction": 0.0, "max_iterations": 20000},
+    "no-head-20k-L400": {"head_fraction": 0.0, "max_iterations": 20000, "population_size": 400},
+    "no-head-20k-periodic": {"head_fraction": 0.0, "max_iterations": 20000, "features": "periodic"},
+    "no-head-60k-restart3000": {"head_fraction": 0.0, "max_iterations": 60000, "restart_after": 3000},
+    "no-head-20k-inverse": {"head_fraction": 0.0, "max_iterations": 20000, "weighting": "inverse"},
+    "no-head-20k-uniform": {"head_fraction": 0.0, "max_iterations": 20000, "weighting": "uniform"},
     # the 2015 SNGP paper's extras, on reproduce's 1/d weights
-    "no-head-20k-inverse-move-left": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "move_best": "left"},
-    "no-head-20k-inverse-move-right": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "move_best": "right"},
-    "no-head-20k-inverse-3-mutations": {"head_fraction": 0.0, "iterations": 20000, "weighting": "inverse", "mutations_per_iteration": 3},
+    "no-head-20k-inverse-move-left": {"head_fraction": 0.0, "max_iterations": 20000, "weighting": "inverse", "move_best": "left"},
+    "no-head-20k-inverse-move-right": {"head_fraction": 0.0, "max_iterations": 20000, "weighting": "inverse", "move_best": "right"},
+    "no-head-20k-inverse-3-mutations": {"head_fraction": 0.0, "max_iterations": 20000, "weighting": "inverse", "mutations_per_iteration": 3},
 }
 DEFAULT_SETTINGS = ("paper", "head-0.25", "head-0.05", "no-head", "uniform", "no-head-20k")
 
@@ -54,10 +55,12 @@ def main(argv=None) -> None:
         for label in args.settings.split(","):
             opts = dict(SETTINGS[label])
             ts = make_training_set(plant, vf, weighting=opts.pop("weighting", "inverse_square"))
+            features = opts.pop("features", "affine")
+            config = SNGPConfig(**opts)  # the rest are search settings
             runs = []
             for k in range(args.proxies):
                 t0 = time.perf_counter()
-                ev = evolve_proxy(ts, seed=proxy_seed(0, k), **opts)
+                ev = evolve_proxy(ts, seed=proxy_seed(0, k), config=config, features=features)
                 runs.append((ev.coverage, ev.fitness, time.perf_counter() - t0))
             c, f, s = (np.array(v) for v in zip(*runs))
             print(f"| {name} | {label} | {np.median(c):.1%} | {c.max():.1%} | {np.median(f):.3f} | {f.min():.3f} | "

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from casadi_sngp.sngp import SNGP, MSEFitness  # noqa: E402
-from casadi_sngp.sngp.engine import Population  # noqa: E402
+from casadi_sngp.sngp.population import Population  # noqa: E402
 
 N_SAMPLES = 3087
 
@@ -70,8 +70,8 @@ def instrumented(X, fitness, iterations: int, seed: int):
 
             return g
 
-        self._tk = [wrap_k(f) for f in self._tk]
-        fit = self._fit
+        self._tail_kernels = [wrap_k(f) for f in self._tail_kernels]
+        fit = self._fitness_function
 
         def wf(rows):
             t = perf()
@@ -80,7 +80,7 @@ def instrumented(X, fitness, iterations: int, seed: int):
             acc["calls"] += 1
             return r
 
-        self._fit = wf
+        self._fitness_function = wf
 
     Population.__init__ = init
     try:

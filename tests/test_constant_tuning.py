@@ -7,13 +7,9 @@ from casadi_sngp import fuzzy_v_iteration, magman
 from casadi_sngp.proxy import OrderClassFitness, make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, tune_proxy
 from casadi_sngp.proxy.proxy import Proxy
-from casadi_sngp.sngp.constants import (
-    _evaluate_batch,
-    expression_constants,
-    tune_constants,
-    with_constants,
-)
-from casadi_sngp.sngp.expression import Expression, ExprNode
+from casadi_sngp.sngp.config import SNGPConfig
+from casadi_sngp.sngp.constants import expression_constants, tune_constants, with_constants
+from casadi_sngp.sngp.expression import Evaluator, Expression, ExprNode
 
 X = np.linspace(-1.0, 1.0, 41)[:, None]
 TARGET = 1.7 * np.sin(0.8 * X[:, 0])
@@ -41,9 +37,39 @@ def test_batch_evaluation_matches_the_reference_evaluation():
     index, values = expression_constants(e)
     assert index.tolist() == [1, 4] and values.tolist() == [0.5, -3.0]
     cands = np.array([[0.5, -3.0], [2.0, 1e-12], [-1.0, 7.0]])
-    out = _evaluate_batch(e, X, index, cands)
+    out = e.evaluate(X, cands)
+    assert out.shape == (3, X.shape[0])
     for row, c in zip(out, cands):
         assert np.array_equal(row, with_constants(e, index, c).evaluate(X))
+    # the compiled evaluator gives the same batch, and a batch of one is the plain evaluation
+    assert np.array_equal(Evaluator(e)(X, cands), out)
+    assert np.array_equal(e.evaluate(X, values[None, :])[0], e.evaluate(X))
+    with pytest.raises(ValueError, match="constants must have shape"):
+        e.evaluate(X, cands[:, :1])
+
+
+def test_batch_evaluation_of_random_graphs_matches_each_constant_vector():
+    """Engine graphs (head clamps, protected operators, shared nodes, a constant root): every row of the
+    batch is bitwise the evaluation of the graph with that row's constants."""
+    from casadi_sngp.sngp import SNGP, MSEFitness
+
+    rng = np.random.default_rng(0)
+    Z = rng.uniform(-2, 2, (60, 2))
+    pop = SNGP(population_size=80, random_state=1).initialize(Z, MSEFitness(Z[:, 0]))
+    checked = 0
+    for i in range(pop.size):
+        e = pop.expression_of(i)
+        index, values = expression_constants(e)
+        if index.size == 0:
+            continue
+        cands = values[None, :] * (1.0 + rng.normal(0.0, 0.5, (4, index.size)))
+        cands[0] = values
+        out = e.evaluate(Z, cands)
+        assert np.array_equal(out[0], e.evaluate(Z), equal_nan=True)
+        for row, c in zip(out, cands):
+            assert np.array_equal(row, with_constants(e, index, c).evaluate(Z), equal_nan=True)
+        checked += 1
+    assert checked > 40
 
 
 def test_tuning_moves_constants_toward_the_optimum_and_is_seeded():
@@ -93,7 +119,7 @@ def training_set():
 
 def test_tune_proxy_lowers_the_order_class_fitness(training_set):
     ts = training_set
-    ev = evolve_proxy(ts, seed=5, iterations=200)
+    ev = evolve_proxy(ts, seed=5, config=SNGPConfig(max_iterations=200))
     proxy, fitted, score = tune_proxy(ev.proxy, ts, rounds=100, seed=ev.seed)
     f = OrderClassFitness(ts)
     # the reported numbers are what the training set scores the returned proxy
@@ -103,7 +129,7 @@ def test_tune_proxy_lowers_the_order_class_fitness(training_set):
     assert proxy.info["constant_tuning"] == {"fitness": ev.fitness, "coverage": ev.coverage, "rounds": 100}
     assert proxy.info["seed"] == ev.seed
     # the same through evolve_proxy, and a pure function of the seed
-    tuned = evolve_proxy(ts, seed=5, iterations=200, tune_constants=100)
+    tuned = evolve_proxy(ts, seed=5, config=SNGPConfig(max_iterations=200, tune_constants=100))
     assert tuned.fitness == score and tuned.coverage == pytest.approx(fitted.mean())
     assert tuned.proxy.expression == proxy.expression
     # it round-trips through the proxy's JSON with its record of the start

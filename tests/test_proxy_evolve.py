@@ -6,6 +6,7 @@ import pytest
 from casadi_sngp import fuzzy_v_iteration, magman
 from casadi_sngp.proxy import OrderClassFitness, make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
+from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.sngp.expression import Expression, ExprNode
 
 
@@ -26,9 +27,9 @@ def test_affine_inputs_are_bit_exact():
 
 def test_evolved_proxy_numbers_are_consistent(training_set):
     ts = training_set
-    a = evolve_proxy(ts, seed=7, iterations=150)
-    b = evolve_proxy(ts, seed=7, iterations=150)
-    c = evolve_proxy(ts, seed=8, iterations=150)
+    a = evolve_proxy(ts, seed=7, config=SNGPConfig(max_iterations=150))
+    b = evolve_proxy(ts, seed=7, config=SNGPConfig(max_iterations=150))
+    c = evolve_proxy(ts, seed=8, config=SNGPConfig(max_iterations=150))
     # pure function of the seed
     assert a.fitness == b.fitness and np.array_equal(a.history, b.history)
     assert not (np.array_equal(a.history, c.history) and a.fitness == c.fitness)
@@ -39,6 +40,22 @@ def test_evolved_proxy_numbers_are_consistent(training_set):
     assert np.all(np.diff(a.history) <= 1e-12)
     assert f.coverage(P)[0] == pytest.approx(a.coverage)
     assert a.fitted.shape == (ts.n_samples,) and a.fitted.mean() == pytest.approx(a.coverage)
+
+
+def test_evolve_proxy_runs_the_engine_on_its_config(training_set):
+    from casadi_sngp.proxy.evolve import search_features
+    from casadi_sngp.sngp import SNGP
+
+    ts = training_set
+    config = SNGPConfig(max_iterations=120, head_fraction=0.0, population_size=80, selection="uniform")
+    ev = evolve_proxy(ts, seed=3, config=config, features="periodic")
+    feats = search_features(ts.plant, "periodic")
+    Z = np.column_stack([f.evaluate(ts.inputs()) for _, f in feats])
+    direct = SNGP(config, random_state=3).run(Z, OrderClassFitness(ts), variable_names=[n for n, _ in feats])
+    assert ev.iterations == 120 and np.array_equal(ev.history, direct.history)
+    assert ev.proxy.expression == direct.best_expression.compose([f for _, f in feats])
+    with pytest.raises(TypeError):
+        evolve_proxy(ts, seed=3, iterations=10)  # the loose settings are gone: they live in the config
 
 
 def test_proxy_seeds_are_distinct_and_stable():

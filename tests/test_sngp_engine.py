@@ -15,8 +15,10 @@ from casadi_sngp.sngp import (
     TAIL_FUNCTIONS,
     Fitness,
     MSEFitness,
+    SNGPConfig,
     SNGPResult,
 )
+from casadi_sngp.sngp.variation import hill_climb_step, move_best, random_smut
 
 
 def _data(n=60, seed=0, nv=2):
@@ -32,18 +34,18 @@ def _random_ops(pop, rng, n_ops, *, fitness_check=False):
     for t in range(n_ops):
         r = rng.random()
         if r < 0.45:
-            ch = pop.random_smut(rng)
+            ch = random_smut(pop, rng)
             if rng.random() < 0.5:
                 pop.undo(ch)
         elif r < 0.6:
-            chs = [pop.random_smut(rng, "uniform") for _ in range(int(rng.integers(1, 4)))]
+            chs = [random_smut(pop, rng, "uniform") for _ in range(int(rng.integers(1, 4)))]
             if rng.random() < 0.5:
                 for ch in reversed(chs):
                     pop.undo(ch)
         elif r < 0.97:
-            best = pop.hill_climb_step(rng, pop.best_fitness, "depthwise" if r < 0.8 else "uniform")
+            best = hill_climb_step(pop, rng, pop.best_fitness, "depthwise" if r < 0.8 else "uniform")
         else:
-            ch = pop.move_best("left" if rng.random() < 0.5 else "right")
+            ch = move_best(pop, "left" if rng.random() < 0.5 else "right")
             if ch is not None and rng.random() < 0.5:
                 pop.undo(ch)
     return best
@@ -101,7 +103,7 @@ def test_protected_head_never_nan_or_inf():
         eng = SNGP(population_size=120, constants=consts, head_fraction=0.9, random_state=seed)
         pop = eng.initialize(X, MSEFitness(y))
         for _ in range(40):
-            pop.random_smut(rng)
+            random_smut(pop, rng)
         hs, ts = pop.head_start, pop.tail_start
         head = pop.outputs[hs:ts]
         assert np.all(np.isfinite(head)) and np.all(np.abs(head) <= HEAD_LIMIT)
@@ -184,8 +186,8 @@ def test_undo_restores_exactly():
     _random_ops(pop, rng, 200)
     snap = (pop.outputs.copy(), pop.fitness.copy(), [pop.operands(j) for j in range(pop.size)],
             [sorted(pop.users(j)) for j in range(pop.size)])
-    chs = [pop.random_smut(rng) for _ in range(30)]
-    ch = pop.move_best("right")
+    chs = [random_smut(pop, rng) for _ in range(30)]
+    ch = move_best(pop, "right")
     if ch is not None:
         chs.append(ch)
     for ch in reversed(chs):
@@ -199,8 +201,8 @@ def test_smut_reevaluates_only_dependents():
     X, y = _data(20)
     pop = SNGP(population_size=80, random_state=1, head_fraction=0.3).initialize(X, MSEFitness(y))
     calls = []
-    orig = pop._fit
-    pop._fit = lambda o: (calls.append(o.shape[0]), orig(o))[1]
+    orig = pop._fitness_function
+    pop._fitness_function = lambda o: (calls.append(o.shape[0]), orig(o))[1]
     m = pop.tail_start + 5
     before = pop.outputs.copy()
     ch = pop.smut(m, 0, pop.n_constants)  # operand -> x0
@@ -337,6 +339,46 @@ def test_unknown_kwargs_did_you_mean():
         SNGP(populaton_size=10)
     with pytest.raises(TypeError, match="did you mean 'max_iterations'"):
         SNGP(max_iteration=10)
+    # the engine's own keywords are known too
+    with pytest.raises(ValueError, match="did you mean 'random_state'"):
+        SNGP(random_stat=1)
+    with pytest.raises(ValueError, match="did you mean 'move_interval'"):
+        SNGP(SNGPConfig(), move_intervall=5)
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {},
+        {"head_fraction": 0.0},
+        {"mutations_per_iteration": 3},
+        {"move_best": "left", "move_interval": 25},
+        {"restart_after": 60, "selection": "uniform"},
+    ],
+)
+def test_config_and_keyword_settings_run_bit_identically(settings):
+    X, y = _data(80)
+    fit = MSEFitness(y, linear_scaling=True)
+    config = SNGPConfig(population_size=70, max_iterations=400, time_limit=None, **settings)
+    by_config = SNGP(config, random_state=5)
+    by_keywords = SNGP(population_size=70, max_iterations=400, time_limit=None, random_state=5, **settings)
+    assert by_config.config == by_keywords.config == config
+    a, b = by_config.run(X, fit), by_keywords.run(X, fit)
+    assert np.array_equal(a.history, b.history) and a.best_fitness == b.best_fitness
+    assert a.best_expression == b.best_expression and a.evaluations == b.evaluations
+    assert np.array_equal(a.population.outputs, b.population.outputs)
+    # keywords on top of a config replace its fields
+    c = SNGP(config.replace(max_iterations=50), random_state=5)
+    d = SNGP(config, max_iterations=50, random_state=5)
+    assert c.config == d.config and np.array_equal(c.run(X, fit).history, d.run(X, fit).history)
+
+
+def test_engine_config_validation_and_defaults():
+    assert SNGP().config == SNGPConfig()
+    with pytest.raises(ValueError, match="config must be an SNGPConfig"):
+        SNGP({"max_iterations": 5})
+    with pytest.raises(ValueError, match="callback must be callable"):
+        SNGP(callback=3)
 
 
 @pytest.mark.parametrize(

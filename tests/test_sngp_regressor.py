@@ -1,4 +1,4 @@
-"""SNGPRegressor: recovery of simple targets, scikit-learn conventions, bad input, export delegation."""
+"""SNGPRegressor: recovery of simple targets, scikit-learn conventions, bad input, its config, exports of it."""
 
 from __future__ import annotations
 
@@ -110,29 +110,52 @@ def test_predict_checks(fitted):
         fitted.predict(np.array([[np.nan, 0.0]]))
 
 
-def test_export_delegation(fitted, data):
+def test_export_functions_take_the_fitted_regressor(fitted, data):
     import casadi
+    import sympy
+
+    from casadi_sngp.export import to_c, to_casadi, to_json, to_latex, to_numpy, to_sympy
 
     _, _, Xt, _ = data
     P = Xt[:50]
     ref = fitted.predict(P)
-    e = fitted.sympy()
-    import sympy
-
+    e = to_sympy(fitted)
+    assert e == to_sympy(fitted.expression_)
     syms = sorted(e.free_symbols, key=lambda s: s.name)
     assert [s.name for s in syms] == ["x0", "x1"]
     f = sympy.lambdify(syms, e, "numpy")
     np.testing.assert_allclose(np.broadcast_to(f(P[:, 0], P[:, 1]), ref.shape), ref, rtol=1e-9, atol=1e-12)
-    tex = fitted.latex()
-    assert isinstance(tex, str) and "x" in tex
-    src = fitted.to_c(name="model")
-    assert "double" in src and "model" in src
-    F = fitted.to_casadi()
+    tex = to_latex(fitted)
+    assert tex == to_latex(fitted.expression_) and "x" in tex
+    src = to_c(fitted, name="model")
+    assert src == to_c(fitted.expression_, name="model") and "double model(" in src
+    F = to_casadi(fitted)
     assert isinstance(F, casadi.Function)
     got = np.array([float(F(p)) for p in P])
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
-    F = fitted.to_casadi(kind="MX", name="m")
+    F = to_casadi(fitted, kind="MX", name="m")
     assert F.name() == "m"
+    assert np.array_equal(to_numpy(fitted)(P), ref)
+    assert to_json(fitted) == to_json(fitted.expression_)
+    # an unfitted regressor is refused with a hint, as is anything without an expression
+    with pytest.raises(ValueError, match="must be fitted first"):
+        to_latex(SNGPRegressor())
+    with pytest.raises(ValueError, match="expected a casadi_sngp Expression"):
+        to_c(object())
+
+
+def test_the_regressor_runs_the_engine_on_its_config(data):
+    from casadi_sngp.sngp import SNGP, MSEFitness, SNGPConfig
+
+    X, y, _, _ = data
+    reg = SNGPRegressor(population_size=60, max_iterations=150, time_limit=None, head_fraction=0.3,
+                        mutations_per_iteration=2, random_state=3, linear_scaling=False)
+    assert reg.sngp_config() == SNGPConfig(population_size=60, max_iterations=150, time_limit=None,
+                                           head_fraction=0.3, mutations_per_iteration=2)
+    reg.fit(X, y)
+    direct = SNGP(reg.sngp_config(), random_state=3).run(X, MSEFitness(y, linear_scaling=False))
+    assert np.array_equal(reg.history_, direct.history)
+    assert reg.expression_ == direct.best_expression and reg.fitness_ == direct.best_fitness
 
 
 @pytest.mark.parametrize("linear_scaling", [True, False])

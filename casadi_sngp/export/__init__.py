@@ -1,7 +1,10 @@
 """Export targets for SNGP expressions: SymPy, CasADi (SX/MX), LaTeX, C, NumPy and JSON.
 
-Each target module holds one table from op name to its builder (``SYMPY_OPS``, ``CASADI_OPS``,
-``C_OPS``, ``NUMPY_OPS``); all follow the reference semantics of :mod:`casadi_sngp.sngp.primitives`.
+Each export function takes an :class:`~casadi_sngp.sngp.Expression`, a fitted
+:class:`~casadi_sngp.sngp.SNGPRegressor` (its ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its
+``expression``). Each symbolic target module holds one table from op name to its builder (``SYMPY_OPS``,
+``CASADI_OPS``, ``C_OPS``); all follow the reference semantics of :mod:`casadi_sngp.sngp.primitives`, and
+:func:`to_numpy` wraps the engine's own NumPy evaluator (:class:`casadi_sngp.sngp.expression.Evaluator`).
 """
 
 from __future__ import annotations

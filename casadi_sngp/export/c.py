@@ -1,4 +1,4 @@
-"""C export of an SNGP :class:`Expression`: self-contained C99 source.
+"""C export of an SNGP :class:`Expression` (or a fitted regressor / proxy): self-contained C99 source.
 
 The generated translation unit includes only ``<math.h>`` and defines::
 
@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import re
 
-from casadi_sngp.sngp.expression import Expression
+from casadi_sngp.sngp.expression import as_expression, constant_values, reachable_nodes
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
-
-from .numpy import _check_expression, constant_values, reachable_nodes
 
 __all__ = ["to_c", "C_OPS", "c_literal"]
 
@@ -72,9 +70,12 @@ def _comment_safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_ .,:;()+\-\[\]=<>'\"!?#$%&^~|@{}]", "?", text).replace("*/", "*?")
 
 
-def to_c(expr: Expression, *, name: str = "proxy", fold_constants: bool = True) -> str:
-    """C99 source defining ``double name(const double *x)`` (see the module docstring)."""
-    _check_expression(expr)
+def to_c(model, *, name: str = "proxy", fold_constants: bool = True) -> str:
+    """C99 source defining ``double name(const double *x)`` (see the module docstring).
+
+    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
+    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    expr = as_expression(model)
     if (
         not isinstance(name, str)
         or not _IDENT.match(name)

@@ -1,4 +1,4 @@
-"""CasADi export of an SNGP :class:`Expression`: a differentiable SX/MX graph.
+"""CasADi export of an SNGP :class:`Expression` (or a fitted regressor / proxy): a differentiable SX/MX graph.
 
 :func:`casadi_expression` builds the expression on caller-given CasADi symbols or expressions (so a proxy
 ``P`` can be composed with a plant transition, ``P(f(x, u))``); :func:`to_casadi` wraps it in a
@@ -29,10 +29,9 @@ from typing import Callable, Sequence
 import casadi
 import numpy as np
 
-from casadi_sngp.sngp.expression import Expression
+from casadi_sngp._checks import is_real
+from casadi_sngp.sngp.expression import as_expression, build_graph, constant_values
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
-
-from .numpy import _check_expression, build_graph, constant_values
 
 __all__ = ["to_casadi", "casadi_expression", "CASADI_OPS"]
 
@@ -90,7 +89,7 @@ def _split_inputs(inputs, n: int) -> list:
             if v.numel() != 1:
                 raise ValueError(f"inputs[{k}] must be a scalar; got shape {v.shape}")
             out.append(v)
-        elif isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        elif is_real(v):
             out.append(casadi.DM(float(v)))
         else:
             raise ValueError(f"inputs[{k}] must be a CasADi scalar or a number; got {type(v).__name__}")
@@ -105,10 +104,12 @@ def _like(value: float, elements: list):
     return casadi.DM(value)
 
 
-def casadi_expression(expr: Expression, inputs):
-    """Build ``expr`` on CasADi ``inputs``: a vector (SX/MX/DM) of length ``len(expr.variables)`` or a
-    sequence of that many scalars (SX/MX/DM/numbers). Returns a 1x1 SX/MX/DM of the inputs' kind."""
-    _check_expression(expr)
+def casadi_expression(model, inputs):
+    """Build ``model``'s expression on CasADi ``inputs``: a vector (SX/MX/DM) of length
+    ``len(expr.variables)`` or a sequence of that many scalars (SX/MX/DM/numbers). Returns a 1x1
+    SX/MX/DM of the inputs' kind. ``model``: an :class:`Expression`, a fitted
+    :class:`~casadi_sngp.sngp.SNGPRegressor` or a :class:`~casadi_sngp.proxy.Proxy`."""
+    expr = as_expression(model)
     elements = _split_inputs(inputs, len(expr.variables))
     result = build_graph(
         expr, CASADI_OPS, constant=float, variable=elements.__getitem__, clamp=_clamp, consts=constant_values(expr)
@@ -121,9 +122,12 @@ def casadi_expression(expr: Expression, inputs):
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
-def to_casadi(expr: Expression, *, kind: str = "SX", name: str = "proxy") -> casadi.Function:
-    """``casadi.Function`` ``name(x) -> y``: input ``x`` a column of ``len(expr.variables)``, ``y`` scalar."""
-    _check_expression(expr)
+def to_casadi(model, *, kind: str = "SX", name: str = "proxy") -> casadi.Function:
+    """``casadi.Function`` ``name(x) -> y``: input ``x`` a column of ``len(expr.variables)``, ``y`` scalar.
+
+    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
+    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    expr = as_expression(model)
     kinds = {"SX": casadi.SX, "MX": casadi.MX}
     if kind not in kinds:
         raise ValueError(f"kind must be 'SX' or 'MX'; got {kind!r}")

@@ -30,10 +30,8 @@ import math
 import os
 from typing import Any
 
-from casadi_sngp.sngp.expression import Expression, ExprNode, check_variable_names
+from casadi_sngp.sngp.expression import Expression, ExprNode, as_expression, check_variable_names
 from casadi_sngp.sngp.primitives import PRIMITIVES
-
-from .numpy import _check_expression
 
 __all__ = ["FORMAT", "VERSION", "SUPPORTED_VERSIONS", "to_json", "from_json", "save_json", "load_json"]
 
@@ -44,9 +42,12 @@ _TOP_KEYS = ("format", "version", "variables", "nodes")
 _NODE_KEYS = ("op", "args", "value", "var", "head")
 
 
-def to_json(expr: Expression) -> dict:
-    """The JSON-ready dict of ``expr`` (all nodes, including ones the root does not use)."""
-    _check_expression(expr)
+def to_json(model) -> dict:
+    """The JSON-ready dict of ``model``'s expression (all nodes, including ones the root does not use).
+
+    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
+    :class:`~casadi_sngp.proxy.Proxy` (only its expression: ``Proxy.to_dict`` keeps the rest)."""
+    expr = as_expression(model)
     nodes = []
     for node in expr.nodes:
         nodes.append(
@@ -160,9 +161,9 @@ def _parse_node(i: int, raw: Any, n_vars: int) -> ExprNode:
     return ExprNode(op, tuple(args), value=None, var=None, head=head)
 
 
-def save_json(expr: Expression, path: str | os.PathLike) -> None:
-    """Write ``to_json(expr)`` to ``path`` (UTF-8, indented)."""
-    text = json.dumps(to_json(expr), indent=1, allow_nan=False)
+def save_json(model, path: str | os.PathLike) -> None:
+    """Write ``to_json(model)`` to ``path`` (UTF-8, indented)."""
+    text = json.dumps(to_json(model), indent=1, allow_nan=False)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text + "\n")
 

@@ -1,4 +1,4 @@
-"""LaTeX export of an SNGP :class:`Expression` (via :func:`to_sympy` and ``sympy.latex``).
+"""LaTeX export of an SNGP :class:`Expression`, fitted regressor or proxy (via :func:`to_sympy` and ``sympy.latex``).
 
 The displayed numbers are *rounded* to ``precision`` significant digits for readability (every
 ``sympy.Float`` of the expression, including the thresholds inside protected operators); the LaTeX string
@@ -13,17 +13,19 @@ from __future__ import annotations
 
 import sympy
 
-from casadi_sngp.sngp.expression import Expression
+from casadi_sngp._checks import check_positive_int
 
 from .sympy import to_sympy
 
 __all__ = ["to_latex"]
 
 
-def to_latex(expr: Expression, *, fold_constants: bool = True, precision: int = 4) -> str:
-    """LaTeX source of ``expr`` with constants rounded to ``precision`` significant digits."""
-    if isinstance(precision, bool) or not isinstance(precision, int) or precision < 1:
-        raise ValueError(f"precision must be an integer >= 1; got {precision!r}")
-    e = to_sympy(expr, fold_constants=fold_constants)
+def to_latex(model, *, fold_constants: bool = True, precision: int = 4) -> str:
+    """LaTeX source of ``model`` with constants rounded to ``precision`` significant digits.
+
+    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
+    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    check_positive_int(precision, "precision")
+    e = to_sympy(model, fold_constants=fold_constants)
     rounded = e.xreplace({f: sympy.Float(f, precision) for f in e.atoms(sympy.Float)})
     return sympy.latex(rounded)

@@ -1,4 +1,4 @@
-"""SymPy export of an SNGP :class:`Expression`.
+"""SymPy export of an SNGP :class:`Expression` (or of a fitted regressor / proxy: its expression).
 
 * Variables become ``sympy.Symbol(name, real=True)``.
 * ``fold_constants=True`` (default): every constant-valued sub-expression (no variable below it) is
@@ -39,10 +39,8 @@ from typing import Callable
 import numpy as np
 import sympy
 
-from casadi_sngp.sngp.expression import Expression, check_variable_names
+from casadi_sngp.sngp.expression import as_expression, build_graph, check_variable_names, constant_values
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
-
-from .numpy import _check_expression, build_graph, constant_values
 
 __all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable"]
 
@@ -95,15 +93,19 @@ def _clamp(v):
     return sympy.Min(sympy.Max(v, sympy.Float(-HEAD_LIMIT)), sympy.Float(HEAD_LIMIT))
 
 
-def sympy_symbols(expr: Expression) -> tuple[sympy.Symbol, ...]:
-    """The real SymPy symbols used for ``expr.variables`` (in order)."""
-    _check_expression(expr)
+def sympy_symbols(model) -> tuple[sympy.Symbol, ...]:
+    """The real SymPy symbols used for the expression's variables (in order)."""
+    expr = as_expression(model)
     check_variable_names(expr.variables)
     return tuple(sympy.Symbol(name, real=True) for name in expr.variables)
 
 
-def to_sympy(expr: Expression, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:
-    """Build the SymPy expression of ``expr`` (see the module docstring for the exact semantics)."""
+def to_sympy(model, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:
+    """Build the SymPy expression of ``model`` (see the module docstring for the exact semantics).
+
+    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
+    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    expr = as_expression(model)
     symbols = sympy_symbols(expr)
     result = build_graph(
         expr,

@@ -10,6 +10,7 @@ import numpy as np
 from .._checks import check_choice
 from ..sngp.constants import tune_constants as _tune
 from ..sngp.constants import tuning_seed
+from ..sngp.config import SNGPConfig
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
@@ -113,24 +114,22 @@ def evolve_proxy(
     training_set: ProxyTrainingSet,
     *,
     seed: int,
-    iterations: int = 5000,
-    time_limit: float = 300.0,
-    progress: bool = False,
+    config: SNGPConfig | None = None,
     features: str = "affine",
-    tune_constants: int = 0,
-    **sngp_options,
+    progress: bool = False,
 ) -> EvolvedProxy:
     """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node.
 
-    ``sngp_options`` go to :class:`~casadi_sngp.sngp.SNGP` (population_size, selection, constants …).
+    ``config``: the search settings (:class:`~casadi_sngp.sngp.config.SNGPConfig`; default: the paper's).
     ``features`` chooses what SNGP sees (see :func:`search_features`); the stored proxy is always an
-    expression of the physical next state. ``tune_constants`` > 0 then hill-climbs the best expression's
-    constants for that many rounds (:func:`~casadi_sngp.sngp.constants.tune_constants`, seeded from
-    ``seed``); the result is kept only if it scores a lower fitness, and ``proxy.info["constant_tuning"]``
-    records the fitness and coverage before tuning.
+    expression of the physical next state. ``config.tune_constants`` > 0 then hill-climbs the best
+    expression's constants for that many rounds (:func:`~casadi_sngp.sngp.constants.tune_constants`,
+    seeded from ``seed``); the result is kept only if it scores a lower fitness, and
+    ``proxy.info["constant_tuning"]`` records the fitness and coverage before tuning.
     """
+    config = SNGPConfig() if config is None else config
     fitness = OrderClassFitness(training_set)
-    engine = SNGP(max_iterations=iterations, time_limit=time_limit, random_state=seed, progress=progress, **sngp_options)
+    engine = SNGP(config, random_state=seed, progress=progress)
     feats = search_features(training_set.plant, features)
     names = [name for name, _ in feats]
     X = training_set.inputs()
@@ -139,8 +138,8 @@ def evolve_proxy(
     result = engine.run(Z, fitness, variable_names=names)
     expression = result.best_expression.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
-    if tune_constants:
-        proxy, fitted, score = tune_proxy(proxy, training_set, fitness, rounds=tune_constants, seed=seed)
+    if config.tune_constants:
+        proxy, fitted, score = tune_proxy(proxy, training_set, fitness, rounds=config.tune_constants, seed=seed)
     else:
         P = training_set.proxy_scores(proxy)
         fitted = fitted_flags(P, training_set.best)

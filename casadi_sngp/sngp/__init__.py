@@ -1,18 +1,28 @@
-"""Single Node Genetic Programming: engine, fitness plug-ins, regressor, expression graphs."""
+"""Single Node Genetic Programming: engine, population, variation, fitness plug-ins, regressor, expressions.
+
+Modules: :mod:`.config` (``SNGPConfig``, the search settings), :mod:`.engine` (``SNGP`` and its run loop),
+:mod:`.population` (the population and its incremental evaluation), :mod:`.variation` (selection, smut,
+move of the best), :mod:`.expression` (expression graphs and their NumPy evaluator), :mod:`.constants`
+(constant tuning), :mod:`.fitness`, :mod:`.primitives`, :mod:`.regressor` (``SNGPRegressor``).
+"""
 
 from __future__ import annotations
 
+from .config import DEFAULT_CONSTANTS, SNGPConfig
 from .constants import ConstantTuning, tune_constants
-from .engine import DEFAULT_CONSTANTS, SNGP, Population, SNGPResult
-from .expression import Expression, ExprNode
+from .engine import SNGP, SNGPResult
+from .expression import Evaluator, Expression, ExprNode
 from .fitness import Fitness, MSEFitness
+from .population import Population
 from .primitives import HEAD_FUNCTIONS, HEAD_LIMIT, PRIMITIVES, TAIL_FUNCTIONS, get_primitive
 from .regressor import SNGPRegressor
 
 __all__ = [
     "Expression",
     "ExprNode",
+    "Evaluator",
     "SNGP",
+    "SNGPConfig",
     "SNGPResult",
     "Population",
     "Fitness",

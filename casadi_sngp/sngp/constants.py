@@ -3,9 +3,9 @@
 SNGP builds its constants from a small terminal set (and the head), so an evolved expression's constants
 are only roughly right. Tuning keeps the expression's structure and moves its constants, one at a time, by
 random relative steps of log-uniform size; a step is kept iff the fitness does not get worse (the same
-acceptance as SNGP's). Each round proposes ``batch`` such steps and evaluates them together in one pass over
-the graph, so a round costs about one vectorised evaluation. The result is a pure function of the seed, and
-never worse than the start: :func:`tune_constants` returns the start itself if nothing improved it.
+acceptance as SNGP's). Each round proposes ``batch`` such steps and evaluates them together in one pass of
+the graph's :class:`~.expression.Evaluator` (the constants batched as columns), so a round costs about one
+vectorised evaluation. The result is a pure function of the seed, and never worse than the start: :func:`tune_constants` returns the start itself if nothing improved it.
 
 A constant shared by several operations in the DAG stays shared: it is one parameter. Any SNGP fitness
 plug-in works (a callable mapping outputs of shape (k, n) to k fitness values, lower is better).
@@ -13,13 +13,12 @@ plug-in works (a callable mapping outputs of shape (k, n) to k fitness values, l
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from .._checks import check_positive_int
-from .expression import Expression
-from .primitives import HEAD_LIMIT, PRIMITIVES
+from .expression import Evaluator, Expression, expression_constants, with_constants
 
 __all__ = ["ConstantTuning", "tune_constants", "tuning_seed", "expression_constants", "with_constants"]
 
@@ -47,42 +46,6 @@ class ConstantTuning:
     accepted: int
 
 
-def expression_constants(expression: Expression) -> tuple[np.ndarray, np.ndarray]:
-    """The indices of the expression's 'const' nodes and their values."""
-    index = np.array([i for i, node in enumerate(expression.nodes) if node.op == "const"], dtype=int)
-    return index, np.array([expression.nodes[i].value for i in index], dtype=float)
-
-
-def with_constants(expression: Expression, index: np.ndarray, values: np.ndarray) -> Expression:
-    """The same graph with the 'const' nodes at ``index`` set to ``values``."""
-    nodes = list(expression.nodes)
-    for i, v in zip(index, values):
-        nodes[int(i)] = replace(nodes[int(i)], value=float(v))
-    return Expression(tuple(nodes), expression.variables)
-
-
-def _evaluate_batch(expression: Expression, X: np.ndarray, index: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """The expression at X (n, d) for k constant vectors ``values`` (k, c) at once: shape (k, n).
-
-    Same operations as :meth:`Expression.evaluate`, with every constant a (k, 1) column.
-    """
-    k, n = values.shape[0], X.shape[0]
-    column = {int(i): values[:, [j]] for j, i in enumerate(index)}
-    vals: list[np.ndarray] = []
-    with np.errstate(all="ignore"):
-        for i, node in enumerate(expression.nodes):
-            if node.op == "const":
-                v = column[i]
-            elif node.op == "var":
-                v = X[None, :, node.var]
-            else:
-                v = PRIMITIVES[node.op].numpy(*(vals[a] for a in node.args))
-                if node.head:
-                    v = np.clip(v, -HEAD_LIMIT, HEAD_LIMIT)
-            vals.append(v)
-    return np.broadcast_to(vals[-1], (k, n))
-
-
 def tune_constants(
     expression: Expression,
     X,
@@ -103,7 +66,8 @@ def tune_constants(
     if X.ndim != 2 or X.shape[1] != len(expression.variables):
         raise ValueError(f"X must have shape (n, {len(expression.variables)}); got {X.shape}")
     index, current = expression_constants(expression)
-    start = float(np.asarray(fitness(_evaluate_batch(expression, X, index, current[None, :])))[0])
+    evaluate = Evaluator(expression)  # compiled once for every round's batch
+    start = float(np.asarray(fitness(evaluate(X, current[None, :])))[0])
     if index.size == 0:
         return ConstantTuning(expression, start, start, 0, 0)
     rng = np.random.default_rng(seed)
@@ -115,7 +79,7 @@ def tune_constants(
         noise = rng.standard_normal((2, batch))
         cand = np.repeat(current[None, :], batch, axis=0)
         cand[rows, which] = cand[rows, which] * (1.0 + step * noise[0]) + STEP_ABSOLUTE * step * noise[1]
-        f = np.asarray(fitness(_evaluate_batch(expression, X, index, cand)), dtype=float)
+        f = np.asarray(fitness(evaluate(X, cand)), dtype=float)
         f = np.where(np.isfinite(f), f, np.inf)
         j = int(np.argmin(f))
         if f[j] <= best:

@@ -1,19 +1,29 @@
-"""A frozen expression graph: what the SNGP engine hands to the export targets.
+"""Expression graphs: the frozen DAG the SNGP engine hands out, its one NumPy evaluator and graph helpers.
 
 Nodes are topologically ordered (every operand index is lower than its user) and the root is the last
 node. Shared sub-expressions stay shared (it is a DAG, exactly as in the SNGP population).
+
+:class:`Evaluator` is the one NumPy evaluation of a graph (the reference semantics of
+:data:`~casadi_sngp.sngp.primitives.PRIMITIVES`, head nodes clamped to ``±HEAD_LIMIT``):
+:meth:`Expression.evaluate`, :func:`casadi_sngp.export.to_numpy`, constant folding
+(:func:`constant_values`) and constant tuning (a batch of constant vectors at once) all run it.
+The graph helpers shared by the export targets (:func:`reachable_nodes`, :func:`constant_values`,
+:func:`build_graph`, :func:`expression_constants`, :func:`with_constants`, :func:`as_expression`) live here too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, replace
+from typing import Callable, Sequence
 
 import numpy as np
 
 from .primitives import HEAD_LIMIT, PRIMITIVES, get_primitive
 
-__all__ = ["ExprNode", "Expression", "check_variable_names", "affine_feature", "periodic_features"]
+__all__ = [
+    "ExprNode", "Expression", "Evaluator", "check_variable_names", "affine_feature", "periodic_features",
+    "as_expression", "reachable_nodes", "constant_values", "build_graph", "expression_constants", "with_constants",
+]
 
 
 def check_variable_names(names) -> None:
@@ -67,25 +77,14 @@ class Expression:
     def root(self) -> int:
         return len(self.nodes) - 1
 
-    def evaluate(self, X) -> np.ndarray:
-        """Reference NumPy evaluation on X of shape (n, n_variables); returns shape (n,)."""
-        X = np.asarray(X, dtype=float)
-        if X.ndim != 2 or X.shape[1] != len(self.variables):
-            raise ValueError(f"X must have shape (n, {len(self.variables)}); got {X.shape}")
-        n = X.shape[0]
-        vals: list[np.ndarray] = []
-        with np.errstate(all="ignore"):
-            for node in self.nodes:
-                if node.op == "const":
-                    v = np.full(n, node.value)
-                elif node.op == "var":
-                    v = X[:, node.var].copy()
-                else:
-                    v = PRIMITIVES[node.op].numpy(*(vals[a] for a in node.args))
-                    if node.head:
-                        v = np.clip(v, -HEAD_LIMIT, HEAD_LIMIT)
-                vals.append(np.broadcast_to(v, (n,)).astype(float))
-        return vals[-1]
+    def evaluate(self, X, constants=None) -> np.ndarray:
+        """NumPy evaluation on X of shape (n, n_variables); returns shape (n,).
+
+        ``constants`` (k, n_constants): evaluate for k vectors of values of the 'const' nodes at once
+        (in node order, see :func:`expression_constants`); returns shape (k, n), row r bitwise equal
+        to evaluating the expression with its constants set to ``constants[r]``.
+        """
+        return Evaluator(self)(X, constants)
 
     def is_constant(self, index: int | None = None) -> bool:
         """True if the sub-expression rooted at ``index`` (default: root) uses no variable."""
@@ -169,3 +168,192 @@ def periodic_features(variables, j: int, offset: float, period: float) -> tuple[
     sin_nodes = phase + (ExprNode("sin", (4,)),)
     cos_nodes = phase + (ExprNode("const", value=float(np.pi / 2)), ExprNode("add", (4, 5)), ExprNode("sin", (6,)))
     return Expression(sin_nodes, tuple(variables)), Expression(cos_nodes, tuple(variables))
+
+
+# ----------------------------------------------------------------------------------------------------
+# graph helpers
+# ----------------------------------------------------------------------------------------------------
+
+
+def as_expression(model) -> Expression:
+    """The :class:`Expression` of ``model``: an Expression itself, a fitted regressor (its ``expression_``,
+    e.g. :class:`~casadi_sngp.sngp.SNGPRegressor`) or a proxy-like object (its ``expression``, e.g.
+    :class:`~casadi_sngp.proxy.Proxy`). ``ValueError`` for anything else (an unfitted regressor too)."""
+    if isinstance(model, Expression):
+        return model
+    for attribute in ("expression_", "expression"):
+        expression = getattr(model, attribute, None)
+        if isinstance(expression, Expression):
+            return expression
+    hint = " (a regressor must be fitted first)" if hasattr(model, "fit") else ""
+    raise ValueError(
+        f"expected a casadi_sngp Expression, a fitted SNGPRegressor or a Proxy, got {type(model).__name__}{hint}"
+    )
+
+
+def _require_expression(expression) -> Expression:
+    if not isinstance(expression, Expression):
+        raise ValueError(f"expected a casadi_sngp Expression, got {type(expression).__name__}")
+    return expression
+
+
+def reachable_nodes(expression: Expression, leaves=()) -> list[int]:
+    """Indices of the nodes the root depends on (root included), in increasing (topological) order.
+
+    Nodes in ``leaves`` (e.g. folded constants) are kept but their operands are not followed.
+    """
+    _require_expression(expression)
+    needed = [False] * len(expression.nodes)
+    needed[expression.root] = True
+    for i in range(expression.root, -1, -1):
+        if needed[i] and i not in leaves:
+            for a in expression.nodes[i].args:
+                needed[a] = True
+    return [i for i, flag in enumerate(needed) if flag]
+
+
+def constant_values(expression: Expression) -> dict[int, float]:
+    """Map node index -> value for every reachable constant-valued node (no variable below it).
+
+    The values are the :class:`Evaluator`'s (protected operators, head clamp), so a folded constant
+    equals what :meth:`Expression.evaluate` computes for that node.
+    """
+    return dict(Evaluator(expression).folded)
+
+
+def build_graph(expr: Expression, ops: dict, *, constant, variable, clamp, consts: dict[int, float] | None = None):
+    """Build a target's object for ``expr`` bottom-up, each reachable node once (shared nodes stay shared).
+
+    ``ops`` maps op names to builders; ``constant(value)`` and ``variable(index)`` build the leaves;
+    ``clamp(v)`` applies the head clamp. Nodes in ``consts`` (folded constants) become ``constant``.
+    Returns the object of the root.
+    """
+    consts = {} if consts is None else consts
+    built: dict[int, object] = {}
+    for i in reachable_nodes(expr, consts):
+        node = expr.nodes[i]
+        if i in consts:
+            built[i] = constant(consts[i])
+        elif node.op == "const":
+            built[i] = constant(float(node.value))
+        elif node.op == "var":
+            built[i] = variable(node.var)
+        else:
+            v = ops[node.op](*(built[a] for a in node.args))
+            built[i] = clamp(v) if node.head else v
+    return built[expr.root]
+
+
+def expression_constants(expression: Expression) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the expression's 'const' nodes (node order) and their values."""
+    index = np.array([i for i, node in enumerate(expression.nodes) if node.op == "const"], dtype=int)
+    return index, np.array([expression.nodes[i].value for i in index], dtype=float)
+
+
+def with_constants(expression: Expression, index: np.ndarray, values: np.ndarray) -> Expression:
+    """The same graph with the 'const' nodes at ``index`` set to ``values``."""
+    nodes = list(expression.nodes)
+    for i, v in zip(index, values):
+        nodes[int(i)] = replace(nodes[int(i)], value=float(v))
+    return Expression(tuple(nodes), expression.variables)
+
+
+# ----------------------------------------------------------------------------------------------------
+# the NumPy evaluator
+# ----------------------------------------------------------------------------------------------------
+
+#: one compiled step: (node, kernel, operand nodes, head clamp, operands whose last use this step is)
+_Step = tuple[int, Callable[..., np.ndarray], tuple[int, ...], bool, tuple[int, ...]]
+
+
+def _compile(nodes: Sequence[ExprNode], functions: Sequence[int], release: bool) -> list[_Step]:
+    """Steps computing the function nodes ``functions`` (in order); with ``release``, each step drops
+    the operands that no later step of the list reads (keeps the memory of a long chain flat)."""
+    last_use: dict[int, int] = {}
+    if release:
+        for i in functions:
+            for a in nodes[i].args:
+                last_use[a] = i
+    return [
+        (i, PRIMITIVES[nodes[i].op].numpy, nodes[i].args, nodes[i].head,
+         tuple(a for a in set(nodes[i].args) if last_use.get(a) == i))
+        for i in functions
+    ]
+
+
+def _run(steps: Sequence[_Step], values: list) -> None:
+    """Run ``steps`` on ``values`` (indexed by node; the leaves already filled in), in place."""
+    with np.errstate(all="ignore"):
+        for node, kernel, operands, head, released in steps:
+            value = kernel(*(values[a] for a in operands))
+            if head:
+                value = np.clip(value, -HEAD_LIMIT, HEAD_LIMIT)
+            values[node] = value
+            for a in released:
+                values[a] = None
+
+
+class Evaluator:
+    """The NumPy evaluation of an :class:`Expression`, compiled once and callable many times.
+
+    Only the nodes the root depends on are computed, each once (shared sub-expressions stay shared), by
+    the reference kernels of :data:`~casadi_sngp.sngp.primitives.PRIMITIVES` (head results clamped to
+    ``±HEAD_LIMIT``); an intermediate array is released after its last use. Constant-valued nodes (no
+    variable below them) are folded to floats on construction (:attr:`folded`).
+
+    ``evaluator(X)`` → shape (n,) for X (n, n_variables). ``evaluator(X, constants)`` with ``constants``
+    of shape (k, n_constants) (values of the 'const' nodes, node order) → shape (k, n): the constants are
+    (k, 1) columns and the variables (1, n) rows, so every operation is elementwise the one of a single
+    evaluation and row r is bitwise ``evaluator`` of the expression with constants ``constants[r]``.
+    """
+
+    def __init__(self, expression: Expression):
+        self.expression = _require_expression(expression)
+        nodes = expression.nodes
+        self.n_variables = len(expression.variables)
+        #: the 'const' nodes, in node order: the columns of a ``constants`` batch
+        self.constant_index = np.array([i for i, node in enumerate(nodes) if node.op == "const"], dtype=int)
+        order = reachable_nodes(expression)
+        is_constant: dict[int, bool] = {}
+        for i in order:
+            node = nodes[i]
+            is_constant[i] = node.op == "const" or (node.op != "var" and all(is_constant[a] for a in node.args))
+        functions = [i for i in order if nodes[i].op not in ("const", "var")]
+        self._variables = tuple((i, nodes[i].var) for i in order if nodes[i].op == "var")
+        self._all_steps = _compile(nodes, functions, release=True)
+        self._variable_steps = _compile(nodes, [i for i in functions if not is_constant[i]], release=True)
+        values: list = [None] * len(nodes)
+        for i in order:
+            if nodes[i].op == "const":
+                values[i] = float(nodes[i].value)
+        _run(_compile(nodes, [i for i in functions if is_constant[i]], release=False), values)
+        #: value of every reachable constant-valued node (constant leaves included), node order
+        self.folded: dict[int, float] = {i: float(values[i]) for i in order if is_constant[i]}
+
+    def __call__(self, X, constants=None) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_variables:
+            raise ValueError(f"X must have shape (n, {self.n_variables}); got {X.shape}")
+        n, root = X.shape[0], self.expression.root
+        values: list = [None] * len(self.expression.nodes)
+        if constants is None:
+            if root in self.folded:
+                return np.full(n, self.folded[root])
+            for i, value in self.folded.items():
+                values[i] = value
+            for i, column in self._variables:
+                values[i] = X[:, column]
+            _run(self._variable_steps, values)
+            return np.array(np.broadcast_to(np.asarray(values[root], dtype=float), (n,)), dtype=float)
+        constants = np.asarray(constants, dtype=float)
+        if constants.ndim != 2 or constants.shape[1] != self.constant_index.size:
+            raise ValueError(
+                f"constants must have shape (k, {self.constant_index.size}) (one column per 'const' node); "
+                f"got {constants.shape}"
+            )
+        for column, i in enumerate(self.constant_index):
+            values[i] = constants[:, [column]]
+        for i, column in self._variables:
+            values[i] = X[None, :, column]
+        _run(self._all_steps, values)
+        return np.array(np.broadcast_to(values[root], (constants.shape[0], n)), dtype=float)

@@ -3,7 +3,8 @@
 The fitness is the MSE, by default with linear scaling (Keijzer): the engine evolves the *shape* P and
 the regressor's model is ``a + b·P`` with the closed-form least-squares ``a, b`` of the best node;
 ``expression_`` contains that scaling as ``const``/``mul``/``add`` nodes, so every export of
-``expression_`` is the complete model.
+``expression_`` is the complete model. The export functions take the fitted regressor itself
+(``casadi_sngp.export.to_latex(regressor)``, ``to_sympy``, ``to_c``, ``to_casadi``, ``to_numpy``).
 """
 
 from __future__ import annotations
@@ -12,12 +13,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .._checks import check_finite, check_kwargs, check_positive_int
+from .._checks import check_finite, check_kwargs
+from .config import SNGPConfig
 from .constants import tune_constants, tuning_seed
 from .engine import SNGP, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
-from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS, get_primitive
+from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS
 
 __all__ = ["SNGPRegressor"]
 
@@ -25,7 +27,8 @@ __all__ = ["SNGPRegressor"]
 class SNGPRegressor:
     """Symbolic regressor (``fit``/``predict``/``score``) on top of :class:`~casadi_sngp.sngp.SNGP`.
 
-    Parameters (keyword-only; stored as given, validated in :meth:`fit`):
+    Parameters (keyword-only; stored as given, validated in :meth:`fit`, which runs the engine on
+    :meth:`sngp_config`, their :class:`~casadi_sngp.sngp.config.SNGPConfig`):
     ``population_size`` (L, every node incl. terminals), ``head_fraction``, ``max_iterations``,
     ``time_limit`` (s), ``target_fitness`` (stop when the training (scaled) MSE ≤ it), ``linear_scaling``,
     ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
@@ -113,35 +116,30 @@ class SNGPRegressor:
         check_finite(X, "X")
         return X
 
-    def _engine(self) -> SNGP:
-        tail = TAIL_FUNCTIONS if self.functions is None else self.functions
-        head = HEAD_FUNCTIONS if self.head_functions is None else self.head_functions
-        for what, funcs in (("functions", tail), ("head_functions", head)):
-            if isinstance(funcs, str):
-                raise ValueError(f"{what} must be a sequence of names, not the string {funcs!r}")
-            funcs = list(funcs)
-            for f in funcs:
-                get_primitive(f)  # unknown names -> ValueError with a did-you-mean hint
-        if len(list(tail)) == 0:
+    def sngp_config(self) -> SNGPConfig:
+        """The engine settings of these parameters (validated: ``ValueError`` for a bad one)."""
+        functions = TAIL_FUNCTIONS if self.functions is None else self.functions
+        # the regressor names the tail set ``functions``: its own two checks say so
+        if isinstance(functions, str):
+            raise ValueError(f"functions must be a sequence of names, not the string {functions!r}")
+        if len(list(functions)) == 0:
             raise ValueError("functions is empty: the tail needs at least one function")
-        kw = dict(
+        settings = dict(
             population_size=self.population_size,
             head_fraction=self.head_fraction,
-            head_functions=tuple(head),
-            tail_functions=tuple(tail),
+            head_functions=HEAD_FUNCTIONS if self.head_functions is None else self.head_functions,
+            tail_functions=functions,
             max_iterations=self.max_iterations,
             time_limit=self.time_limit,
             target_fitness=self.target_fitness,
             mutations_per_iteration=self.mutations_per_iteration,
             move_best=self.move_best,
             selection=self.selection,
-            random_state=self.random_state,
-            callback=self.callback,
-            progress=self.progress,
+            tune_constants=self.tune_constants,
         )
         if self.constants is not None:
-            kw["constants"] = tuple(self.constants)
-        return SNGP(**kw)
+            settings["constants"] = self.constants
+        return SNGPConfig(**settings)
 
     def fit(self, X, y) -> "SNGPRegressor":
         X = self._check_X(X)
@@ -155,16 +153,16 @@ class SNGPRegressor:
         check_finite(y, "y")
         if not isinstance(self.linear_scaling, (bool, np.bool_)):
             raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
-        check_positive_int(self.tune_constants, "tune_constants", minimum=0)
-        engine = self._engine()
+        config = self.sngp_config()
+        engine = SNGP(config, random_state=self.random_state, callback=self.callback, progress=self.progress)
         engine.sizes(X.shape[1])  # L too small for the terminals -> ValueError before any work
         fitness = MSEFitness(y, linear_scaling=bool(self.linear_scaling))
         result = engine.run(X, fitness)
         shape, best = result.best_expression, float(result.best_fitness)
         self.constant_tuning_ = None
-        if self.tune_constants:
+        if config.tune_constants:
             # tune the evolved shape on the search's own fitness (with linear scaling, a and b stay closed-form)
-            tuning = tune_constants(shape, X, fitness, rounds=int(self.tune_constants), seed=tuning_seed(self.random_state))
+            tuning = tune_constants(shape, X, fitness, rounds=config.tune_constants, seed=tuning_seed(self.random_state))
             self.constant_tuning_ = tuning
         tuned = self.constant_tuning_ is not None and self.constant_tuning_.expression is not shape
         if tuned:
@@ -203,34 +201,6 @@ class SNGPRegressor:
         if ss_tot == 0.0:
             return 1.0 if ss_res == 0.0 else 0.0
         return 1.0 - ss_res / ss_tot
-
-    # ------------------------------------------------------------------------------------------------
-    def sympy(self):
-        """The fitted model as a SymPy expression."""
-        self._check_fitted()
-        from casadi_sngp.export.sympy import to_sympy
-
-        return to_sympy(self.expression_)
-
-    def latex(self) -> str:
-        self._check_fitted()
-        from casadi_sngp.export.latex import to_latex
-
-        return to_latex(self.expression_)
-
-    def to_c(self, *, name: str = "proxy") -> str:
-        """Self-contained C source of ``double name(...)`` computing the fitted model."""
-        self._check_fitted()
-        from casadi_sngp.export.c import to_c
-
-        return to_c(self.expression_, name=name)
-
-    def to_casadi(self, *, kind: str = "SX", name: str = "proxy"):
-        """The fitted model as a CasADi Function (differentiable)."""
-        self._check_fitted()
-        from casadi_sngp.export.casadi import to_casadi
-
-        return to_casadi(self.expression_, kind=kind, name=name)
 
 
 def _scaled(expr: Expression, a: float, b: float) -> Expression:
