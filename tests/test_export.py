@@ -338,6 +338,8 @@ def test_numpy_bit_identical(name):
     X = points_for(expr)
     f = to_numpy(expr)
     np.testing.assert_array_equal(f(X), expr.evaluate(X))
+    # both run the one Evaluator: check it against this file's independent node-by-node walk
+    np.testing.assert_array_equal(f(X), node_values(expr, X)[expr.root])
 
 
 @pytest.mark.parametrize("fold", [True, False])
@@ -666,6 +668,23 @@ def test_rejects_non_expression():
     for fn in (to_sympy, to_latex, to_c, to_numpy, to_json, to_casadi):
         with pytest.raises(ValueError, match="Expression"):
             fn({"nodes": []})
+
+
+def test_exports_take_a_proxy_like_object():
+    """Anything with an ``expression`` attribute that is an Expression exports as that expression."""
+    from casadi_sngp.proxy.proxy import Proxy
+
+    expr = HAND["protected_on_variables"]
+    X = points_for(expr)
+    proxy = Proxy(expr, inputs="state_action")
+    assert to_latex(proxy) == to_latex(expr)
+    assert to_sympy(proxy) == to_sympy(expr)
+    assert to_c(proxy, name="p") == to_c(expr, name="p")
+    assert to_json(proxy) == to_json(expr)
+    np.testing.assert_array_equal(to_numpy(proxy)(X), expr.evaluate(X))
+    np.testing.assert_array_equal(np.asarray(to_casadi(proxy)(X[:5].T)), np.asarray(to_casadi(expr)(X[:5].T)))
+    with pytest.raises(ValueError, match="Expression"):
+        to_latex(type("NotAnExpression", (), {"expression": "x + 1"})())
 
 
 # ------------------------------------------------------------------------------------------ random graphs

@@ -34,20 +34,20 @@ def _random_ops(pop, rng, n_ops, *, fitness_check=False):
     for t in range(n_ops):
         r = rng.random()
         if r < 0.45:
-            ch = random_smut(pop, rng)
+            change = random_smut(pop, rng)
             if rng.random() < 0.5:
-                pop.undo(ch)
+                pop.undo(change)
         elif r < 0.6:
-            chs = [random_smut(pop, rng, "uniform") for _ in range(int(rng.integers(1, 4)))]
+            changes = [random_smut(pop, rng, "uniform") for _ in range(int(rng.integers(1, 4)))]
             if rng.random() < 0.5:
-                for ch in reversed(chs):
-                    pop.undo(ch)
+                for change in reversed(changes):
+                    pop.undo(change)
         elif r < 0.97:
             best = hill_climb_step(pop, rng, pop.best_fitness, "depthwise" if r < 0.8 else "uniform")
         else:
-            ch = move_best(pop, "left" if rng.random() < 0.5 else "right")
-            if ch is not None and rng.random() < 0.5:
-                pop.undo(ch)
+            change = move_best(pop, "left" if rng.random() < 0.5 else "right")
+            if change is not None and rng.random() < 0.5:
+                pop.undo(change)
     return best
 
 
@@ -186,12 +186,12 @@ def test_undo_restores_exactly():
     _random_ops(pop, rng, 200)
     snap = (pop.outputs.copy(), pop.fitness.copy(), [pop.operands(j) for j in range(pop.size)],
             [sorted(pop.users(j)) for j in range(pop.size)])
-    chs = [random_smut(pop, rng) for _ in range(30)]
-    ch = move_best(pop, "right")
-    if ch is not None:
-        chs.append(ch)
-    for ch in reversed(chs):
-        pop.undo(ch)
+    changes = [random_smut(pop, rng) for _ in range(30)]
+    change = move_best(pop, "right")
+    if change is not None:
+        changes.append(change)
+    for change in reversed(changes):
+        pop.undo(change)
     assert np.array_equal(pop.outputs, snap[0]) and np.array_equal(pop.fitness, snap[1])
     assert [pop.operands(j) for j in range(pop.size)] == snap[2]
     assert [sorted(pop.users(j)) for j in range(pop.size)] == snap[3]
@@ -205,9 +205,9 @@ def test_smut_reevaluates_only_dependents():
     pop._fitness_function = lambda o: (calls.append(o.shape[0]), orig(o))[1]
     m = pop.tail_start + 5
     before = pop.outputs.copy()
-    ch = pop.smut(m, 0, pop.n_constants)  # operand -> x0
+    change = pop.smut(m, 0, pop.n_constants)  # operand -> x0
     deps = pop.dependents(m)
-    assert ch.dirty == deps and deps[0] == m and deps == sorted(deps)
+    assert change.dirty == deps and deps[0] == m and deps == sorted(deps)
     assert len(calls) == 1 and calls[0] == len(deps)  # one batched fitness call of exactly those rows
     untouched = np.setdiff1d(np.arange(pop.size), deps)
     np.testing.assert_array_equal(pop.outputs[untouched], before[untouched])
@@ -236,9 +236,9 @@ def test_nonfinite_outputs_get_infinite_fitness():
     pop.set_node(ts + 2, "sin", (0,))
     pop.evaluate_all()
     assert pop.fitness[ts] == np.inf and pop.fitness[ts + 1] == np.inf and np.isfinite(pop.fitness[ts + 2])
-    ch = pop.smut(ts + 2, 0, ts)  # sin(inf) via the incremental path
+    change = pop.smut(ts + 2, 0, ts)  # sin(inf) via the incremental path
     assert pop.fitness[ts + 2] == np.inf
-    pop.undo(ch)
+    pop.undo(change)
     assert np.isfinite(pop.fitness[ts + 2])
 
 
@@ -432,3 +432,20 @@ def test_restart_after_keeps_the_best_of_all_populations():
     assert plain.restarts == 0
     with pytest.raises(ValueError, match="restart_after"):
         SNGP(restart_after=0)
+
+
+def test_sngp_package_does_not_import_the_exports():
+    """The export targets build on sngp, never the other way round (not even lazily inside functions)."""
+    import ast
+    import pathlib
+
+    import casadi_sngp.sngp as package
+
+    for path in pathlib.Path(package.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                module = ("." * node.level) + (node.module or "")
+                assert "export" not in module, (path.name, module)
+            elif isinstance(node, ast.Import):
+                assert not any("export" in alias.name for alias in node.names), path.name

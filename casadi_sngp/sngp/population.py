@@ -1,4 +1,4 @@
-"""The SNGP population: node structure, evaluation kernels, incremental evaluation, staged change and undo.
+"""The SNGP population: node structure, incremental evaluation, staged change, commit and undo.
 
 The population is a linear array of ``L = size`` nodes (``L`` counts *every* node, terminals included)::
 
@@ -22,7 +22,8 @@ buffer, then ``_commit`` or ``_discard``) lets the hill climber try a change wit
 Evaluation shortcuts (none changes a result, all are covered by the from-scratch tests): nodes whose
 operands are all constant-valued — the head, and tail nodes that use no variable — are computed as
 Python scalars (bitwise equal to the NumPy row kernels) and broadcast into their rows; an unchanged
-constant does not propagate; a fitness may provide ``constant_fitness(values)`` for such nodes.
+constant does not propagate; a fitness may provide ``constant_fitness(values)`` for such nodes. The
+scalar and row kernels of every function are in :mod:`.kernels`.
 
 Which changes to make (selection, operand choice, the move of the best expression) is decided in
 :mod:`.variation`, which reads the structure lists (``_op_code``, ``_operand0``, ``_operand1``,
@@ -33,12 +34,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from .expression import Expression, ExprNode
-from .primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS, PRIMITIVES
+from .kernels import head_kernel, tail_kernel
+from .primitives import HEAD_LIMIT, PRIMITIVES
 
 __all__ = ["Population", "Change"]
 
@@ -46,87 +48,6 @@ _CONSTANT = -1
 _VARIABLE = -2
 _MEMO_SIZE = 1_000_000
 _MISSING = object()
-
-
-# ----------------------------------------------------------------------------------------------------
-# kernels. Head kernels work on Python floats (the values are scalars); tail kernels write one row of
-# the output matrix in place. Both reproduce the NumPy reference semantics of ``PRIMITIVES`` bit for bit
-# (IEEE +,-,*,sqrt are exact in Python; sin/exp/log go through the same NumPy routines).
-# ----------------------------------------------------------------------------------------------------
-
-
-def _head_div(a, b):
-    return a / b if abs(b) > DIV_EPS else 1.0
-
-
-def _head_ln(a, b):
-    return float(np.log(abs(a))) if abs(a) > LN_EPS else 0.0
-
-
-_HEAD_KERNELS: dict[str, Callable[[float, float], float]] = {
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": _head_div,
-    "square": lambda a, b: a * a,
-    "cube": lambda a, b: a * a * a,
-    "sqrt": lambda a, b: math.sqrt(abs(a)),
-    "exp": lambda a, b: float(np.exp(min(a, EXP_MAX))),
-    "sin": lambda a, b: float(np.sin(a)),
-    "ln": _head_ln,
-}
-
-
-def _tail_cube(o, a, b):
-    np.multiply(a, a, out=o)
-    np.multiply(o, a, out=o)
-
-
-def _tail_sqrt(o, a, b):
-    np.abs(a, out=o)
-    np.sqrt(o, out=o)
-
-
-_TAIL_KERNELS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], object]] = {
-    "add": lambda o, a, b: np.add(a, b, out=o),
-    "sub": lambda o, a, b: np.subtract(a, b, out=o),
-    "mul": lambda o, a, b: np.multiply(a, b, out=o),
-    "square": lambda o, a, b: np.square(a, out=o),
-    "cube": _tail_cube,
-    "sqrt": _tail_sqrt,
-    "sin": lambda o, a, b: np.sin(a, out=o),
-}
-
-
-def _head_kernel(name: str):
-    if name in _HEAD_KERNELS:
-        return _HEAD_KERNELS[name]
-    prim = PRIMITIVES[name]
-    if prim.arity == 1:
-        return lambda a, b: float(prim.numpy(np.float64(a)))
-    return lambda a, b: float(prim.numpy(np.float64(a), np.float64(b)))
-
-
-def _tail_kernel(name: str):
-    if name in _TAIL_KERNELS:
-        return _TAIL_KERNELS[name]
-    prim = PRIMITIVES[name]
-    if prim.arity == 1:
-
-        def k(o, a, b):
-            o[...] = prim.numpy(a)
-
-    else:
-
-        def k(o, a, b):
-            o[...] = prim.numpy(a, b)
-
-    return k
-
-
-# ----------------------------------------------------------------------------------------------------
-# the population
-# ----------------------------------------------------------------------------------------------------
 
 
 @dataclass
@@ -204,8 +125,8 @@ class Population:
         self._function_names = tuple(names)
         self._function_code = {n: i for i, n in enumerate(names)}
         self._arity_of_code = [PRIMITIVES[n].arity for n in names]
-        self._head_kernels = [_head_kernel(n) for n in names]
-        self._tail_kernels = [_tail_kernel(n) for n in names]
+        self._head_kernels = [head_kernel(n) for n in names]
+        self._tail_kernels = [tail_kernel(n) for n in names]
         self._head_codes = [self._function_code[n] for n in self.head_functions]
         self._tail_codes = [self._function_code[n] for n in self.tail_functions]
         L = self.size

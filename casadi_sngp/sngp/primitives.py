@@ -16,6 +16,8 @@ from typing import Callable
 
 import numpy as np
 
+from .._checks import did_you_mean
+
 __all__ = [
     "Primitive",
     "PRIMITIVES",
@@ -84,13 +86,8 @@ TAIL_FUNCTIONS: tuple[str, ...] = ("add", "sub", "mul", "square", "cube", "sqrt"
 
 
 def get_primitive(name: str) -> Primitive:
+    """The primitive called ``name``; ``ValueError`` with a "did you mean" hint for an unknown name."""
     try:
         return PRIMITIVES[name]
     except KeyError:
-        import difflib
-
-        close = difflib.get_close_matches(name, list(PRIMITIVES), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(
-            f"unknown function {name!r}{hint} (known: {', '.join(PRIMITIVES)})"
-        ) from None
+        raise ValueError(f"unknown function {name!r}{did_you_mean(name, PRIMITIVES)}") from None
