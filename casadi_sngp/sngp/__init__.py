@@ -1,9 +1,11 @@
 """Single Node Genetic Programming: engine, population, variation, fitness plug-ins, regressor, expressions.
 
 Modules: :mod:`.config` (``SNGPConfig``, the search settings), :mod:`.engine` (``SNGP`` and its run loop),
-:mod:`.population` (the population and its incremental evaluation), :mod:`.variation` (selection, smut,
-move of the best), :mod:`.expression` (expression graphs and their NumPy evaluator), :mod:`.constants`
-(constant tuning), :mod:`.fitness`, :mod:`.primitives`, :mod:`.regressor` (``SNGPRegressor``).
+:mod:`.population` (the population and its incremental evaluation; kernels in :mod:`.kernels`),
+:mod:`.variation` (selection, smut, move of the best), :mod:`.expression` (expression graphs and their
+NumPy evaluator), :mod:`.constants` (constant tuning), :mod:`.fitness`, :mod:`.primitives`,
+:mod:`.regressor` (``SNGPRegressor``). Nothing here imports :mod:`casadi_sngp.export`; the exports take
+an Expression, a fitted regressor or a proxy.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 SPEC §5. The method in three modules:
 
 * :mod:`.population` — the partitioned population ``[ constants | variables | head | tail ]`` of
-  ``L = population_size`` single nodes (``L`` counts every node, terminals included), its evaluation
-  kernels, incremental evaluation of a change and exact undo;
+  ``L = population_size`` single nodes (``L`` counts every node, terminals included), incremental
+  evaluation of a change and exact undo (its scalar and row kernels in :mod:`.kernels`);
 * :mod:`.variation` — the variation operators: depthwise (or uniform) node selection, the random
   operand choice, the *smut* proposal and the move of the best expression;
 * this module — :class:`SNGP` (settings from a :class:`~casadi_sngp.sngp.config.SNGPConfig`) and the run
