@@ -24,6 +24,7 @@ FORBIDDEN = {
     "proxy": {"policy", "experiment", "cli"},
     "sngp": {"export", "proxy", "policy", "experiment", "cli"},
     "policy": {"experiment", "cli"},
+    "export": {"proxy", "policy", "experiment", "cli"},
 }
 
 
@@ -89,10 +90,26 @@ def test_layer_imports_only_lower_layers(layer):
     assert violations(layer) == []
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="sngp/regressor.py still imports casadi_sngp.export lazily for its export helpers; "
-    "the SNGP/export refactor in flight removes that",
-)
 def test_sngp_imports_no_export_proxy_policy_or_experiment():
     assert violations("sngp") == []
+
+
+def test_export_imports_no_proxy_policy_or_experiment():
+    assert violations("export") == []
+
+
+#: inside experiment/: the results types and the report are below the pipeline that fills them
+EXPERIMENT_FORBIDDEN = {
+    "results": {"casadi_sngp.experiment.reproduce", "casadi_sngp.experiment.report", "casadi_sngp.experiment.config"},
+    "report": {"casadi_sngp.experiment.reproduce", "casadi_sngp.experiment.simulate", "casadi_sngp.policy"},
+    "config": {"casadi_sngp.experiment.reproduce", "casadi_sngp.experiment.report"},
+    "checkpoint": {"casadi_sngp.experiment.reproduce", "casadi_sngp.experiment.report"},
+}
+
+
+@pytest.mark.parametrize("module", sorted(EXPERIMENT_FORBIDDEN))
+def test_no_import_circle_inside_the_experiment(module):
+    path = PACKAGE / "experiment" / f"{module}.py"
+    bad = [f"{module}.py:{line} imports {name}" for line, name in imported_modules(path)
+           if any(name == f or name.startswith(f + ".") for f in EXPERIMENT_FORBIDDEN[module])]
+    assert bad == []
