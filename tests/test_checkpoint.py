@@ -138,4 +138,4 @@ def test_cli_resumes_by_default_and_not_with_no_resume(first_run, monkeypatch, c
     calls = _count_evolutions(monkeypatch)
     assert main(args) == 0 and calls == []
     assert main([*args, "--no-resume"]) == 0 and len(calls) == 2
-    assert "| magman | Baseline | Raw | Hybrid | HybridGrid |" in capsys.readouterr().out
+    assert "| magman | Baseline | Raw | RawGrid | Hybrid | HybridGrid |" in capsys.readouterr().out

@@ -33,19 +33,20 @@ def test_quick_run_writes_valid_results(quick_run):
     assert len(data["proxies"]) == 2 and data["n_sims"] == 12
     assert np.array(data["initial_states"]).shape == (12, 2)
     for p in data["proxies"]:
-        assert set(p["methods"]) == {"Raw", "Hybrid", "HybridGrid"}
+        assert set(p["methods"]) == {"Raw", "RawGrid", "Hybrid", "HybridGrid"}
         assert 0.0 <= p["coverage"] <= 1.0
         hg = p["methods"]["HybridGrid"]
         assert hg["median_pr"] == pytest.approx(np.median(hg["pr"]))
         assert hg["average_pr"] == pytest.approx(np.mean(np.array(data["baseline"]["returns"]) / np.array(hg["returns"])))
-    best = data["proxies"][data["best"]]
-    hg = [p["methods"]["HybridGrid"]["average_pr"] for p in data["proxies"]]
-    assert best["methods"]["HybridGrid"]["average_pr"] == max(hg)
+    # the default rule chooses on the training stream, by the standalone controller's average return
+    assert data["selection"]["rule"] == "training" and data["selection"]["method"] == "RawGrid"
+    assert data["best"] == int(np.argmax(data["selection"]["scores"]))
+    assert set(data["ablations"]) == {"reward", "goal_distance"}
     for name in ("table.md", "fig_pr.png", "fig_coverage.png", "fig_value_trajectory.png", "fig_time_response.png",
                  "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz"):
         assert (quick_run / name).stat().st_size > 0, name
     table = (quick_run / "table.md").read_text()
-    assert "117.64 %" in table and "HybridGrid" in table
+    assert "117.64 %" in table and "HybridGrid" in table and "reward as proxy: return ratio" in table
 
 
 def test_best_expression_string_reproduces_coverage(quick_run):
@@ -68,7 +69,8 @@ def test_same_seed_same_results_any_number_of_workers():
     b = reproduce("magman", jobs=2, **kw).results.to_dict()
     for pa, pb in zip(a["proxies"], b["proxies"]):
         assert pa["expression"] == pb["expression"] and pa["seed"] == pb["seed"]
-        assert pa["methods"]["HybridGrid"]["returns"] == pb["methods"]["HybridGrid"]["returns"]
+        assert pa["methods"] == pb["methods"]
+    assert a["ablations"] == b["ablations"] and a["selection"] == b["selection"] and a["best"] == b["best"]
     c = reproduce("magman", jobs=1, seed=5, **kw).results.to_dict()
     assert [p["seed"] for p in c["proxies"]] != [p["seed"] for p in a["proxies"]]
 
@@ -92,6 +94,8 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "magman", "tune_constants": -1}, "tune_constants must be an integer >= 0"),
         ({"benchmark": "magman", "mutations_per_iteration": 0}, "mutations_per_iteration must be an integer >= 1"),
         ({"benchmark": "magman", "iteratoins": 5}, "did you mean 'iterations'"),
+        ({"benchmark": "magman", "select": "best"}, "select must be one of"),
+        ({"benchmark": "magman", "training_sims": 0}, "training_sims must be an integer >= 1"),
         ({"benchmark": "magman", "tail_functions": ("add", "sinh")}, "did you mean 'sin'"),
     ],
 )
@@ -102,6 +106,29 @@ def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
     monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", boom)
     with pytest.raises(ValueError, match=match):
         reproduce(kwargs.pop("benchmark"), progress=False, **kwargs)
+
+
+def test_training_selection_scores_are_the_standalone_controllers_returns_on_the_training_stream():
+    from casadi_sngp.experiment.reproduce import evaluation_states, training_starts
+    from casadi_sngp.experiment.simulate import simulate
+    from casadi_sngp.policy import RawPolicy, action_grid
+
+    run = reproduce("pendulum", proxies=2, iterations=80, sims=4, training_sims=5, jobs=1, progress=False, write=False)
+    res = run.results
+    X_train = training_starts(run.plant, 5, 0)
+    np.testing.assert_array_equal(np.array(res.selection["initial_states"]), X_train)
+    # a training start is never an evaluation or held-out state
+    X_eval, X_held = evaluation_states(run.plant, 4, 0)
+    assert not (X_train[:, None, :] == np.vstack([X_eval, X_held])[None]).all(-1).any()
+    for ev, score in zip(run.evolved, res.selection["scores"]):
+        raw_grid = RawPolicy(run.plant, ev.proxy, actions=action_grid(run.plant, 11))
+        assert score == float(np.mean(simulate(run.plant, raw_grid, X_train).returns))
+    assert res.best == int(np.argmax(res.selection["scores"]))
+    paper = reproduce("pendulum", proxies=2, iterations=80, sims=4, select="paper", jobs=1, progress=False, write=False).results
+    assert paper.selection["rule"] == "paper"
+    assert paper.best == int(np.argmax([p.methods["HybridGrid"].evaluation.average_pr for p in paper.proxies]))
+    # the proxies themselves do not depend on the rule
+    assert [p.expression for p in paper.proxies] == [p.expression for p in res.proxies]
 
 
 def test_unwritable_output_directory(tmp_path, monkeypatch):

@@ -13,7 +13,7 @@ from casadi_sngp.cli import _parser
 from casadi_sngp.experiment.config import REPRODUCTION_SNGP, ReproduceConfig
 from casadi_sngp.experiment.report import format_table
 from casadi_sngp.experiment.results import (
-    RESULTS_VERSION, ExperimentResults, RunSummary, SplitSummary, load_results, validate_results,
+    METHODS, RESULTS_VERSION, ExperimentResults, RunSummary, SplitSummary, load_results, validate_results,
 )
 from casadi_sngp.sngp.config import SNGPConfig
 
@@ -31,7 +31,7 @@ def _small_results(paper=None) -> ExperimentResults:
 
     proxies = []
     for k in range(2):
-        methods = {m: split(base * (1 - 0.1 * (k + 1) * (j + 1) / 3)) for j, m in enumerate(("Raw", "Hybrid", "HybridGrid"))}
+        methods = {m: split(base * (1 - 0.1 * (k + 1) * (j + 1) / 4)) for j, m in enumerate(METHODS)}
         proxies.append(ProxyRecord(seed=k, expression=f"x{k}", expression_graph={"k": k}, coverage=0.5 + 0.1 * k,
                                    fitness=10.0 - k, iterations=100, stopped_by="iterations", seconds=1.0, methods=methods))
     return ExperimentResults(
@@ -68,10 +68,11 @@ def test_version_1_file_still_loads_with_its_flat_config():
 
 def test_table_shows_the_paper_only_for_the_papers_benchmarks():
     without = format_table(_small_results())
-    assert "paper" not in without and "HybridGrid" in without
+    assert "paper:" not in without and "HybridGrid" in without
     paper = {m: {"average_return": -1.0, "average_pr": 1.5} for m in ("Baseline", "Raw", "Hybrid", "HybridGrid")}
+    # the paper has no RawGrid: its cell stays empty
     with_paper = format_table(_small_results(paper={**paper, "coverage": 0.9}))
-    assert "| paper: average P_r | 150.00 %" in with_paper
+    assert "| paper: average P_r | 150.00 % | 150.00 % | — | 150.00 % | 150.00 % |" in with_paper
 
 
 @pytest.mark.parametrize(

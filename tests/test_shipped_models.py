@@ -58,14 +58,17 @@ def test_value_function_is_what_v_iteration_computes(shipped):
 
 
 def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipped):
-    _, folder, results, plant, _, ts, _ = shipped
+    _, folder, results, plant, _, ts, cfg = shipped
     for k, p in enumerate(results["proxies"]):
         proxy = Proxy.from_dict(p["expression_graph"])
         fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
         assert fitted.mean() == p["coverage"], f"proxy {k}"
     best = results["proxies"][results["best"]]
     assert Proxy.load(folder / "best_proxy.json").to_dict() == best["expression_graph"]
-    assert results["best"] == int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in results["proxies"]]))
+    if cfg.select == "paper":
+        assert results["best"] == int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in results["proxies"]]))
+    else:
+        assert results["best"] == int(np.argmax(results["selection"]["scores"]))
     # the printed expression alone (SymPy) scores the same coverage
     symbols = sympy.symbols(results["state_names"])
     f = sympy.lambdify(symbols, sympy.sympify(best["expression"], locals=dict(zip(results["state_names"], symbols))), "numpy")

@@ -17,7 +17,12 @@ from ..proxy.evolve import SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 
-__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES"]
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES"]
+
+#: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
+#: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
+#: evaluation set itself (which makes the evaluation set's figures of the best proxy optimistic)
+SELECTION_RULES = ("training", "paper")
 
 #: the reproduction's SNGP settings. The paper ran 5000 iterations under a 300 s limit; 20000 of ours
 #: take ~30 s, still inside the paper's time budget, and fit markedly better (README, "SNGP settings").
@@ -52,6 +57,11 @@ class ReproduceConfig:
                              "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS))
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
+    select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
+                          "stream of initial states (training), or by HybridGrid's average P_r on the evaluation "
+                          "set, as the paper does (paper)", choices=SELECTION_RULES)
+    training_sims: int = setting(50, "initial states of the training stream that --select training compares the "
+                                 "proxies on", parse=positive_int)
     jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling "
                                "(default one per core; results do not depend on it)", parse=positive_int)
     out: str | None = setting(None, "output directory (default runs/<benchmark>)")
@@ -66,7 +76,8 @@ class ReproduceConfig:
     def __post_init__(self) -> None:
         if self.benchmark not in PLANTS:
             get_plant(self.benchmark)  # raises ValueError with a did-you-mean hint
-        for name in ("proxies", "sims"):
+        check_choice(self.select, SELECTION_RULES, "select")
+        for name in ("proxies", "sims", "training_sims"):
             check_positive_int(getattr(self, name), name)
         if self.jobs is not None:
             check_positive_int(self.jobs, "jobs")
@@ -111,6 +122,7 @@ class ReproduceConfig:
         if sngp is None:
             flat = {SNGP_ALIASES.get(k, k): data.pop(k) for k in list(data) if SNGP_ALIASES.get(k, k) in _SNGP_FIELDS}
             search = REPRODUCTION_SNGP.replace(**flat)
+            data.setdefault("select", "paper")  # the only rule before the setting existed
         else:
             search = SNGPConfig.from_dict(sngp)
         check_kwargs(data, own, "ReproduceConfig")

@@ -9,7 +9,7 @@ import numpy as np
 
 __all__ = ["plot_pr", "plot_coverage", "plot_value_trajectory", "plot_time_response"]
 
-_COLORS = {"Baseline": "0.3", "Raw": "tab:orange", "Hybrid": "tab:blue", "HybridGrid": "tab:green",
+_COLORS = {"Baseline": "0.3", "Raw": "tab:orange", "RawGrid": "tab:brown", "Hybrid": "tab:blue", "HybridGrid": "tab:green",
            "optimal control (ceiling)": "tab:purple"}
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import METHODS, ExperimentResults, RunSummary, validate_results
+from .results import ExperimentResults, RunSummary, validate_results
 
 __all__ = ["write_report", "format_table"]
 
@@ -19,19 +19,30 @@ def _pct(x: float) -> str:
     return f"{100 * x:.2f} %"
 
 
+def _ratio(baseline: RunSummary, method: RunSummary) -> str:
+    # return ratio (SPEC §9): Baseline's average return over the method's; > 100 % is better
+    return _pct(baseline.average_return / method.average_return) if method.average_return != 0 else "—"
+
+
 def format_table(results: ExperimentResults) -> str:
-    """The paper's table layout: our best proxy, the median over proxies, and the paper's numbers
-    (for the paper's benchmarks)."""
+    """The paper's table layout: our best proxy, the median over proxies, the trivial-proxy ablations and
+    the paper's numbers (for the paper's benchmarks)."""
     b = results.benchmark
     best = results.best_proxy
     med = results.median()
     paper = results.paper
-    cols = ["Baseline", *METHODS]
+    methods = results.methods
+    cols = ["Baseline", *methods]
+    rule = (results.selection or {}).get("rule", "paper")
+    chosen = ("RawGrid's average return on a training stream of initial states" if rule == "training"
+              else "HybridGrid average P_r on the evaluation set, as in the paper")
     lines = [
         f"# {b}: {len(results.proxies)} proxies, {results.n_sims} simulations per evaluation set",
         "",
-        f"Best proxy (index {results.best}, seed {best.seed}, chosen by HybridGrid average P_r on the "
-        f"evaluation set): `{best.expression}`",
+        f"Best proxy (index {results.best}, seed {best.seed}, chosen by {chosen}): `{best.expression}`",
+        "",
+        "Return ratio = Baseline average return / method average return; P_r per run likewise; > 100 % is "
+        "better than the Baseline. RawGrid and Raw use the proxy alone (no V̂ at run time).",
         "",
     ]
     for label, heldout in (("evaluation set", False), ("held-out set", True)):
@@ -47,17 +58,25 @@ def format_table(results: ExperimentResults) -> str:
         def row(name, vals):
             lines.append(f"| {name} | " + " | ".join(vals) + " |")
 
-        row("average return, best proxy", [f"{base.average_return:.2f}"] + [f"{pick(best.methods[m]).average_return:.2f}" for m in METHODS])
-        row("average P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).average_pr) for m in METHODS])
-        row("median P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).median_pr) for m in METHODS])
-        row("coverage, best proxy", ["—"] + [_pct(best.coverage)] * len(METHODS))
-        row("average return, median over proxies", [f"{base.average_return:.2f}"] + [f"{pick_median(med[m])['average_return']:.2f}" for m in METHODS])
-        row("average P_r, median over proxies", ["100 %"] + [_pct(pick_median(med[m])["average_pr"]) for m in METHODS])
-        row("coverage, median over proxies", ["—"] + [_pct(med["coverage"])] * len(METHODS))
+        row("average return, best proxy", [f"{base.average_return:.2f}"] + [f"{pick(best.methods[m]).average_return:.2f}" for m in methods])
+        row("return ratio, best proxy", ["100 %"] + [_ratio(base, pick(best.methods[m])) for m in methods])
+        row("average P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).average_pr) for m in methods])
+        row("median P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).median_pr) for m in methods])
+        row("coverage, best proxy", ["—"] + [_pct(best.coverage)] * len(methods))
+        row("average return, median over proxies", [f"{base.average_return:.2f}"] + [f"{pick_median(med[m])['average_return']:.2f}" for m in methods])
+        row("return ratio, median over proxies", ["100 %"] + [
+            _pct(float(np.median([base.average_return / pick(p.methods[m]).average_return for p in results.proxies])))
+            for m in methods])
+        row("average P_r, median over proxies", ["100 %"] + [_pct(pick_median(med[m])["average_pr"]) for m in methods])
+        row("coverage, median over proxies", ["—"] + [_pct(med["coverage"])] * len(methods))
+        for name, ablation in results.ablations.items():
+            title = {"reward": "reward as proxy", "goal_distance": "goal distance as proxy"}.get(name, name)
+            row(f"{title}: return ratio", ["100 %"] + [_ratio(base, pick(ablation.methods[m])) for m in methods])
+            row(f"{title}: coverage", ["—"] + [_pct(ablation.coverage)] * len(methods))
         if paper is not None:
-            row("paper: average return", [f"{paper[c]['average_return']:.2f}" for c in cols])
-            row("paper: average P_r", [_pct(paper[c]["average_pr"]) for c in cols])
-            row("paper: coverage", ["—"] + [_pct(paper["coverage"])] * len(METHODS))
+            row("paper: average return", [f"{paper[c]['average_return']:.2f}" if c in paper else "—" for c in cols])
+            row("paper: average P_r", [_pct(paper[c]["average_pr"]) if c in paper else "—" for c in cols])
+            row("paper: coverage", ["—"] + [_pct(paper["coverage"]) if m in paper else "—" for m in methods])
         lines.append("")
         if results.ceiling is not None:
             ceil, hg = pick(results.ceiling), pick(best.methods["HybridGrid"])
@@ -104,7 +123,7 @@ def _figures(run, best, out: Path) -> None:
     results: ExperimentResults = run.results
     plant = run.plant
     record = results.best_proxy
-    shown = {m: np.asarray(record.methods[m].evaluation.pr) for m in METHODS}
+    shown = {m: np.asarray(record.methods[m].evaluation.pr) for m in results.methods}
     if results.ceiling is not None:
         shown["optimal control (ceiling)"] = np.asarray(results.ceiling.evaluation.pr)
     _save(figures.plot_pr(shown, f"{plant.name}: $P_r$ per simulation, best proxy"), out / "fig_pr.png")

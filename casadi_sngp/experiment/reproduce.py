@@ -21,7 +21,9 @@ from ..plants import get_plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
+from ..proxy.fitness import fitted_flags
 from ..proxy.training import make_training_set
+from ..proxy.trivial import trivial_proxies
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from ._parallel import run_tasks
 from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
@@ -29,19 +31,28 @@ from .config import ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
-from .results import METHODS, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
+from .results import METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
 from .simulate import Trajectories, sample_initial_states, simulate
 
-__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "evaluation_states", "METHODS"]
+__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "evaluation_states", "training_starts", "METHODS"]
 
-# stream tags for the two evaluation sets (kept apart from the proxy seeds, which use small indices)
+# stream tags for the two evaluation sets and the training starts (kept apart from the proxy seeds,
+# which use small indices)
 _EVAL_STREAM = 1_000_001
 _HELDOUT_STREAM = 1_000_002
+_TRAINING_STREAM = 1_000_003
+#: the method whose average return on the training starts chooses the best proxy (``select="training"``)
+SELECTION_METHOD = "RawGrid"
 
 
 def evaluation_states(plant, sims: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """The evaluation set and the held-out set of a run seeded ``seed``: ``sims`` uniform states each."""
     return tuple(sample_initial_states(plant, sims, seed=[seed, stream]) for stream in (_EVAL_STREAM, _HELDOUT_STREAM))
+
+
+def training_starts(plant, sims: int, seed: int) -> np.ndarray:
+    """The training stream of initial states of a run seeded ``seed`` (never an evaluation state)."""
+    return sample_initial_states(plant, sims, seed=[seed, _TRAINING_STREAM])
 
 
 def _check_writable(out: Path) -> None:
@@ -88,15 +99,25 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> tuple[list[Evolved
     return out, resumed
 
 
-def _evaluate_proxy(plant, vf, training_states, evolved: EvolvedProxy, X_all, baseline_returns, fine_actions, keep_grid_runs):
-    """Raw, Hybrid and HybridGrid of one proxy on every initial state (a pure function: runs on a worker)."""
-    policies = {
-        "Raw": RawPolicy(plant, evolved.proxy),
-        "Hybrid": HybridPolicy(plant, evolved.proxy, vf, training_states, evolved.fitted),
-        "HybridGrid": HybridPolicy(plant, evolved.proxy, vf, training_states, evolved.fitted, actions=fine_actions),
+def _policies(plant, vf, training_states, proxy, fitted, fine_actions) -> dict:
+    """The four policies of one proxy, by method (:data:`METHODS`)."""
+    return {
+        "Raw": RawPolicy(plant, proxy),
+        "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
+        "Hybrid": HybridPolicy(plant, proxy, vf, training_states, fitted),
+        "HybridGrid": HybridPolicy(plant, proxy, vf, training_states, fitted, actions=fine_actions),
     }
-    return {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
-            for m, p in policies.items()}
+
+
+def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,
+                    keep_grid_runs: bool, X_train=None):
+    """Every method of one proxy on every initial state, and (with ``X_train``) the selection method's
+    returns on the training starts. A pure function: runs on a worker."""
+    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions)
+    evals = {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
+             for m, p in policies.items()}
+    train = None if X_train is None else simulate(plant, policies[SELECTION_METHOD], X_train).returns
+    return evals, train
 
 
 @dataclass
@@ -151,14 +172,27 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=N
     t0 = time.perf_counter()
     base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all, keep=cfg.ceiling)
     fine = action_grid(plant, cfg.grid_points)
+    X_train = training_starts(plant, cfg.training_sims, cfg.seed) if cfg.select == "training" else None
     # the ceiling starts from the best proxy's HybridGrid runs: keep them rather than simulate again
-    evaluations = run_tasks(
-        _evaluate_proxy, [(plant, vf, training.states, ev, X_all, base.returns, fine, cfg.ceiling) for ev in evolved],
+    evaluated = run_tasks(
+        _evaluate_proxy,
+        [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train) for ev in evolved],
         jobs=cfg.jobs, progress=cfg.progress, desc="evaluating")
+    evaluations = [e for e, _ in evaluated]
     records = [_proxy_record(ev, evals, split) for ev, evals in zip(evolved, evaluations)]
+    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, cfg)
     timings["evaluation"] = time.perf_counter() - t0
 
-    best = int(np.argmax([r.methods["HybridGrid"].evaluation.average_pr for r in records]))
+    if cfg.select == "training":
+        scores = [float(np.mean(train)) for _, train in evaluated]
+        best = int(np.argmax(scores))
+        selection = {"rule": "training", "method": SELECTION_METHOD, "score": "average return",
+                     "initial_states": X_train.tolist(), "scores": scores}
+    else:
+        scores = [r.methods["HybridGrid"].evaluation.average_pr for r in records]
+        best = int(np.argmax(scores))
+        selection = {"rule": "paper", "method": "HybridGrid", "score": "average P_r on the evaluation set",
+                     "scores": scores}
     ceiling = None
     if cfg.ceiling:
         t0 = time.perf_counter()
@@ -184,6 +218,8 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=N
         resumed_proxies=resumed,
         paper=paper_results(cfg.benchmark),
         ceiling=ceiling,
+        ablations=ablations,
+        selection=selection,
     )
     out = ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
     if write and cfg.out is not None:
@@ -194,13 +230,32 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=N
     return out
 
 
+def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, cfg: ReproduceConfig) -> dict:
+    """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies."""
+    from ..export.sympy import to_sympy
+
+    proxies = trivial_proxies(plant)
+    flags = {name: fitted_flags(training.proxy_scores(p), training.best) for name, p in proxies.items()}
+    evaluated = run_tasks(
+        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False)
+                          for name, p in proxies.items()],
+        jobs=cfg.jobs, progress=False)
+    out = {}
+    for (name, p), (evals, _) in zip(proxies.items(), evaluated):
+        expression = str(to_sympy(p.expression)) if hasattr(p, "expression") else None
+        out[name] = AblationRecord(name=name, expression=expression, coverage=float(flags[name].mean()),
+                                   methods={m: SplitSummary.split(e.returns, e.pr, split) for m, e in evals.items()})
+    return out
+
+
 def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord) -> dict[str, Trajectories]:
-    """Baseline and HybridGrid from the evaluation state where the Baseline does worst relative to
-    HybridGrid: where the difference shows."""
+    """Baseline, RawGrid and HybridGrid from the evaluation state where the Baseline does worst relative
+    to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
     x0 = X_eval[k : k + 1]
-    hybrid_grid = HybridPolicy(plant, best.proxy, vf, training_states, best.fitted, actions=fine_actions)
-    return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0), "HybridGrid": simulate(plant, hybrid_grid, x0)}
+    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions)
+    return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0),
+            **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 
 
 def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceConfig) -> CeilingSummary:

@@ -5,8 +5,9 @@ the ``results.json`` document and :func:`load_results` / :meth:`ExperimentResult
 back, checking every field first (:func:`validate_results`: a ``ValueError`` naming the first field
 that is missing or of the wrong type).
 
-Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's); version 2 nests
-the SNGP settings under ``config.sngp``. Both load.
+Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's) and the methods
+Raw, Hybrid, HybridGrid; version 2 nests the SNGP settings under ``config.sngp`` and adds the method
+RawGrid, the trivial-proxy ``ablations`` and the proxy ``selection`` record. Both load.
 """
 
 from __future__ import annotations
@@ -21,14 +22,18 @@ import numpy as np
 
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
-    "CeilingSummary", "ProxyRecord", "ExperimentResults", "validate_results", "load_results",
+    "CeilingSummary", "ProxyRecord", "AblationRecord", "ExperimentResults", "validate_results", "load_results",
+    "VERSION_1_METHODS",
 ]
 
 RESULTS_FORMAT = "casadi_sngp.reproduce"
 RESULTS_VERSION = 2
 SUPPORTED_VERSIONS = (1, 2)
-#: the policies derived from every proxy (the Baseline is evaluated once per run)
-METHODS = ("Raw", "Hybrid", "HybridGrid")
+#: the policies derived from every proxy (the Baseline is evaluated once per run): Raw and RawGrid use the
+#: proxy alone (on U, and on HybridGrid's action grid), Hybrid and HybridGrid fall back to V̂ where the
+#: proxy does not fit
+METHODS = ("Raw", "RawGrid", "Hybrid", "HybridGrid")
+VERSION_1_METHODS = ("Raw", "Hybrid", "HybridGrid")
 
 
 # ----------------------------------------------------------------------------- summaries
@@ -130,6 +135,26 @@ class ProxyRecord:
 
 
 @dataclass(frozen=True, eq=False)
+class AblationRecord:
+    """A trivial proxy (no search behind it) under the same policies and fallback as the evolved ones."""
+
+    name: str
+    #: SymPy's string of its expression, or None (the reward proxy is the plant's reward function)
+    expression: str | None
+    coverage: float
+    methods: dict[str, SplitSummary]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "expression": self.expression, "coverage": self.coverage,
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "AblationRecord":
+        return cls(name=str(data["name"]), expression=data.get("expression"), coverage=float(data["coverage"]),
+                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()})
+
+
+@dataclass(frozen=True, eq=False)
 class ExperimentResults:
     """Everything a run measured; ``to_dict()`` is ``results.json``."""
 
@@ -154,17 +179,26 @@ class ExperimentResults:
     #: the paper's table for its benchmarks, None for any other plant
     paper: dict | None = None
     ceiling: CeilingSummary | None = None
+    #: trivial proxies evaluated like the evolved ones, by name (version 2)
+    ablations: dict[str, AblationRecord] = field(default_factory=dict)
+    #: how the best proxy was chosen: rule, method, the score of every proxy (version 2)
+    selection: dict | None = None
     version: int = field(default=RESULTS_VERSION)
 
     @property
     def best_proxy(self) -> ProxyRecord:
         return self.proxies[self.best]
 
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """The methods this run evaluated (version 1 files lack RawGrid)."""
+        return tuple(m for m in METHODS if m in self.proxies[0].methods)
+
     def median(self) -> dict[str, Any]:
         """Median over the proxies of coverage and of every method's average return and P_r."""
         out: dict[str, Any] = {"coverage": float(np.median([p.coverage for p in self.proxies]))}
         keys = ("average_return", "average_pr")
-        for m in METHODS:
+        for m in self.methods:
             out[m] = {k: float(np.median([getattr(p.methods[m].evaluation, k) for p in self.proxies])) for k in keys}
             out[m]["heldout"] = {k: float(np.median([getattr(p.methods[m].heldout, k) for p in self.proxies])) for k in keys}
         return out
@@ -192,6 +226,9 @@ class ExperimentResults:
         }
         if self.ceiling is not None:
             out["ceiling"] = self.ceiling.to_dict()
+        if self.version >= 2:
+            out["ablations"] = {name: a.to_dict() for name, a in self.ablations.items()}
+            out["selection"] = self.selection
         return out
 
     @classmethod
@@ -214,6 +251,8 @@ class ExperimentResults:
             resumed_proxies=int(data.get("resumed_proxies", 0)),
             paper=data.get("paper"),
             ceiling=CeilingSummary.from_dict(data["ceiling"]) if "ceiling" in data else None,
+            ablations={k: AblationRecord.from_dict(a) for k, a in data.get("ablations", {}).items()},
+            selection=data.get("selection"),
             version=int(data["version"]),
         )
 
@@ -259,6 +298,14 @@ def _need_summary(rec, where: str, runs: int | None = None) -> None:
             raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
 
 
+def _need_methods(rec: dict, where: str, methods: tuple[str, ...], runs: int) -> None:
+    found = _need(rec, "methods", dict, where)
+    for m in methods:
+        summary = _need(found, m, dict, where + "methods.")
+        _need_summary(summary, f"{where}methods.{m}.", runs)
+        _need_summary(_need(summary, "heldout", dict, f"{where}methods.{m}."), f"{where}methods.{m}.heldout.")
+
+
 def validate_results(data: dict) -> dict:
     """Raise ``ValueError`` naming the first field that is missing or of the wrong type; return ``data``."""
     if not isinstance(data, dict):
@@ -276,6 +323,7 @@ def validate_results(data: dict) -> dict:
     baseline = _need(data, "baseline", dict, "")
     _need_summary(baseline, "baseline.", n)
     _need_summary(_need(baseline, "heldout", dict, "baseline."), "baseline.heldout.")
+    methods_needed = METHODS if data["version"] >= 2 else VERSION_1_METHODS
     proxies = _need(data, "proxies", list, "")
     if not proxies:
         raise ValueError("results.json: proxies is empty")
@@ -289,15 +337,18 @@ def validate_results(data: dict) -> dict:
         _need(p, "iterations", int, where)
         _need(p, "stopped_by", str, where)
         _need(p, "seconds", numbers.Real, where)
-        methods = _need(p, "methods", dict, where)
-        for m in METHODS:
-            rec = _need(methods, m, dict, where + "methods.")
-            _need_summary(rec, f"{where}methods.{m}.", n)
-            _need_summary(_need(rec, "heldout", dict, f"{where}methods.{m}."), f"{where}methods.{m}.heldout.")
+        _need_methods(p, where, methods_needed, n)
     best = _need(data, "best", int, "")
     if not 0 <= best < len(proxies):
         raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
     _need(data, "timings", dict, "")
+    if data["version"] >= 2:
+        for name, a in _need(data, "ablations", dict, "").items():
+            _need(a, "coverage", numbers.Real, f"ablations.{name}.")
+            _need_methods(a, f"ablations.{name}.", methods_needed, n)
+        if data.get("selection") is not None:
+            selection = _need(data, "selection", dict, "")
+            _need(selection, "rule", str, "selection.")
     if data.get("paper") is not None:
         _need(data, "paper", dict, "")
     if "ceiling" in data:  # optional: the optimal-control ceiling of `--ceiling`
