@@ -37,6 +37,9 @@ def test_quick_run_writes_valid_results(quick_run):
         assert 0.0 <= p["coverage"] <= 1.0
         hg = p["methods"]["HybridGrid"]
         assert hg["median_pr"] == pytest.approx(np.median(hg["pr"]))
+        # chattering per method: Σ|Δu| per second per run and action dimension, and switches per run
+        assert np.array(hg["input_tv"]).shape == (12, 1) and len(hg["switches"]) == 12
+        assert hg["average_input_tv"] == pytest.approx(np.mean(hg["input_tv"], axis=0).tolist())
         assert hg["average_pr"] == pytest.approx(np.mean(np.array(data["baseline"]["returns"]) / np.array(hg["returns"])))
     # the default rule chooses on the training stream, by the standalone controller's average return
     assert data["selection"]["rule"] == "training" and data["selection"]["method"] == "RawGrid"

@@ -29,6 +29,10 @@ class MethodEvaluation:
     returns: np.ndarray
     pr: np.ndarray
     trajectories: Trajectories | None = None
+    #: Σ|Δu| per second per run and action dimension, shape (n, n_u)
+    input_tv: np.ndarray | None = None
+    #: input changes per run, shape (n,)
+    switches: np.ndarray | None = None
 
     @property
     def average_return(self) -> float:
@@ -54,4 +58,5 @@ def evaluate_policy(
     traj = simulate(plant, policy, X0)
     returns = traj.returns
     pr = performance_ratio(returns if baseline_returns is None else baseline_returns, returns)
-    return MethodEvaluation(returns=returns, pr=pr, trajectories=traj if keep else None)
+    return MethodEvaluation(returns=returns, pr=pr, trajectories=traj if keep else None,
+                            input_tv=traj.input_total_variation, switches=traj.input_switches)

@@ -108,7 +108,9 @@ def plot_time_response(plant, trajectories: dict, state_index: int = 0, referenc
     axes = fig.subplots(1 + n_u, 1, sharex=True)
     for name, traj in trajectories.items():
         t = traj.time
-        axes[0].plot(t, traj.states[0, :, state_index], color=_COLORS.get(name), label=name)
+        # the legend carries the input chattering (Σ|Δu| per second, summed over the action dimensions)
+        tv = float(np.sum(traj.input_total_variation[0]))
+        axes[0].plot(t, traj.states[0, :, state_index], color=_COLORS.get(name), label=f"{name} (input TV {tv:.3g}/s)")
         for j in range(n_u):
             axes[1 + j].step(t[:-1], traj.actions[0, :, j], where="post", color=_COLORS.get(name), lw=0.9)
     if reference is not None:

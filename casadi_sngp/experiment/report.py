@@ -24,6 +24,11 @@ def _ratio(baseline: RunSummary, method: RunSummary) -> str:
     return _pct(baseline.average_return / method.average_return) if method.average_return != 0 else "—"
 
 
+def _tv(summary: RunSummary) -> str:
+    # one figure per action dimension
+    return " / ".join(f"{v:.3g}" for v in summary.average_input_tv)
+
+
 def format_table(results: ExperimentResults) -> str:
     """The paper's table layout: our best proxy, the median over proxies, the trivial-proxy ablations and
     the paper's numbers (for the paper's benchmarks)."""
@@ -63,6 +68,10 @@ def format_table(results: ExperimentResults) -> str:
         row("average P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).average_pr) for m in methods])
         row("median P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).median_pr) for m in methods])
         row("coverage, best proxy", ["—"] + [_pct(best.coverage)] * len(methods))
+        if base.input_tv is not None:
+            row("input TV per second, best proxy", [_tv(base)] + [_tv(pick(best.methods[m])) for m in methods])
+            row("input switches per run, best proxy", [f"{base.average_switches:.1f}"]
+                + [f"{pick(best.methods[m]).average_switches:.1f}" for m in methods])
         row("average return, median over proxies", [f"{base.average_return:.2f}"] + [f"{pick_median(med[m])['average_return']:.2f}" for m in methods])
         row("return ratio, median over proxies", ["100 %"] + [
             _pct(float(np.median([base.average_return / pick(p.methods[m]).average_return for p in results.proxies])))

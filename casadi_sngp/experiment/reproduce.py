@@ -211,7 +211,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=N
                         "epsilon": vf.epsilon, "grid": list(vf.grid.counts)},
         initial_states=X_eval,
         heldout_initial_states=X_held,
-        baseline=SplitSummary.split(base.returns, base.pr, split),
+        baseline=SplitSummary.of(base, split),
         proxies=tuple(records),
         best=best,
         timings=timings,
@@ -244,7 +244,7 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, c
     for (name, p), (evals, _) in zip(proxies.items(), evaluated):
         expression = str(to_sympy(p.expression)) if hasattr(p, "expression") else None
         out[name] = AblationRecord(name=name, expression=expression, coverage=float(flags[name].mean()),
-                                   methods={m: SplitSummary.split(e.returns, e.pr, split) for m, e in evals.items()})
+                                   methods={m: SplitSummary.of(e, split) for m, e in evals.items()})
     return out
 
 
@@ -262,7 +262,8 @@ def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceCon
     """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
     _log(cfg, "optimal-control ceiling (direct multiple shooting)")
     oc = optimal_control(plant, X_all, [base.trajectories, best_hybrid_grid], jobs=cfg.jobs, progress=cfg.progress)
-    both = SplitSummary.split(oc.returns, performance_ratio(base.returns, oc.returns), split)
+    both = SplitSummary.split(oc.returns, performance_ratio(base.returns, oc.returns), split,
+                              oc.trajectories.input_total_variation, oc.trajectories.input_switches)
     return CeilingSummary(both.evaluation, both.heldout, improved=float(np.mean(oc.start >= 0)),
                           method="direct multiple shooting (IPOPT), continuous actions, from the Baseline and best HybridGrid runs")
 
@@ -279,5 +280,5 @@ def _proxy_record(ev: EvolvedProxy, evals: dict, split: int) -> ProxyRecord:
         iterations=ev.iterations,
         stopped_by=ev.stopped_by,
         seconds=ev.seconds,
-        methods={m: SplitSummary.split(e.returns, e.pr, split) for m, e in evals.items()},
+        methods={m: SplitSummary.of(e, split) for m, e in evals.items()},
     )

@@ -43,6 +43,19 @@ class RunSummary:
 
     returns: np.ndarray
     pr: np.ndarray
+    #: input chattering (version 2): Σ|Δu| per second, per run and action dimension (n, n_u)
+    input_tv: np.ndarray | None = None
+    #: input changes per run (n,)
+    switches: np.ndarray | None = None
+
+    @property
+    def average_input_tv(self) -> list[float] | None:
+        """Mean over the runs of Σ|Δu| per second, one value per action dimension."""
+        return None if self.input_tv is None else np.mean(self.input_tv, axis=0).tolist()
+
+    @property
+    def average_switches(self) -> float | None:
+        return None if self.switches is None else float(np.mean(self.switches))
 
     @property
     def average_return(self) -> float:
@@ -58,12 +71,19 @@ class RunSummary:
         return float(np.median(self.pr))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"average_return": self.average_return, "average_pr": self.average_pr, "median_pr": self.median_pr,
-                "returns": np.asarray(self.returns).tolist(), "pr": np.asarray(self.pr).tolist()}
+        out = {"average_return": self.average_return, "average_pr": self.average_pr, "median_pr": self.median_pr,
+               "returns": np.asarray(self.returns).tolist(), "pr": np.asarray(self.pr).tolist()}
+        if self.input_tv is not None:
+            out.update(average_input_tv=self.average_input_tv, average_switches=self.average_switches,
+                       input_tv=np.asarray(self.input_tv).tolist(), switches=np.asarray(self.switches).tolist())
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> "RunSummary":
-        return cls(returns=np.asarray(data["returns"], dtype=float), pr=np.asarray(data["pr"], dtype=float))
+        tv = data.get("input_tv")
+        return cls(returns=np.asarray(data["returns"], dtype=float), pr=np.asarray(data["pr"], dtype=float),
+                   input_tv=None if tv is None else np.asarray(tv, dtype=float),
+                   switches=None if tv is None else np.asarray(data["switches"], dtype=int))
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,9 +94,18 @@ class SplitSummary:
     heldout: RunSummary
 
     @classmethod
-    def split(cls, returns: np.ndarray, pr: np.ndarray, at: int) -> "SplitSummary":
+    def split(cls, returns: np.ndarray, pr: np.ndarray, at: int, input_tv=None, switches=None) -> "SplitSummary":
         """The first ``at`` runs are the evaluation set, the rest the held-out set."""
-        return cls(RunSummary(returns[:at], pr[:at]), RunSummary(returns[at:], pr[at:]))
+        def part(rows: slice) -> RunSummary:
+            return RunSummary(returns[rows], pr[rows], None if input_tv is None else input_tv[rows],
+                              None if switches is None else switches[rows])
+
+        return cls(part(slice(None, at)), part(slice(at, None)))
+
+    @classmethod
+    def of(cls, evaluation, at: int) -> "SplitSummary":
+        """From a :class:`~casadi_sngp.experiment.evaluate.MethodEvaluation` (returns, P_r, chattering)."""
+        return cls.split(evaluation.returns, evaluation.pr, at, evaluation.input_tv, evaluation.switches)
 
     def to_dict(self) -> dict[str, Any]:
         return {**self.evaluation.to_dict(), "heldout": self.heldout.to_dict()}

@@ -10,7 +10,7 @@ from .._checks import check_positive_int
 from ..plants.plant import Plant
 from ..policy.base import Policy
 
-__all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps"]
+__all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps", "input_total_variation", "input_switches"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +31,40 @@ class Trajectories:
     @property
     def time(self) -> np.ndarray:
         return np.arange(self.states.shape[1]) * self.ts
+
+    @property
+    def input_total_variation(self) -> np.ndarray:
+        """Input chattering as an actuator feels it: Σ_k |u_{k+1} − u_k| / duration per run and action
+        dimension (units of u per second), shape (n, n_u)."""
+        return input_total_variation(self.actions, self.ts)
+
+    @property
+    def input_switches(self) -> np.ndarray:
+        """Steps at which the input changes (in any dimension), per run, shape (n,)."""
+        return input_switches(self.actions)
+
+
+def input_total_variation(actions: np.ndarray, ts: float) -> np.ndarray:
+    """Σ_k |u_{k+1} − u_k| over a run divided by its duration (T·ts), per run and action dimension;
+    ``actions`` of shape (n, T, n_u) (or (T, n_u) for one run)."""
+    a = np.asarray(actions, dtype=float)
+    single = a.ndim == 2
+    a = a[None] if single else a
+    if a.ndim != 3:
+        raise ValueError(f"actions must have shape (n, T, n_u) or (T, n_u); got {np.shape(actions)}")
+    tv = np.abs(np.diff(a, axis=1)).sum(axis=1) / (a.shape[1] * ts)
+    return tv[0] if single else tv
+
+
+def input_switches(actions: np.ndarray) -> np.ndarray:
+    """How many times the input changes between consecutive steps (any dimension), per run."""
+    a = np.asarray(actions, dtype=float)
+    single = a.ndim == 2
+    a = a[None] if single else a
+    if a.ndim != 3:
+        raise ValueError(f"actions must have shape (n, T, n_u) or (T, n_u); got {np.shape(actions)}")
+    changes = (np.diff(a, axis=1) != 0).any(axis=2).sum(axis=1)
+    return changes[0] if single else changes
 
 
 def horizon_steps(plant: Plant, horizon: float | None = None) -> int:
