@@ -7,11 +7,13 @@ For both plants it prints
   each on a fresh plant, so the transition build is included in "total"),
 * transitions per second of ``plant.step_unchecked`` on 3087 and 30000 states against a vectorised NumPy
   RK4 of the same ODE, the same substeps and the same wrap/clip/stop handling, measured in the same run,
-  and their ratio CasADi/NumPy (> 1: CasADi faster): for the default path (compiled C, rows split over
-  ``THREADS`` threads when the batch has at least 2 * ``THREAD_MIN_ROWS`` rows), for the same compiled
-  path pinned to one thread (``THREADS = 1``), and for CasADi's virtual machine (``JIT = 0``),
+  and their ratio CasADi/NumPy (> 1: CasADi faster): for the default path (compiled C, one loop over
+  the rows on the calling thread) and for CasADi's virtual machine (``JIT = 0``),
 * the evaluation variants of the CasADi side that were tried (virtual machine with DM conversion,
   zero-copy buffers, CasADi-JIT-compiled serial / threaded map, the ctypes C driver).
+
+(Until 2026-12-15 the compiled path could also share a batch between native threads, and this bench
+compared it with one thread; that pool was removed, see bench/README.md.)
 
     python bench/value_iteration.py            # about 30 s on 2 shared cores
     python bench/value_iteration.py --runs 9 --reps 50
@@ -184,9 +186,8 @@ def with_setting(attr, value, fn):
 
 
 def bench_throughput(name, reps):
-    """Per batch size, interleaved: CasADi step in steady state (JIT and THREADS as configured, after
-    JIT_AFTER warm-up transitions), the same pinned to one thread, the NumPy RK4, and CasADi's virtual
-    machine (JIT=0, a separate plant)."""
+    """Per batch size, interleaved: CasADi step in steady state (JIT as configured, after JIT_AFTER
+    warm-up transitions), the NumPy RK4, and CasADi's virtual machine (JIT=0, a separate plant)."""
     return [throughput_at(name, n, reps) for n in BATCHES]
 
 
@@ -196,20 +197,18 @@ def throughput_at(name, n, reps):
     X, U = random_batch(plant, n)
     for _ in range(plant_module.JIT_AFTER // n + 2):  # what a long run does before it is measured
         plant.step_unchecked(X, U)
-    compiled = plant._maps.get((plant.transition.name(), n, True))
-    threads = compiled.threads() if compiled is not None else 0
+    compiled = plant._maps.get((plant.transition.name(), n, True)) is not None
     vm_plant = FACTORIES[name]()
 
     def default():
         return plant.step_unchecked(X, U)
 
-    single = with_setting("THREADS", 1, default)
     vm = with_setting("JIT", "0", lambda: vm_plant.step_unchecked(X, U))
-    t_ca, t_1, t_np, t_vm = interleaved_medians([default, single, lambda: np_step(X, U), vm], reps)
+    t_ca, t_np, t_vm = interleaved_medians([default, lambda: np_step(X, U), vm], reps)
     diff = np.max(np.abs(default() - np_step(X, U)) / plant.span)
-    same = bool(np.array_equal(default(), single()))  # the thread count must not change a single bit
     vm_diff = np.max(np.abs(default() - vm()) / plant.span)
-    return n, threads, t_ca, t_1, t_np, t_vm, diff, vm_diff, same
+    same = bool(np.array_equal(default(), vm()))  # same libm, no FMA contraction: expected bit for bit
+    return n, compiled, t_ca, t_np, t_vm, diff, vm_diff, same
 
 
 def bench_variants(name, reps):
@@ -241,8 +240,7 @@ def bench_variants(name, reps):
             "JIT -O2 serial, zero-copy buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o2.map(n, "serial"))),
             "JIT -O2 thread(2), zero-copy buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o2.map(n, "thread", 2))),
             "JIT -O3 -march=native serial, buffer": (lambda c: lambda: c(X, U, out))(buffered(jit_o3.map(n, "serial"))),
-            "C driver (ctypes), 1 thread (default < 1024 rows)": functools.partial(driver.call, out, (X, U), 1),
-            "C driver (ctypes), 2 native threads": functools.partial(driver.call, out, (X, U), 2),
+            "C driver (ctypes), the compiled default": functools.partial(driver, out, X, U),
         }
         for label, fn in variants.items():
             res[f"{label} @ {n}"] = median_time(fn, reps)
@@ -259,8 +257,7 @@ def main(argv=None):
     print(f"# machine: {platform.machine()} {platform.processor() or ''} | cores visible: {os.cpu_count()} | "
           f"python {platform.python_version()} | casadi {ca.__version__} | numpy {np.__version__}")
     print(f"# casadi_sngp.plants.plant.JIT = {plant_module.JIT!r} (JIT_AFTER={plant_module.JIT_AFTER}, flags {plant_module.JIT_FLAGS})")
-    print(f"# casadi_sngp.plants.plant.THREADS = {plant_module.THREADS!r} (budget {plant_module._thread_budget()}, "
-          f"THREAD_MIN_ROWS={plant_module.THREAD_MIN_ROWS}) | load average {os.getloadavg()[0]:.2f}")
+    print(f"# load average at the start: {os.getloadavg()[0]:.2f}")
     print(f"# command: python {' '.join(sys.argv)}")
     failed = []
 
@@ -279,25 +276,22 @@ def main(argv=None):
               f"{g.n_points * len(plant.actions)} transitions, built again with warm maps in {tr.seconds:.4f} s")
 
     print(f"\n## Batched transition, transitions per second (median of {args.reps} calls; CasADi, "
-          "CasADi 1 thread, NumPy and VM interleaved)")
+          "NumPy and VM interleaved)")
     print("# 'CasADi step' = plant.step_unchecked in steady state (after JIT_AFTER warm-up transitions), "
-          "'thr' = threads it used;")
-    print("# '1 thread' = the same compiled code with THREADS = 1; "
-          "'VM' = CASADI_SNGP_JIT=0 (CasADi's virtual machine, zero-copy buffers)")
-    print("# every ratio = NumPy time / CasADi time (> 1: CasADi faster); NumPy RK4 is single-threaded;")
-    print("# |CasADi-NumPy|, |CasADi-VM| = max abs difference / domain span; same-1t = default bit-identical to 1 thread")
-    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'thr':>3s} {'ratio':>6s} {'1 thread [/s]':>14s} "
-          f"{'ratio':>6s} {'NumPy RK4 [/s]':>15s} {'VM [/s]':>10s} {'VM ratio':>9s} {'|CasADi-NumPy|':>15s} "
-          f"{'|CasADi-VM|':>12s} same-1t")
+          "'C' = it ran compiled C;")
+    print("# 'VM' = CASADI_SNGP_JIT=0 (CasADi's virtual machine, zero-copy buffers); everything here is single-threaded")
+    print("# every ratio = NumPy time / CasADi time (> 1: CasADi faster);")
+    print("# |CasADi-NumPy|, |CasADi-VM| = max abs difference / domain span; same-VM = CasADi step bit-identical to the VM")
+    print(f"{'plant':9s} {'batch':>6s} {'CasADi step [/s]':>17s} {'C':>5s} {'ratio':>6s} "
+          f"{'NumPy RK4 [/s]':>15s} {'VM [/s]':>10s} {'VM ratio':>9s} {'|CasADi-NumPy|':>15s} "
+          f"{'|CasADi-VM|':>12s} same-VM")
     for name in FACTORIES:
-        for n, thr, t_ca, t_1, t_np, t_vm, diff, vm_diff, same in bench_throughput(name, args.reps):
-            ratio, ratio_1 = t_np / t_ca, t_np / t_1
-            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {thr:3d} {ratio:6.2f} {n / t_1:14.3e} {ratio_1:6.2f} "
+        for n, compiled, t_ca, t_np, t_vm, diff, vm_diff, same in bench_throughput(name, args.reps):
+            ratio = t_np / t_ca
+            print(f"{name:9s} {n:6d} {n / t_ca:17.3e} {compiled!s:>5s} {ratio:6.2f} "
                   f"{n / t_np:15.3e} {n / t_vm:10.3e} {t_np / t_vm:9.2f} {diff:15.2e} {vm_diff:12.2e} {same}")
             if ratio < 1.0:
                 failed.append(f"{name} batch {n}: ratio {ratio:.2f} < 1")
-            if not same:
-                failed.append(f"{name} batch {n}: the threaded and the 1-thread results differ")
 
     if not args.no_variants:
         print(f"\n## CasADi evaluation variants (median seconds per call of {args.reps}; NumPy RK4 above for reference)")

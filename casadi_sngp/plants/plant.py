@@ -19,20 +19,20 @@ experiment code. Two backends, chosen by :data:`JIT`:
   arrays through ``Function.buffer()``; single-threaded; always available;
 * compiled C (default once a plant has done :data:`JIT_AFTER` transitions): CasADi generates C for the
   SX function, a small driver loops over the rows, the system C compiler builds it once per distinct
-  function and ctypes calls it (:mod:`casadi_sngp.plants._batched`). Batches of at least
-  2 * :data:`THREAD_MIN_ROWS` rows are shared with up to :data:`THREADS` - 1 native worker threads
-  of that library (the ctypes call releases the GIL; the workers never need it); each row's arithmetic is the same whatever the split, so results are
-  bit-identical for any thread count (and, in our runs, to the virtual machine's: same libm,
-  ``-ffp-contract=off``).
+  function and ctypes calls it (:mod:`casadi_sngp.plants._batched`): one C loop over all rows on the
+  calling thread (the call releases the GIL). In our runs bit-identical to the virtual machine (same
+  libm, ``-ffp-contract=off``). Parallelism comes from the process level (joblib workers), not from
+  threads inside a batch.
 
 Switches (module attributes, read at every call; the environment variables set their initial values):
 
 * ``JIT`` / ``CASADI_SNGP_JIT``: ``auto`` (default), ``1`` (compile at once, raise if impossible),
   ``0`` (never compile: virtual machine only);
-* ``THREADS`` / ``CASADI_SNGP_THREADS``: ``auto`` (default: every usable core, capped by
-  ``OMP_NUM_THREADS`` if set) or an integer >= 1 (``1``: single-threaded compiled code);
-* ``THREAD_MIN_ROWS`` (512): fewest rows per thread; ``JIT_FLAGS``: compiler flags; ``CC``: compiler
-  (default ``cc``).
+* ``JIT_AFTER`` (100,000): transitions on the virtual machine before "auto" compiles;
+* ``JIT_FLAGS``: compiler flags; ``CC``: compiler (default ``cc``).
+
+``CASADI_SNGP_THREADS`` (the thread count of a native pool that has been removed) is ignored: it
+only ever changed speed, never a result.
 """
 
 from __future__ import annotations
@@ -68,18 +68,6 @@ _ACTION_TOL = 1e-9
 JIT = os.environ.get("CASADI_SNGP_JIT", "auto")
 JIT_AFTER = 100_000
 JIT_FLAGS = ("-O2", "-ffp-contract=off")
-#: Threads for one compiled batch: the calling thread (in a ctypes call, which releases the GIL) and
-#: native worker threads of the compiled library take chunks of rows from a shared counter; the caller
-#: never waits for a pre-empted worker (see _batched); every row runs the same code, so results are
-#: bit-identical for any count. "auto" (default) = every core this process may use, capped by OMP_NUM_THREADS when that is set
-#: (joblib sets it in its workers so that processes x threads fit the machine); an integer n >= 1 =
-#: at most n. Set through the environment variable CASADI_SNGP_THREADS or by assigning this attribute.
-#: The virtual machine is always single-threaded.
-THREADS = os.environ.get("CASADI_SNGP_THREADS", "auto")
-#: fewest rows per thread: batches below 2 * THREAD_MIN_ROWS run on the calling thread alone (on 2 idle
-#: cores 2 threads were 1.2-1.5x faster at 512-1,024 rows, 1.8-1.9x from 3,000; on 2 cores busy with
-#: other jobs within a few % of 1 thread)
-THREAD_MIN_ROWS = 512
 
 
 def _jit_mode() -> str:
@@ -87,39 +75,6 @@ def _jit_mode() -> str:
     if mode in ("0", "off", "false", "no", "never", ""):
         return "never"
     return "auto" if mode == "auto" else "always"
-
-
-def _thread_budget() -> int:
-    budget = _batched.resolve_threads(THREADS)
-    if str(THREADS).strip().lower() in ("", "auto", "all", "0"):
-        omp = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
-        if omp.isdigit() and int(omp) >= 1:
-            budget = min(budget, int(omp))
-    return budget
-
-
-class _CompiledCall:
-    """The compiled row-batched function for batches of ``n`` rows, split over threads (see
-    :data:`THREADS`). Holds no shared buffers (every call passes its own pointers), so concurrent calls
-    need no lock. Not pickled with a plant (it holds a ctypes handle); the unpickled plant compiles again
-    on its next call, or finds the library in the process cache."""
-
-    def __init__(self, compiled: _batched.BatchedC, n: int):
-        self.compiled = compiled
-        self.n = n
-
-    def threads(self) -> int:
-        return _batched.threads_for(self.n, _thread_budget(), THREAD_MIN_ROWS)
-
-    def __call__(self, out: np.ndarray, *args: np.ndarray) -> None:
-        self.compiled.call(out, args, self.threads())
-
-    def __reduce__(self):
-        return (_rebuild_compiled_call, (self.compiled.fn, self.n))
-
-
-def _rebuild_compiled_call(fn: ca.Function, n: int) -> _CompiledCall:
-    return _CompiledCall(_batched.compile_batched(fn, JIT_FLAGS), n)
 
 
 class _BufferedCall:
@@ -218,15 +173,16 @@ class Plant:
             self._maps[key] = mapped
         return mapped
 
-    def _compiled(self, fn: ca.Function, n: int, mode: str) -> _CompiledCall | None:
-        """The compiled batched ``fn`` for ``n`` rows, or None (VM) if it cannot be had under "auto"."""
+    def _compiled(self, fn: ca.Function, n: int, mode: str) -> _batched.BatchedC | None:
+        """The compiled batched ``fn`` for ``n`` rows, or None (VM) if it cannot be had under "auto".
+        (One library serves every ``n``; the cache is keyed by ``n`` like the VM maps.)"""
         key = (fn.name(), n, True)
         if key in self._maps and (self._maps[key] is not None or mode == "auto"):
             return self._maps[key]  # (a failure remembered under "auto" is raised again under "1")
         compiled = None
         if _batched.supported(fn):
             try:
-                compiled = _CompiledCall(_batched.compile_batched(fn, JIT_FLAGS), n)
+                compiled = _batched.compile_batched(fn, JIT_FLAGS)
             except RuntimeError:
                 if mode != "auto":
                     raise
@@ -234,7 +190,8 @@ class Plant:
         return compiled
 
     def __getstate__(self):
-        # compiled calls hold ctypes handles: leave them out, the unpickled plant rebuilds them on demand
+        # compiled calls hold ctypes handles: leave them out, the unpickled plant rebuilds them on its
+        # next call (a pickled BatchedC would recompile at once, even where the VM is all that is needed)
         state = dict(self.__dict__)
         state["_maps"] = {k: v for k, v in self._maps.items() if not (len(k) == 3 and k[2] is True)}
         return state
@@ -269,7 +226,7 @@ class Plant:
         """``fn`` mapped over the rows of ``args``; returns (n, n_out).
 
         When :data:`JIT` allows it, through C compiled with the system compiler and called on the
-        NumPy memory (rows split over :data:`THREADS` threads for large batches); otherwise through
+        NumPy memory (one C loop over the rows); otherwise through
         CasADi's virtual machine with a reusable zero-copy buffer (no NumPy -> DM -> NumPy conversions).
         """
         n = args[0].shape[0]
@@ -289,7 +246,7 @@ class Plant:
         out = np.empty((n, n_out))
         compiled = self._compiled(fn, n, mode) if jit else None
         if compiled is not None:
-            compiled(out, *args)  # rows of C-ordered arrays, split over threads for large batches
+            compiled(out, *args)  # rows of C-ordered arrays
             return out
         key = ("buffer", fn.name(), n)
         fast = self._maps.get(key)
