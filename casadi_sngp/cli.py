@@ -1,11 +1,14 @@
-"""Command line: ``casadi-sngp reproduce {pendulum,magman} [...]`` and ``casadi-sngp value ...``."""
+"""Command line: ``casadi-sngp reproduce {pendulum,magman} [...]``, ``casadi-sngp export PROXY.json --to ...``
+and ``casadi-sngp value ...``."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "EXPORT_TARGETS", "load_proxy_file"]
+
+EXPORT_TARGETS = ("sympy", "latex", "c", "casadi")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -21,6 +24,11 @@ def _parser() -> argparse.ArgumentParser:
     # every option comes from a field of the settings objects: adding a setting adds its option
     add_arguments(r, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
     add_arguments(r, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+    e = sub.add_parser("export", help="write a stored proxy (best_proxy.json or a checkpoint) as SymPy, LaTeX, C or CasADi")
+    e.add_argument("proxy", help="a proxy file (a run's best_proxy.json) or a proxy checkpoint (checkpoints/proxy_<k>.json)")
+    e.add_argument("--to", required=True, choices=EXPORT_TARGETS, help="export target")
+    e.add_argument("-o", "--output", default=None, help="file to write (default: standard output)")
+    e.add_argument("--name", default="proxy", help="function name in the C and CasADi exports (default proxy)")
     v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
     v.add_argument("benchmark", choices=sorted(PLANTS))
     v.add_argument("--method", choices=["plain", "policy"], default="plain")
@@ -33,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "reproduce":
             return _reproduce(args)
+        if args.command == "export":
+            return _export(args)
         return _value(args)
     except ValueError as exc:
         print(f"casadi-sngp: error: {exc}", file=sys.stderr)
@@ -51,6 +61,68 @@ def _reproduce(args) -> int:
     run = reproduce(args.benchmark, **settings)
     print(format_table(run.results))
     print(f"artifacts in {settings['out']}/")
+    return 0
+
+
+def load_proxy_file(path):
+    """The proxy stored at ``path``: a proxy file (``Proxy.save``) or a proxy checkpoint of a run.
+    A ``ValueError`` with one line of explanation for anything else; nothing in the file is executed."""
+    import json
+    from pathlib import Path
+
+    from .experiment.checkpoint import CHECKPOINT_FORMAT
+    from .proxy.proxy import PROXY_FORMAT, Proxy
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{str(path)!r} is not a JSON file ({exc})") from exc
+    fmt = data.get("format") if isinstance(data, dict) else None
+    try:
+        if fmt == CHECKPOINT_FORMAT:
+            evolved = data.get("evolved")
+            return Proxy.from_dict(evolved.get("proxy") if isinstance(evolved, dict) else None)
+        if fmt == PROXY_FORMAT:
+            return Proxy.from_dict(data)
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{str(path)!r} is a damaged proxy file ({type(exc).__name__}: {exc})") from exc
+    raise ValueError(f"{str(path)!r} is neither a proxy file ({PROXY_FORMAT!r}) nor a proxy checkpoint "
+                     f"({CHECKPOINT_FORMAT!r}); its format is {fmt!r}")
+
+
+def _export(args) -> int:
+    from pathlib import Path
+
+    proxy = load_proxy_file(args.proxy)
+    if args.output is not None:
+        out = Path(args.output)
+        if out.is_dir() or not out.parent.is_dir():
+            raise ValueError(f"cannot write {str(out)!r}: " + ("it is a directory" if out.is_dir() else "no such directory"))
+    if args.to == "sympy":
+        from .export.sympy import to_sympy
+
+        text = str(to_sympy(proxy.expression)) + "\n"
+    elif args.to == "latex":
+        from .export.latex import to_latex
+
+        text = to_latex(proxy.expression) + "\n"
+    elif args.to == "c":
+        from .export.c import to_c
+
+        text = to_c(proxy.expression, name=args.name)
+    else:
+        from .export.casadi import to_casadi
+
+        # CasADi's own text serialisation: casadi.Function.deserialize(text) gives the function back
+        text = to_casadi(proxy.expression, name=args.name).serialize() + "\n"
+    if args.output is None:
+        sys.stdout.write(text)
+    else:
+        Path(args.output).write_text(text)
+        print(f"wrote {args.output}", file=sys.stderr)
     return 0
 
 

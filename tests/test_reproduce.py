@@ -85,7 +85,7 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "pendulum", "proxies": 0}, "proxies must be an integer >= 1"),
         ({"benchmark": "pendulum", "sims": -3}, "sims must be an integer >= 1"),
         ({"benchmark": "pendulum", "iterations": 0}, "iterations must be an integer >= 1"),
-        ({"benchmark": "pendulum", "seed": -1}, "seed must be a non-negative integer"),
+        ({"benchmark": "pendulum", "seed": -1}, "seed must be an integer >= 0"),
         ({"benchmark": "pendulum", "time_limit": 0.0}, "time_limit must be a positive number"),
         ({"benchmark": "pendulum", "head_fraction": 1.0}, r"head_fraction must be a number in \[0, 1\)"),
         ({"benchmark": "pendulum", "selection": "best"}, "selection must be one of"),

@@ -84,8 +84,7 @@ class ReproduceConfig:
         check_choice(self.weighting, WEIGHTINGS, "weighting")
         check_choice(self.features, SEARCH_FEATURES, "features")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
+        object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
         if not isinstance(self.sngp, SNGPConfig):
             raise ValueError(f"sngp must be an SNGPConfig; got {type(self.sngp).__name__}")
         # a run needs at least one iteration per proxy; the time limit is what bounds a run in any case
