@@ -24,6 +24,11 @@ def _parser() -> argparse.ArgumentParser:
     # every option comes from a field of the settings objects: adding a setting adds its option
     add_arguments(r, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
     add_arguments(r, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+    d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory")
+    d.add_argument("plant", help="a built-in plant (" + ", ".join(sorted(PLANTS)) + ") or MODULE:FACTORY, a Python "
+                   "callable (importable from the current directory) that returns a casadi_sngp Plant")
+    add_arguments(d, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
+    add_arguments(d, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
     e = sub.add_parser("export", help="write a stored proxy (best_proxy.json or a checkpoint) as SymPy, LaTeX, C or CasADi")
     e.add_argument("proxy", help="a proxy file (a run's best_proxy.json) or a proxy checkpoint (checkpoints/proxy_<k>.json)")
     e.add_argument("--to", required=True, choices=EXPORT_TARGETS, help="export target")
@@ -43,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
             return _reproduce(args)
         if args.command == "export":
             return _export(args)
+        if args.command == "design":
+            return _design(args)
         return _value(args)
     except ValueError as exc:
         print(f"casadi-sngp: error: {exc}", file=sys.stderr)
@@ -59,6 +66,49 @@ def _reproduce(args) -> int:
     settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
     settings.setdefault("out", f"runs/{args.benchmark}")
     run = reproduce(args.benchmark, **settings)
+    print(format_table(run.results))
+    print(f"artifacts in {settings['out']}/")
+    return 0
+
+
+def load_plant(spec: str):
+    """A built-in plant by name, or ``module:factory`` called with no arguments; it must return a Plant."""
+    import importlib
+
+    from .plants import PLANTS, get_plant
+    from .plants.plant import Plant
+
+    if ":" not in spec:
+        if spec in PLANTS:
+            return get_plant(spec)
+        raise ValueError(f"unknown plant {spec!r}: give a built-in name ({', '.join(sorted(PLANTS))}) or MODULE:FACTORY")
+    module_name, _, factory_name = spec.partition(":")
+    if "" not in sys.path:
+        sys.path.insert(0, "")  # like `python -m`: modules next to the user's working directory
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r} of {spec!r}: {exc}") from exc
+    factory = getattr(module, factory_name, None)
+    if not callable(factory):
+        raise ValueError(f"module {module_name!r} has no callable {factory_name!r}")
+    plant = factory()
+    if not isinstance(plant, Plant):
+        raise ValueError(f"{spec} returned {type(plant).__name__}, not a casadi_sngp Plant (build one with make_plant)")
+    return plant
+
+
+def _design(args) -> int:
+    from ._settings import given_arguments
+    from .experiment.config import ReproduceConfig
+    from .experiment.report import format_table
+    from .experiment.reproduce import design
+    from .sngp.config import SNGPConfig
+
+    plant = load_plant(args.plant)
+    settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
+    settings.setdefault("out", f"runs/{plant.name}")
+    run = design(plant, **settings)
     print(format_table(run.results))
     print(f"artifacts in {settings['out']}/")
     return 0

@@ -18,6 +18,7 @@ with ``evolved`` as written by :meth:`casadi_sngp.proxy.evolve.EvolvedProxy.to_d
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -41,11 +42,29 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     later enters only when it differs from its default, so older checkpoints still match), what SNGP
     searches on and the fitness weights."""
     key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
+    if not _is_builtin(plant):
+        # a user's plant is known by its functions, not by a name and parameters it may not have
+        key["plant_functions"] = plant_fingerprint(plant)
     key.update(cfg.sngp.key())
     key.update(features=cfg.features, weighting=cfg.weighting)
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))
+
+
+def _is_builtin(plant) -> bool:
+    from ..plants import PLANTS
+
+    if plant.name not in PLANTS:
+        return False
+    return plant_fingerprint(plant) == plant_fingerprint(PLANTS[plant.name](**dict(plant.params)))
+
+
+def plant_fingerprint(plant) -> str:
+    """SHA-256 of the plant's transition and reward functions (CasADi's serialisation) and its domain."""
+    parts = [plant.raw_transition.serialize(), plant.reward_function.serialize(),
+             repr((plant.boundary, plant.state_lower.tolist(), plant.state_upper.tolist(), plant.actions.tolist(), plant.ts))]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
 def checkpoint_path(out: Path, index: int) -> Path:

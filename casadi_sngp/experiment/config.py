@@ -12,7 +12,6 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_positive_int
 from .._settings import int_at_least, nonnegative_int, positive_int, setting, settings_to_dict
-from ..plants import PLANTS, get_plant
 from ..proxy.evolve import SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
@@ -42,7 +41,8 @@ _SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
 class ReproduceConfig:
     """Settings of a run (validated on construction, before any work)."""
 
-    benchmark: str = setting(help="built-in plant", cli=False)
+    #: the plant's name: a built-in benchmark for ``reproduce``, any plant's ``name`` for ``design``
+    benchmark: str = setting(help="plant name", cli=False)
     proxies: int = setting(10, "number of proxies to evolve", parse=positive_int)
     sims: int = setting(50, "initial states per evaluation set", parse=positive_int)
     seed: int = setting(0, "master seed: proxies and evaluation states come from its streams", parse=nonnegative_int)
@@ -74,8 +74,8 @@ class ReproduceConfig:
     sngp: SNGPConfig = setting(help="SNGP search settings", cli=False, default_factory=lambda: REPRODUCTION_SNGP)
 
     def __post_init__(self) -> None:
-        if self.benchmark not in PLANTS:
-            get_plant(self.benchmark)  # raises ValueError with a did-you-mean hint
+        if not isinstance(self.benchmark, str) or not self.benchmark:
+            raise ValueError(f"benchmark must be a plant name; got {self.benchmark!r}")
         check_choice(self.select, SELECTION_RULES, "select")
         for name in ("proxies", "sims", "training_sims"):
             check_positive_int(getattr(self, name), name)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plants import get_plant
+from ..plants import PLANTS, get_plant
+from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
@@ -34,7 +35,7 @@ from .paper import paper_results
 from .results import METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
 from .simulate import Trajectories, sample_initial_states, simulate
 
-__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "evaluation_states", "training_starts", "METHODS"]
+__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experiment", "evaluation_states", "training_starts", "METHODS"]
 
 # stream tags for the two evaluation sets and the training starts (kept apart from the proxy seeds,
 # which use small indices)
@@ -142,15 +143,36 @@ class ReproduceRun:
 
 
 def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=None, **kwargs) -> ReproduceRun:
-    """Run the paper's experiment for one benchmark; see :class:`ReproduceConfig` for the arguments
-    (SNGP settings flat, e.g. ``iterations=…``, or as ``sngp=SNGPConfig(...)``)."""
+    """Run the paper's experiment for one of its benchmarks (``"pendulum"``, ``"magman"``): :func:`design`
+    on the built-in plant, with the paper's Tables III/IV beside the results. See
+    :class:`ReproduceConfig` for the arguments (SNGP settings flat, e.g. ``iterations=…``, or as
+    ``sngp=SNGPConfig(...)``)."""
+    if benchmark not in PLANTS:
+        get_plant(benchmark)  # raises ValueError with a did-you-mean hint
     cfg = ReproduceConfig.make(benchmark, quick=quick, sngp=sngp, **kwargs)
+    return run_experiment(get_plant(benchmark), cfg, paper=paper_results(benchmark), write=write)
+
+
+def design(plant: Plant, *, quick: bool = False, write: bool = True, sngp=None, **kwargs) -> ReproduceRun:
+    """The whole pipeline for any :class:`~casadi_sngp.plants.Plant`: V-iteration (the plant's
+    ``defaults``: gamma, grid, epsilon; evaluation horizon ``horizon``) → K proxies → Raw, RawGrid,
+    Hybrid, HybridGrid → evaluation against the Baseline → report (with ``out``). Same arguments as
+    :func:`reproduce`; the paper's numbers appear only there."""
+    if not isinstance(plant, Plant):
+        raise ValueError(f"design needs a casadi_sngp Plant (e.g. from make_plant); got {type(plant).__name__}")
+    cfg = ReproduceConfig.make(plant.name, quick=quick, sngp=sngp, **kwargs)
+    return run_experiment(plant, cfg, paper=None, write=write)
+
+
+def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = None, write: bool = True) -> ReproduceRun:
+    """The pipeline of :func:`design` / :func:`reproduce` on ``plant`` under the validated ``cfg``."""
+    if cfg.benchmark != plant.name:
+        raise ValueError(f"the configuration is for plant {cfg.benchmark!r}, not {plant.name!r}")
     if cfg.out is not None:
         _check_writable(Path(cfg.out))
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
 
-    plant = get_plant(cfg.benchmark)
     t0 = time.perf_counter()
     vf = fuzzy_v_iteration(plant)
     timings["value_iteration"] = time.perf_counter() - t0
@@ -216,7 +238,7 @@ def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=N
         best=best,
         timings=timings,
         resumed_proxies=resumed,
-        paper=paper_results(cfg.benchmark),
+        paper=paper,
         ceiling=ceiling,
         ablations=ablations,
         selection=selection,
