@@ -22,6 +22,9 @@ _LAZY = {
     "Expression": "casadi_sngp.sngp",
     "BaselinePolicy": "casadi_sngp.policy",
     "simulate": "casadi_sngp.experiment",
+    "design": "casadi_sngp.experiment.reproduce",
+    "reproduce": "casadi_sngp.experiment.reproduce",
+    "SNGPConfig": "casadi_sngp.sngp",
     "sample_initial_states": "casadi_sngp.experiment",
 }
 
