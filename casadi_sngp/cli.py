@@ -34,6 +34,13 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--to", required=True, choices=EXPORT_TARGETS, help="export target")
     e.add_argument("-o", "--output", default=None, help="file to write (default: standard output)")
     e.add_argument("--name", default="proxy", help="function name in the C and CasADi exports (default proxy)")
+    c = sub.add_parser("controller", help="write a run's policy as a standalone C controller (csngp_controller.c and .h)")
+    c.add_argument("run_dir", help="a run directory with results.json, best_proxy.json and value_function.npz (e.g. models/magman)")
+    # validated in _controller rather than by choices=, so a wrong name gives the one-line error
+    c.add_argument("--policy", required=True, help="raw, rawgrid, hybrid or hybridgrid")
+    c.add_argument("-o", "--output", default=None, help="directory to write (default RUN_DIR/controller_<policy>)")
+    c.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
+                   "is not built in (default: the built-in plant named in results.json)")
     v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
     v.add_argument("benchmark", choices=sorted(PLANTS))
     v.add_argument("--method", choices=["plain", "policy"], default="plain")
@@ -50,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
             return _export(args)
         if args.command == "design":
             return _design(args)
+        if args.command == "controller":
+            return _controller(args)
         return _value(args)
     except ValueError as exc:
         print(f"casadi-sngp: error: {exc}", file=sys.stderr)
@@ -173,6 +182,49 @@ def _export(args) -> int:
     else:
         Path(args.output).write_text(text)
         print(f"wrote {args.output}", file=sys.stderr)
+    return 0
+
+
+def _controller(args) -> int:
+    """``casadi-sngp controller RUN_DIR --policy KIND``: the run's best proxy as csngp_controller.c/.h."""
+    import json
+    from pathlib import Path
+
+    from .experiment.config import ReproduceConfig
+    from .experiment.results import load_results
+    from .plants import PLANTS
+    from .policy.c_controller import POLICY_KINDS, controller_for
+    from .value import ValueFunction
+
+    if args.policy not in POLICY_KINDS:
+        raise ValueError(f"unknown policy {args.policy!r}; choose one of {', '.join(POLICY_KINDS)}")
+    run = Path(args.run_dir)
+    if not run.is_dir():
+        raise ValueError(f"{str(run)!r} is not a run directory")
+    for name in ("results.json", "best_proxy.json", "value_function.npz"):
+        if not (run / name).is_file():
+            raise ValueError(f"{str(run)!r} has no {name}: not a complete run directory")
+    results = load_results(run / "results.json")
+    cfg = ReproduceConfig.from_dict(results.config)
+    proxy = load_proxy_file(run / "best_proxy.json")
+    vf = ValueFunction.load(run / "value_function.npz")
+    if args.plant is None and results.benchmark not in PLANTS:
+        raise ValueError(f"the run is of plant {results.benchmark!r}, which is not built in: give --plant MODULE:FACTORY")
+    plant = load_plant(args.plant or results.benchmark)
+    if plant.name != results.benchmark or vf.plant_name != plant.name:
+        raise ValueError(f"the run is of plant {results.benchmark!r} (value function: {vf.plant_name!r}), not {plant.name!r}")
+    # the controller embeds this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
+    if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
+        raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
+    source, header = controller_for(plant, proxy, args.policy, vf, weighting=cfg.weighting, grid_points=cfg.grid_points)
+    out = Path(args.output) if args.output is not None else run / f"controller_{args.policy}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "csngp_controller.c").write_text(source)
+        (out / "csngp_controller.h").write_text(header)
+    except OSError as exc:
+        raise ValueError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from exc
+    print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)
     return 0
 
 

@@ -27,7 +27,10 @@ same action as the Python policy except where two candidates' scores are within 
 The nearest-training-state decision of a HybridPolicy is a k-d tree query; on a grid it is separable
 per dimension, so the C code scans each (scaled) axis and looks the cell's flag up. The flag stored
 per cell is the one the tree returns for that cell's own state, so cells that coincide in scaled
-coordinates (the two ends of a wrapping axis) carry the flag the tree would pick for them.
+coordinates (the two ends of a wrapping axis) carry the flag the tree would pick for them. A state
+exactly equidistant from two training states (a midpoint between grid lines, a set of measure zero) is
+a tie the tree breaks by its traversal order; the C code takes the first along each axis, so there the
+flag, and with it the action, may be the other neighbour's.
 """
 
 from __future__ import annotations
