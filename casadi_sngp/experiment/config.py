@@ -60,7 +60,10 @@ class ReproduceConfig:
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
                           "stream of initial states (training), or by HybridGrid's average P_r on the evaluation "
                           "set, as the paper does (paper)", choices=SELECTION_RULES)
-    training_sims: int = setting(50, "initial states of the training stream that --select training compares the "
+    #: 200, not 50: on the shipped runs' training stream, 50 starts picked another proxy than 400 starts
+    #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (bench/README,
+    #: "Selection on the training stream")
+    training_sims: int = setting(200, "initial states of the training stream that --select training compares the "
                                  "proxies on", parse=positive_int)
     jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling "
                                "(default one per core; results do not depend on it)", parse=positive_int)
