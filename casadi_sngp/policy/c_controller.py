@@ -453,8 +453,8 @@ def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *,
     from ..proxy.fitness import fitted_flags
     from ..proxy.training import make_training_set
 
-    ts = make_training_set(plant, value_function, weighting=weighting)
-    return ts.states, fitted_flags(ts.proxy_scores(proxy), ts.best)
+    training = make_training_set(plant, value_function, weighting=weighting)
+    return training.states, fitted_flags(training.proxy_scores(proxy), training.best)
 
 
 def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
