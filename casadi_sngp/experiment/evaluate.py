@@ -42,15 +42,6 @@ class MethodEvaluation:
     def average_pr(self) -> float:
         return float(np.mean(self.pr))
 
-    def summary(self) -> dict:
-        return {
-            "average_return": self.average_return,
-            "average_pr": self.average_pr,
-            "median_pr": float(np.median(self.pr)),
-            "returns": self.returns.tolist(),
-            "pr": self.pr.tolist(),
-        }
-
 
 def evaluate_policy(
     plant: Plant, policy: Policy, X0: np.ndarray, baseline_returns: np.ndarray | None = None, *, keep: bool = False
