@@ -94,3 +94,29 @@ def test_magman_notebook_runs_and_its_numbers_hold(monkeypatch):
     np.testing.assert_allclose(runs["HybridGrid"].input_total_variation[0], tv)
     assert "int csngp_controller(const double *x, double *u);" in ns["header"]
     assert "y" in ns["latex"] and "v" in ns["latex"]
+
+
+def test_your_own_plant_notebook_designs_and_its_c_controller_acts_like_python(monkeypatch, tmp_path):
+    import ctypes
+    import shutil
+    import subprocess
+
+    ns = run_notebook(NOTEBOOKS / "your_own_plant.ipynb", monkeypatch, CASADI_SNGP_NOTEBOOK_ITERATIONS=150)
+    res, out, cart = ns["res"], ns["out"], ns["cart"]
+    assert res.benchmark == "coulomb_cart" and res.paper is None and len(res.proxies) == 2
+    assert all(p.iterations == 150 for p in res.proxies)
+    assert (out / "results.json").exists() and (out / "csngp_controller.h").read_text() == ns["header"]
+    assert "int csngp_controller(const double *x, double *u);" in ns["header"]
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    lib = tmp_path / "libcart.so"
+    subprocess.run(["cc", "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
+                    str(out / "csngp_controller.c"), "-o", str(lib), "-lm"], check=True)
+    fn = ctypes.CDLL(str(lib)).csngp_controller
+    fn.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+    X = cart.state_lower + np.random.default_rng(3).random((200, 2)) * cart.span
+    expected = ns["raw_grid"](X)
+    for x, u_py in zip(X, expected):
+        u = (ctypes.c_double * 1)()
+        assert fn((ctypes.c_double * 2)(*x), u) == 0
+        assert u[0] == u_py[0]
