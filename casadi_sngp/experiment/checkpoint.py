@@ -40,13 +40,18 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON: the
     plant, the value function's settings, the SNGP settings (:meth:`SNGPConfig.key`: a setting added
     later enters only when it differs from its default, so older checkpoints still match), what SNGP
-    searches on and the fitness weights."""
+    searches on and the fitness weights; the proxy kind and the input penalty only when they differ from
+    their defaults (next-state, 0), so checkpoints written before those settings existed still match."""
     key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
     if not _is_builtin(plant):
         # a user's plant is known by its functions, not by a name and parameters it may not have
         key["plant_functions"] = plant_fingerprint(plant)
     key.update(cfg.sngp.key())
     key.update(features=cfg.features, weighting=cfg.weighting)
+    if cfg.proxy != "next-state":
+        key["proxy"] = cfg.proxy
+    if cfg.input_penalty != 0.0:
+        key["input_penalty"] = float(cfg.input_penalty)
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))

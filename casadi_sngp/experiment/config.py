@@ -10,13 +10,17 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from .._checks import check_choice, check_kwargs, check_positive_int
-from .._settings import int_at_least, nonnegative_int, positive_int, setting, settings_to_dict
+from .._checks import check_choice, check_kwargs, check_number, check_positive_int
+from .._settings import int_at_least, nonnegative_int, number, positive_int, setting, settings_to_dict
 from ..proxy.evolve import SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 
-__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES"]
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS"]
+
+#: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
+#: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
+PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
 #: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
@@ -55,6 +59,12 @@ class ReproduceConfig:
     #: ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
     weighting: str = setting("inverse", "sample weights of the fitness: 1/d² (inverse_square, the paper), "
                              "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS))
+    proxy: str = setting("next-state", "what the proxies take: the next state f(x, u) (next-state, the paper's) or "
+                         "the state and the action (state-action)", choices=tuple(PROXY_KINDS))
+    #: subtracted from the reward inside the fitness's RHS only: λ‖u/span‖², the magnitude (a training
+    #: state has no previous action for a rate penalty); never in V̂, the Baseline or a reported return
+    input_penalty: float = setting(0.0, "λ >= 0: fit the proxies to RHS with the reward minus λ·||u/span||² "
+                                   "(reported returns keep the plant's reward)", parse=number)
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
@@ -86,6 +96,8 @@ class ReproduceConfig:
             check_positive_int(self.jobs, "jobs")
         check_choice(self.weighting, WEIGHTINGS, "weighting")
         check_choice(self.features, SEARCH_FEATURES, "features")
+        check_choice(self.proxy, PROXY_KINDS, "proxy")
+        object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
         if not isinstance(self.sngp, SNGPConfig):
@@ -107,6 +119,11 @@ class ReproduceConfig:
         search = {k: merged.pop(k) for k in list(merged) if k in _SNGP_FIELDS}
         base = REPRODUCTION_SNGP if sngp is None else sngp
         return cls(benchmark=benchmark, quick=quick, sngp=base.replace(**search) if search else base, **merged)
+
+    @property
+    def proxy_inputs(self) -> str:
+        """``Proxy.inputs`` of the evolved proxies ("next_state" or "state_action")."""
+        return PROXY_KINDS[self.proxy]
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON, the SNGP settings nested under ``sngp``."""

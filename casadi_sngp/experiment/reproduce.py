@@ -179,7 +179,8 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     _log(cfg, f"V-iteration: {vf.iterations} sweeps, converged={vf.converged} ({timings['value_iteration']:.2f} s)")
 
     t0 = time.perf_counter()
-    training = make_training_set(plant, vf, weighting=cfg.weighting)
+    training = make_training_set(plant, vf, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
+                                 input_penalty=cfg.input_penalty)
     timings["training_set"] = time.perf_counter() - t0
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]

@@ -14,7 +14,7 @@ from ..sngp.config import SNGPConfig
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from .fitness import OrderClassFitness, fitted_flags
-from .proxy import Proxy
+from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet
 
 __all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES"]
@@ -85,28 +85,38 @@ def _unsteps(data: dict) -> np.ndarray:
     return value[np.searchsorted(at, np.arange(n), side="right") - 1] if n else np.empty(0)
 
 
-#: what SNGP searches on (the stored proxy is composed back to the physical next state either way)
+#: what SNGP searches on (the stored proxy is composed back to the physical inputs either way)
 SEARCH_FEATURES = ("periodic", "affine")
 
 
-def search_features(plant, kind: str = "affine") -> list[tuple[str, Expression]]:
-    """The variables SNGP searches on, each a named Expression of the physical next state.
+def search_features(plant, kind: str = "affine", inputs: str = "next_state") -> list[tuple[str, Expression]]:
+    """The variables SNGP searches on, each a named Expression of the proxy's physical inputs.
 
     ``"affine"`` (default): every state scaled to [-1, 1], so SNGP's constants (order 0.1 … 10) suit
     every plant. ``"periodic"``: the same, except that a wrapped state (an angle) becomes the pair
     sin φ, cos φ of its phase φ, so every candidate is continuous across the wrap, as the value
     function is; a non-periodic P ranks the next states on the two sides of the wrap inconsistently.
+    ``inputs="state_action"``: the features are expressions of [x, u] and every action follows the
+    states, scaled to [-1, 1] by ``plant.action_lower/upper`` (an action is never wrapped).
     """
     check_choice(kind, SEARCH_FEATURES, "features")
-    names = tuple(plant.state_names)
+    check_choice(inputs, PROXY_INPUTS, "inputs")
+    states = tuple(plant.state_names)
+    names = states if inputs == "next_state" else states + tuple(plant.action_names)
     offset = (plant.state_lower + plant.state_upper) / 2
     out: list[tuple[str, Expression]] = []
-    for j, name in enumerate(names):
+    for j, name in enumerate(states):
         if kind == "periodic" and plant.boundary[j] == "wrap":
             sin_f, cos_f = periodic_features(names, j, offset[j], plant.span[j])
             out += [(f"sin_{name}", sin_f), (f"cos_{name}", cos_f)]
         else:
             out.append((name, affine_feature(names, j, offset[j], 2.0 / plant.span[j])))
+    if inputs == "state_action":
+        lo, hi = plant.action_lower, plant.action_upper
+        for k, name in enumerate(plant.action_names):
+            width = hi[k] - lo[k]
+            # a fixed action dimension (width 0) only needs centring
+            out.append((name, affine_feature(names, len(states) + k, (lo[k] + hi[k]) / 2, 2.0 / width if width > 0 else 1.0)))
     return out
 
 
@@ -122,7 +132,8 @@ def evolve_proxy(
 
     ``config``: the search settings (:class:`~casadi_sngp.sngp.config.SNGPConfig`; default: the paper's).
     ``features`` chooses what SNGP sees (see :func:`search_features`); the stored proxy is always an
-    expression of the physical next state. ``config.tune_constants`` > 0 then hill-climbs the best
+    expression of the physical inputs the training set's proxies take (``training_set.proxy_inputs``:
+    the next state, or the state and the action, then ``proxy.inputs == "state_action"``). ``config.tune_constants`` > 0 then hill-climbs the best
     expression's constants for that many rounds (:func:`~casadi_sngp.sngp.constants.tune_constants`,
     seeded from ``seed``); the result is kept only if it scores a lower fitness, and
     ``proxy.info["constant_tuning"]`` records the fitness and coverage before tuning.
@@ -130,14 +141,14 @@ def evolve_proxy(
     config = SNGPConfig() if config is None else config
     fitness = OrderClassFitness(training_set)
     engine = SNGP(config, random_state=seed, progress=progress)
-    feats = search_features(training_set.plant, features)
+    feats = search_features(training_set.plant, features, training_set.proxy_inputs)
     names = [name for name, _ in feats]
     X = training_set.inputs()
     Z = np.column_stack([f.evaluate(X) for _, f in feats])
     t0 = time.perf_counter()
     result = engine.run(Z, fitness, variable_names=names)
     expression = result.best_expression.compose([f for _, f in feats])
-    proxy = Proxy(expression, inputs="next_state", info={"seed": int(seed)})
+    proxy = Proxy(expression, inputs=training_set.proxy_inputs, info={"seed": int(seed)})
     if config.tune_constants:
         proxy, fitted, score = tune_proxy(proxy, training_set, fitness, rounds=config.tune_constants, seed=seed)
     else:

@@ -1,5 +1,9 @@
 """The proxy's training set (SPEC §4): grid states, their candidate next states (``Plant.step_all``),
-RHS (``ValueFunction.rhs``), order classes and weights. Imports plants and value functions only."""
+RHS (``ValueFunction.rhs``), order classes and weights. Imports plants and value functions only.
+
+A training set says which inputs its proxies take (``proxy_inputs``): the paper's next state f(x, u)
+(default) or the pair (x, u) of a state-action proxy P(x, u) (issue #11); the order classes are the
+same either way, over each training state's candidate actions."""
 
 from __future__ import annotations
 
@@ -7,11 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import check_choice
+from .._checks import check_choice, check_number
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
+from .proxy import PROXY_INPUTS
 
-__all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "TIE_RTOL", "WEIGHTINGS"]
+__all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "action_penalty", "TIE_RTOL",
+           "WEIGHTINGS", "PROXY_INPUTS"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
 #: floating-point computation, so only genuinely equal outcomes (e.g. two actions that drive the state
@@ -79,12 +85,19 @@ class ProxyTrainingSet:
     actions: np.ndarray
     #: f(x^i, u^j), shape (N, M, n_x) — the proxy's inputs, in physical units
     next_states: np.ndarray
-    #: RHS(x^i, u^j) = r + γ V̂(f), shape (N, M)
+    #: RHS(x^i, u^j) = r + γ V̂(f) (minus the input penalty, if any: :func:`make_training_set`), shape (N, M)
     rhs: np.ndarray
     #: order classes o^j (0 = best), shape (N, M)
     classes: np.ndarray
     #: w(x^i), shape (N,)
     weights: np.ndarray
+    #: what its proxies take: "next_state" (P(f(x, u))) or "state_action" (P(x, u))
+    proxy_inputs: str = "next_state"
+    #: λ of the input penalty folded into ``rhs`` (0: none)
+    input_penalty: float = 0.0
+
+    def __post_init__(self):
+        check_choice(self.proxy_inputs, PROXY_INPUTS, "proxy_inputs")
 
     @property
     def n_samples(self) -> int:
@@ -101,29 +114,67 @@ class ProxyTrainingSet:
 
     @property
     def variable_names(self) -> tuple[str, ...]:
-        return self.plant.state_names
+        """The proxy's variables: the state names, then (state-action) the action names."""
+        if self.proxy_inputs == "next_state":
+            return tuple(self.plant.state_names)
+        return tuple(self.plant.state_names) + tuple(self.plant.action_names)
 
     def proxy_scores(self, proxy) -> np.ndarray:
-        """P(f(x^i, u^j)) of ``proxy`` on the stored next states, shape (N, M)."""
+        """P(f(x^i, u^j)) (or P(x^i, u^j), by ``proxy.inputs``) of ``proxy`` on the training set, shape (N, M)."""
         return proxy.scores(self.plant, self.states, self.actions, self.next_states)
 
     def inputs(self) -> np.ndarray:
-        """The proxy's inputs f(x^i, u^j) flattened *action-major* (all states for u^1, then for u^2 …),
-        shape (M·N, n_x): the fitness then reduces over actions with contiguous element-wise maxima."""
-        return self.next_states.transpose(1, 0, 2).reshape(-1, self.next_states.shape[-1])
+        """The proxy's inputs f(x^i, u^j) (or [x^i, u^j] for ``proxy_inputs="state_action"``) flattened
+        *action-major* (all states for u^1, then for u^2 …), shape (M·N, n_x) (or (M·N, n_x + n_u)): the
+        fitness then reduces over actions with contiguous element-wise maxima."""
+        if self.proxy_inputs == "next_state":
+            return self.next_states.transpose(1, 0, 2).reshape(-1, self.next_states.shape[-1])
+        N, M = self.n_samples, self.n_candidates
+        return np.hstack([np.tile(self.states, (M, 1)), np.repeat(self.actions, N, axis=0)])
+
+
+def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarray:
+    """λ‖u/span‖² per candidate action (span = action_upper − action_lower), shape (M,).
+
+    The magnitude penalty, not the rate penalty λ‖(u − u_prev)/span‖²: a training state has no previous
+    action, so only a function of (x, u) can enter RHS(x, u); being strictly convex in u it moves RHS's
+    argmax off near-ties between large actions toward the smallest one that does nearly as well.
+    """
+    span = plant.action_upper - plant.action_lower
+    span = np.where(span > 0, span, 1.0)  # a fixed action dimension costs nothing relative to itself
+    return float(weight) * np.sum((np.asarray(actions, dtype=float) / span) ** 2, axis=-1)
 
 
 def make_training_set(
-    plant: Plant, value_function: ValueFunction, states: np.ndarray | None = None, *, weighting: str = "inverse_square"
+    plant: Plant,
+    value_function: ValueFunction,
+    states: np.ndarray | None = None,
+    *,
+    weighting: str = "inverse_square",
+    proxy_inputs: str = "next_state",
+    input_penalty: float = 0.0,
 ) -> ProxyTrainingSet:
     """The training set of SPEC §4 on the value function's grid states (or on given states);
-    ``weighting`` chooses the sample weights (:func:`goal_weights`)."""
-    check_choice(weighting, WEIGHTINGS, "weighting")  # before the transitions, not after
+    ``weighting`` chooses the sample weights (:func:`goal_weights`), ``proxy_inputs`` what its proxies
+    take (``"next_state"``, the paper's, or ``"state_action"``).
+
+    ``input_penalty`` λ ≥ 0 subtracts λ‖u/span‖² (:func:`action_penalty`) from the reward inside RHS, so
+    it changes the order classes the proxies are fitted to and the fitted flags — never V̂, the Baseline
+    or any reported return (simulations use the plant's own reward). The magnitude, not the rate
+    ‖Δu/span‖²: a training state has no previous action.
+    """
+    # every argument checked before the transitions, not after
+    check_choice(weighting, WEIGHTINGS, "weighting")
+    check_choice(proxy_inputs, PROXY_INPUTS, "proxy_inputs")
+    penalty = check_number(input_penalty, "input_penalty", minimum=0.0)
     value_function.check_plant(plant)
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
     actions = plant.actions
     Xn = plant.step_all_unchecked(X, actions)
     rhs = value_function.rhs_unchecked(plant, X, actions, next_states=Xn)
+    if penalty:
+        # the penalty is a reward term paid now, so it enters RHS undiscounted
+        rhs = rhs - action_penalty(plant, actions, penalty)[None, :]
     return ProxyTrainingSet(
         plant=plant,
         states=X,
@@ -132,4 +183,7 @@ def make_training_set(
         rhs=rhs,
         classes=order_classes(rhs),
         weights=goal_weights(plant, X, weighting),
+        proxy_inputs=proxy_inputs,
+        input_penalty=float(penalty),
     )
+
