@@ -165,7 +165,7 @@ def test_get_plant_by_name_with_a_hint():
     assert get_plant("magman", max_current=0.5).action_upper.tolist() == [0.5, 0.5]
     with pytest.raises(ValueError, match="unknown benchmark 'pendullum'; did you mean 'pendulum'"):
         get_plant("pendullum")
-    with pytest.raises(ValueError, match="unknown benchmark 'cartpole'; known: magman, pendulum"):
+    with pytest.raises(ValueError, match="unknown benchmark 'cartpole'; known: gym-pendulum, magman, pendulum"):
         get_plant("cartpole")
 
 

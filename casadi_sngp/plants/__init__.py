@@ -3,6 +3,7 @@ action set. ``Plant.step`` / ``Plant.step_all`` give f(x, u) for rows or for eve
 candidate action, ``Plant.reward`` / ``Plant.reward_all`` the reward alike. Imports no other layer."""
 
 from .._checks import did_you_mean
+from .gym_pendulum import GymPendulumParams, gym_pendulum
 from .magman import MagmanParams, magman
 from .pendulum import PendulumParams, pendulum
 from .plant import BOUNDARY_RULES, Plant, make_plant, rk4_transition
@@ -16,15 +17,18 @@ __all__ = [
     "PendulumParams",
     "magman",
     "MagmanParams",
+    "gym_pendulum",
+    "GymPendulumParams",
     "get_plant",
     "PLANTS",
 ]
 
-PLANTS = {"pendulum": pendulum, "magman": magman}
+#: the built-in plants by name; "gym-pendulum" is Gymnasium's Pendulum-v1 (SPEC §8), not a paper benchmark
+PLANTS = {"pendulum": pendulum, "magman": magman, "gym-pendulum": gym_pendulum}
 
 
 def get_plant(name: str, **overrides) -> Plant:
-    """A benchmark plant by name ("pendulum" or "magman")."""
+    """A built-in plant by name ("pendulum", "magman" or "gym-pendulum")."""
     if name not in PLANTS:
         raise ValueError(f"unknown benchmark {name!r}{did_you_mean(name, PLANTS)}")
     return PLANTS[name](**overrides)

@@ -3,9 +3,10 @@
 A plant is a frozen description (names, bounds, parameters) plus CasADi functions built once from SX
 symbols:
 
-* ``ode``: ẋ = F(x, u), a ``casadi.Function``;
+* ``ode``: ẋ = F(x, u), a ``casadi.Function`` (None for a plant given as a discrete map);
 * ``transition``: x' = f(x, u) over one sampling period — fixed-step RK4 with ``substeps`` finite
-  elements, expanded to SX, with the boundary rules applied (wrap, clip, or clip-and-stop);
+  elements, expanded to SX, or a discrete map given as such (``make_plant(transition=...)``, e.g.
+  Gymnasium's semi-implicit Euler), with the boundary rules applied (wrap, clip, or clip-and-stop);
 * ``reward_function``: r(x, u, x') — both benchmarks use the next state only, but the signature leaves
   room for rewards that penalise the input.
 
@@ -137,8 +138,11 @@ class Plant:
     actions: np.ndarray
     goal: np.ndarray
     ts: float
+    #: RK4 steps per period (1 for a plant given as a discrete map)
     substeps: int
-    ode: ca.Function
+    #: ẋ = F(x, u); None for a plant given as a discrete map (``make_plant(transition=...)``)
+    ode: ca.Function | None
+    #: x, u -> x' before the boundary rules (RK4 of ``ode``, or the given discrete map)
     raw_transition: ca.Function
     transition: ca.Function
     reward_function: ca.Function
@@ -359,7 +363,7 @@ def _project_casadi(x: ca.SX, lower, upper, boundary, stop_velocity) -> ca.SX:
 def make_plant(
     *,
     name: str,
-    ode: Callable[[ca.SX, ca.SX], ca.SX] | ca.Function,
+    ode: Callable[[ca.SX, ca.SX], ca.SX] | ca.Function | None = None,
     state_names: Sequence[str],
     action_names: Sequence[str],
     state_bounds: Sequence[tuple[float, float]],
@@ -370,12 +374,18 @@ def make_plant(
     reward: Callable[[ca.SX, ca.SX, ca.SX], ca.SX] | ca.Function,
     boundary: Sequence[str] | None = None,
     stop_velocity: Mapping[int, int] | None = None,
-    substeps: int = 10,
+    substeps: int | None = None,
     params: Mapping[str, float] | None = None,
     defaults: Mapping[str, Any] | None = None,
     smooth_reward: Callable[[ca.SX, ca.SX, ca.SX, ca.SX], ca.SX] | None = None,
+    transition: Callable[[ca.SX, ca.SX], ca.SX] | ca.Function | None = None,
 ) -> Plant:
     """Build a :class:`Plant` from an ODE written with CasADi operations.
+
+    Give exactly one of ``ode`` (integrated by RK4 with ``substeps`` steps per period, default 10) and
+    ``transition(x, u)``, a discrete map x' over one period ``ts`` written with CasADi operations (a
+    plant defined by its update rule, such as Gymnasium's ``Pendulum-v1``; the boundary rules are
+    applied after it, the plant's ``ode`` is None and ``substeps`` is 1).
 
     ``ode(x, u)`` and ``reward(x, u, x_next)`` receive SX column vectors and return SX expressions
     (or are ready ``casadi.Function``s with those inputs). ``boundary`` gives per state dimension
@@ -399,7 +409,12 @@ def make_plant(
         if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
             raise ValueError(f"{what} bounds must be finite with lo < hi; got {dict(zip(names, b.tolist()))}")
     ts = check_number(ts, "ts", minimum=0.0, strict_minimum=True)
-    substeps = check_positive_int(substeps, "substeps")
+    if (ode is None) == (transition is None):
+        raise ValueError("give exactly one of ode (a continuous-time model) and transition (a discrete map)")
+    if transition is not None and substeps is not None:
+        raise ValueError("substeps applies to an ode only: a discrete transition is one map per period")
+    # the RK4 default of 10 steps per period; a discrete map is evaluated once per period
+    substeps = check_positive_int(10 if substeps is None else substeps, "substeps") if ode is not None else 1
     boundary = tuple(boundary) if boundary is not None else ("clip",) * nx
     if len(boundary) != nx or any(b not in BOUNDARY_RULES for b in boundary):
         raise ValueError(f"boundary must give one of {BOUNDARY_RULES} for each of the {nx} states; got {boundary}")
@@ -425,11 +440,17 @@ def make_plant(
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     xn = ca.SX.sym("x_next", nx)
-    xdot = ode(x, u)
-    ode_fn = ca.Function("ode", [x, u], [xdot], ["x", "u"], ["xdot"])
-    if ode_fn.size1_out(0) != nx or ode_fn.size2_out(0) != 1:
-        raise ValueError(f"ode must return a column of {nx} derivatives; got {ode_fn.size_out(0)}")
-    raw = rk4_transition(ode_fn, float(ts), int(substeps))
+    if ode is not None:
+        xdot = ode(x, u)
+        ode_fn = ca.Function("ode", [x, u], [xdot], ["x", "u"], ["xdot"])
+        if ode_fn.size1_out(0) != nx or ode_fn.size2_out(0) != 1:
+            raise ValueError(f"ode must return a column of {nx} derivatives; got {ode_fn.size_out(0)}")
+        raw = rk4_transition(ode_fn, float(ts), int(substeps))
+    else:
+        ode_fn = None
+        raw = ca.Function("discrete", [x, u], [transition(x, u)], ["x", "u"], ["x_next"])
+        if raw.size1_out(0) != nx or raw.size2_out(0) != 1:
+            raise ValueError(f"transition must return a column of {nx} next states; got {raw.size_out(0)}")
     x_next = _project_casadi(raw(x, u), sb[:, 0], sb[:, 1], boundary, stop)
     transition = ca.Function("transition", [x, u], [x_next], ["x", "u"], ["x_next"])
     r = reward(x, u, xn)

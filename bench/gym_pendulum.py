@@ -1,0 +1,76 @@
+"""External validation: our Baseline and RawGrid policies in Gymnasium's own ``Pendulum-v1``.
+
+Run:  python bench/gym_pendulum.py [--quick] [--proxies K] [--iterations N] [--episodes 100]
+
+A ``design`` run on the built-in ``gym-pendulum`` plant (in memory, nothing written) gives V̂ and the best
+proxy; the Baseline (argmax over U of r + γ V̂(f(x, u))) and RawGrid (argmax of the proxy over the
+11-point action grid) then drive ``gymnasium.make("Pendulum-v1")`` for ``--episodes`` episodes,
+``env.reset(seed=k)``, 200 steps each (Gymnasium's TimeLimit). The policies see only the observation
+(cos θ, sin θ, θ̇) in float32, as a deep-RL agent does: θ = atan2(sin θ, cos θ). Printed: the mean
+(± standard deviation) episode return beside the published rl-baselines3-zoo figures, which are means
+over their own evaluation episodes (not the same seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from casadi_sngp.experiment.reproduce import design
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy import BaselinePolicy
+from casadi_sngp.policy.proxy_policies import RawPolicy, action_grid
+
+#: rl-baselines3-zoo benchmark, Pendulum-v1 mean episode return (its benchmark.md)
+PUBLISHED = {"TD3": -151.9, "DDPG": -152.1, "SAC": -157.0, "A2C": -163.0, "PPO": -172.2}
+
+
+def episode_returns(policy, episodes: int) -> np.ndarray:
+    env = gym.make("Pendulum-v1")
+    returns = np.empty(episodes)
+    for k in range(episodes):
+        obs, _ = env.reset(seed=k)
+        total, done = 0.0, False
+        while not done:
+            state = np.array([np.arctan2(obs[1], obs[0]), obs[2]], dtype=float)
+            # atan2 gives [-π, π]; the plant's angle lives in [-π, π)
+            state[0] = (state[0] + np.pi) % (2 * np.pi) - np.pi
+            action = np.asarray(policy(state[None])[0], dtype=np.float32)
+            obs, r, terminated, truncated, _ = env.step(action)
+            total += r
+            done = terminated or truncated
+        returns[k] = total
+    return returns
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="design's small budget (2 proxies, 300 iterations)")
+    ap.add_argument("--proxies", type=int, default=None)
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=100)
+    args = ap.parse_args()
+
+    plant = get_plant("gym-pendulum")
+    t0 = time.perf_counter()
+    run = design(plant, quick=args.quick, write=False, proxies=args.proxies, iterations=args.iterations,
+                 seed=args.seed, progress=False)
+    print(f"design: {time.perf_counter() - t0:.0f} s, best proxy {run.results.best}: {run.results.best_proxy.expression}")
+    policies = {
+        "Baseline": BaselinePolicy(plant, run.value_function),
+        "RawGrid": RawPolicy(plant, run.best.proxy, actions=action_grid(plant, run.config.grid_points)),
+    }
+    print(f"\nPendulum-v1, {args.episodes} episodes (env.reset(seed=k), k = 0..{args.episodes - 1}):")
+    for name, policy in policies.items():
+        R = episode_returns(policy, args.episodes)
+        print(f"  {name:<10} {R.mean():8.1f} ± {R.std():5.1f}   (ours, measured)")
+    for name, value in PUBLISHED.items():
+        print(f"  {name:<10} {value:8.1f}           (rl-baselines3-zoo, published)")
+
+
+if __name__ == "__main__":
+    main()

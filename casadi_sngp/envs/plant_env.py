@@ -1,0 +1,89 @@
+"""A :class:`~casadi_sngp.plants.Plant` as a ``gymnasium.Env``, and the registration of our benchmarks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .._checks import check_positive_int
+from ..plants import Plant, magman, pendulum
+
+__all__ = ["ENV_IDS", "PlantEnv", "magman_env", "pendulum_env", "register_envs"]
+
+#: registered id -> entry point (a factory taking the plant's overrides as keyword arguments)
+ENV_IDS = {
+    "casadi_sngp/Pendulum-v0": "casadi_sngp.envs.plant_env:pendulum_env",
+    "casadi_sngp/Magman-v0": "casadi_sngp.envs.plant_env:magman_env",
+}
+
+
+class PlantEnv(gym.Env):
+    """``plant`` as a Gymnasium environment.
+
+    Observation: the state as float64, in a Box over the plant's domain. Action: a Box over the action
+    bounds (any action inside them, not only the plant's discrete set; outside them ``step`` raises
+    ``ValueError`` as ``Plant.step`` does). Reward: ``plant.reward(x, u, x')``. Never terminates;
+    truncates after ``max_steps`` steps (default: the plant's evaluation horizon
+    ``plant.defaults["horizon"] / plant.ts``, the episode length of our evaluations). ``reset`` draws the
+    state uniformly over the domain from the seeded ``np_random``, or starts at ``options["state"]``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, plant: Plant, *, max_steps: int | None = None):
+        if not isinstance(plant, Plant):
+            raise TypeError(f"plant must be a casadi_sngp Plant; got {type(plant).__name__}")
+        self.plant = plant
+        if max_steps is None:
+            # the rule of casadi_sngp.experiment.horizon_steps (1 s without a horizon), so an episode is
+            # exactly as long as one of our evaluations; rounded, as horizon / ts may miss the integer
+            max_steps = max(1, int(round(float(plant.defaults.get("horizon", 1.0)) / plant.ts)))
+        self.max_steps = check_positive_int(max_steps, "max_steps")
+        self.observation_space = gym.spaces.Box(plant.state_lower, plant.state_upper, dtype=np.float64)
+        self.action_space = gym.spaces.Box(plant.action_lower, plant.action_upper, dtype=np.float64)
+        self._state: np.ndarray | None = None
+        self._t = 0
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The current state (a copy), None before the first reset."""
+        return None if self._state is None else self._state.copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options and "state" in options:
+            self._state = self.plant.check_states(options["state"], 'options["state"]')[0].copy()
+        else:
+            self._state = self.np_random.uniform(self.plant.state_lower, self.plant.state_upper)
+        self._t = 0
+        return self._state.copy(), {}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        x = self._state[None]
+        u = self.plant.check_actions(np.asarray(action, dtype=float).reshape(1, -1), "action")
+        xn = self.plant.step_unchecked(x, u)
+        reward = float(self.plant.reward_unchecked(x, u, xn)[0])
+        self._state = xn[0]
+        self._t += 1
+        return self._state.copy(), reward, False, self._t >= self.max_steps, {}
+
+
+def pendulum_env(*, max_steps: int | None = None, **overrides) -> PlantEnv:
+    """``casadi_sngp/Pendulum-v0``: the pendulum swing-up benchmark; ``overrides`` go to ``pendulum()``."""
+    return PlantEnv(pendulum(**overrides), max_steps=max_steps)
+
+
+def magman_env(*, max_steps: int | None = None, **overrides) -> PlantEnv:
+    """``casadi_sngp/Magman-v0``: the magnetic manipulation benchmark; ``overrides`` go to ``magman()``."""
+    return PlantEnv(magman(**overrides), max_steps=max_steps)
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_IDS` with Gymnasium (done on ``import casadi_sngp.envs``; idempotent)."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point)
