@@ -9,6 +9,10 @@ proxy; the Baseline (argmax over U of r + γ V̂(f(x, u))) and RawGrid (argmax o
 (cos θ, sin θ, θ̇) in float32, as a deep-RL agent does: θ = atan2(sin θ, cos θ). Printed: the mean
 (± standard deviation) episode return beside the published rl-baselines3-zoo figures, which are means
 over their own evaluation episodes (not the same seeds).
+
+Measured once (``--proxies 4 --iterations 3000``, seed 0, 100 episodes; design 118 s on 2 CPUs):
+Baseline -140.1 ± 79.8, RawGrid -307.8 ± 403.7 (mean ± standard deviation over episodes), against
+TD3 -151.9 ... PPO -172.2.
 """
 
 from __future__ import annotations
