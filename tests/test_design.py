@@ -97,3 +97,10 @@ def test_bad_plants_give_one_line_and_exit_2(plant_module, capsys, spec, match):
 def test_design_rejects_what_is_not_a_plant():
     with pytest.raises(ValueError, match="design needs a casadi_sngp Plant"):
         design("pendulum")
+
+
+def test_a_plant_name_that_is_no_c_identifier_still_gets_its_c_export(tmp_path):
+    # "gym-pendulum" has a hyphen: the report's C function is gym_pendulum_proxy
+    design_out = tmp_path / "gym"
+    assert main(["design", "gym-pendulum", *SMALL, "--out", str(design_out)]) == 0
+    assert "double gym_pendulum_proxy(const double *x)" in (design_out / "best_proxy.c").read_text()

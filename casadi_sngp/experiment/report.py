@@ -6,6 +6,7 @@ builds no policy and simulates nothing itself.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +122,9 @@ def write_report(run, out: Path) -> None:
     best = run.evolved[results.best]
     best.proxy.save(out / "best_proxy.json")
     (out / "best_proxy.tex").write_text(to_latex(best.proxy.expression) + "\n")
-    (out / "best_proxy.c").write_text(to_c(best.proxy.expression, name=f"{run.plant.name}_proxy"))
+    # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
+    c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
+    (out / "best_proxy.c").write_text(to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
     run.value_function.save(out / "value_function.npz")
     _figures(run, best, out)
 
