@@ -4,7 +4,7 @@ Imports plants, value functions, SNGP and export; never policy or experiment cod
 
 from .fitness import OrderClassFitness, coverage, fitted_flags, proxy_best, sample_penalties
 from .proxy import PROXY_INPUTS, Proxy
-from .training import ProxyTrainingSet, goal_weights, make_training_set, order_classes
+from .training import ProxyTrainingSet, action_penalty, goal_weights, make_training_set, order_classes
 
 __all__ = [
     "Proxy",
@@ -13,6 +13,7 @@ __all__ = [
     "make_training_set",
     "order_classes",
     "goal_weights",
+    "action_penalty",
     "OrderClassFitness",
     "sample_penalties",
     "fitted_flags",
