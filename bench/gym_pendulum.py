@@ -1,6 +1,6 @@
 """External validation: our Baseline and RawGrid policies in Gymnasium's own ``Pendulum-v1``.
 
-Run:  python bench/gym_pendulum.py [--quick] [--proxies K] [--iterations N] [--episodes 100]
+Run:  python bench/gym_pendulum.py [--quick] [--proxies K] [--iterations N] [--episodes 100] [--out DIR]
 
 A ``design`` run on the built-in ``gym-pendulum`` plant (in memory, nothing written) gives V̂ and the best
 proxy; the Baseline (argmax over U of r + γ V̂(f(x, u))) and RawGrid (argmax of the proxy over the
@@ -57,12 +57,13 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--out", default=None, help="also write the design run there (e.g. models/gym-pendulum)")
     args = ap.parse_args()
 
     plant = get_plant("gym-pendulum")
     t0 = time.perf_counter()
-    run = design(plant, quick=args.quick, write=False, proxies=args.proxies, iterations=args.iterations,
-                 seed=args.seed, progress=False)
+    run = design(plant, quick=args.quick, write=args.out is not None, out=args.out, proxies=args.proxies,
+                 iterations=args.iterations, seed=args.seed, progress=False)
     print(f"design: {time.perf_counter() - t0:.0f} s, best proxy {run.results.best}: {run.results.best_proxy.expression}")
     policies = {
         "Baseline": BaselinePolicy(plant, run.value_function),
