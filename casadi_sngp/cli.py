@@ -19,16 +19,19 @@ def _parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="casadi-sngp", description="Symbolic proxies of value functions (CDC 2016 method).")
     sub = p.add_subparsers(dest="command", required=True)
+
+    # every option of reproduce and design comes from a field of the settings objects: adding a setting adds its option
+    def run_options(sub_parser) -> None:
+        add_arguments(sub_parser, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
+        add_arguments(sub_parser, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+
     r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)")
     r.add_argument("benchmark", choices=sorted(PLANTS))
-    # every option comes from a field of the settings objects: adding a setting adds its option
-    add_arguments(r, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
-    add_arguments(r, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+    run_options(r)
     d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory")
     d.add_argument("plant", help="a built-in plant (" + ", ".join(sorted(PLANTS)) + ") or MODULE:FACTORY, a Python "
                    "callable (importable from the current directory) that returns a casadi_sngp Plant")
-    add_arguments(d, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
-    add_arguments(d, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+    run_options(d)
     e = sub.add_parser("export", help="write a stored proxy (best_proxy.json or a checkpoint) as SymPy, LaTeX, C or CasADi")
     e.add_argument("proxy", help="a proxy file (a run's best_proxy.json) or a proxy checkpoint (checkpoints/proxy_<k>.json)")
     e.add_argument("--to", required=True, choices=EXPORT_TARGETS, help="export target")
@@ -65,19 +68,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _reproduce(args) -> int:
+def _run_pipeline(args, run, target, name: str) -> int:
+    """``run(target, **settings)`` with the settings given on the command line; print the table."""
     from ._settings import given_arguments
     from .experiment.config import ReproduceConfig
     from .experiment.report import format_table
-    from .experiment.reproduce import reproduce
     from .sngp.config import SNGPConfig
 
     settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
-    settings.setdefault("out", f"runs/{args.benchmark}")
-    run = reproduce(args.benchmark, **settings)
-    print(format_table(run.results))
+    settings.setdefault("out", f"runs/{name}")
+    result = run(target, **settings)
+    print(format_table(result.results))
     print(f"artifacts in {settings['out']}/")
     return 0
+
+
+def _reproduce(args) -> int:
+    from .experiment.reproduce import reproduce
+
+    return _run_pipeline(args, reproduce, args.benchmark, args.benchmark)
 
 
 def load_plant(spec: str):
@@ -108,19 +117,10 @@ def load_plant(spec: str):
 
 
 def _design(args) -> int:
-    from ._settings import given_arguments
-    from .experiment.config import ReproduceConfig
-    from .experiment.report import format_table
     from .experiment.reproduce import design
-    from .sngp.config import SNGPConfig
 
     plant = load_plant(args.plant)
-    settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
-    settings.setdefault("out", f"runs/{plant.name}")
-    run = design(plant, **settings)
-    print(format_table(run.results))
-    print(f"artifacts in {settings['out']}/")
-    return 0
+    return _run_pipeline(args, design, plant, plant.name)
 
 
 def load_proxy_file(path):

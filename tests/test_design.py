@@ -4,7 +4,6 @@ import json
 import textwrap
 
 import casadi as ca
-import numpy as np
 import pytest
 
 from casadi_sngp import make_plant

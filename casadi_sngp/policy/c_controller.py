@@ -246,7 +246,7 @@ def _value_code(vf: ValueFunction) -> str:
         f"    for (j = 0; j < {n}; ++j) {{",
         f"      int bit = (c >> ({n - 1} - j)) & 1;",
         "      wc = wc * (bit ? t[j] : 1.0 - t[j]);",
-        f"      col += (k[j] + bit) * csngp_strides[j];",
+        "      col += (k[j] + bit) * csngp_strides[j];",
         "    }",
         "    sum += wc * csngp_theta[col];",
         "  }",
