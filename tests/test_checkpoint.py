@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from casadi_sngp.experiment import reproduce as reproduce_module
-from casadi_sngp.experiment.checkpoint import checkpoint_path
+from casadi_sngp.experiment.checkpoint import checkpoint_digest, checkpoint_path
 from casadi_sngp.experiment.reproduce import reproduce
 from casadi_sngp.proxy.evolve import EvolvedProxy, _steps, _unsteps
 
@@ -45,7 +45,8 @@ def test_every_proxy_is_checkpointed(first_run):
     assert results["resumed_proxies"] == 0
     for k, p in enumerate(results["proxies"]):
         data = json.loads(checkpoint_path(out, k).read_text())
-        assert data["format"] == "casadi_sngp.checkpoint.proxy" and data["version"] == 1
+        assert data["format"] == "casadi_sngp.checkpoint.proxy" and data["version"] == 2
+        assert data["sha256"] == checkpoint_digest(data)
         assert data["key"]["proxy_seed"] == p["seed"] and data["key"]["iterations"] == 150
         assert data["evolved"]["coverage"] == p["coverage"]
         # an option added later stays out of the key while off, so older checkpoints still match
@@ -95,13 +96,17 @@ def test_damaged_or_stale_checkpoint_is_evolved_again_with_a_warning(first_run, 
     (copy / "checkpoints").mkdir(parents=True)
     checkpoint_path(copy, 0).write_text("{not json")
     stale = json.loads(checkpoint_path(out, 1).read_text())
+    # a forged file: flags flipped, coverage to match, the content address recomputed
     stale["evolved"]["fitted"] = [1 - f for f in stale["evolved"]["fitted"]]
+    flags = stale["evolved"]["fitted"]
+    stale["evolved"]["coverage"] = sum(flags) / len(flags)
+    stale["sha256"] = checkpoint_digest(stale)
     checkpoint_path(copy, 1).write_text(json.dumps(stale))
     calls = _count_evolutions(monkeypatch)
     with pytest.warns(RuntimeWarning) as record:
         again = reproduce("magman", out=str(copy), write=False, **SMALL).results.to_dict()
     messages = " ".join(str(w.message) for w in record)
-    assert "damaged checkpoint" in messages and "stale checkpoint" in messages
+    assert "damaged checkpoint" in messages and "inconsistent checkpoint" in messages and "stale" in messages
     assert len(calls) == 2 and _comparable(again) == _comparable(results)
 
 

@@ -5,35 +5,70 @@ Every evolved proxy is written to ``<out>/checkpoints/proxy_<k>.json`` the momen
 same evolution settings loads those files instead of evolving again; since a proxy is a pure function
 of its seed and settings (unless the time limit stopped it), the resumed run gives the same results.
 
-A checkpoint is used only if its ``key`` (benchmark, plant parameters, value-function and fitness
-settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) matches and its stored coverage is what the proxy scores on
-the current training set; anything else — another setting, a stale or damaged file — is evolved anew.
+A checkpoint cannot lie. It is used only if its ``key`` (benchmark, plant parameters, value-function
+and fitness settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) matches, and only after:
 
-Schema (version 1)::
+* the file passed the bounds, checked before any work: at most :data:`MAX_CHECKPOINT_BYTES` bytes,
+  :data:`casadi_sngp._json.MAX_DEPTH` levels of nesting, a history no longer than the key's iterations,
+  one fitted flag per training state, the expression limits of :mod:`casadi_sngp.export.json` (nodes,
+  variables, expanded tree size) and variables named exactly as the plant's inputs;
+* (version 2) its SHA-256 content address, over the canonical JSON (sorted keys, no NaN) of format,
+  version, key and proxy (:func:`checkpoint_digest`), matches the ``sha256`` stored in it, so any damage
+  or edit of the file is caught;
+* every stored score was recomputed from the expression on the current training set and agrees: the
+  fitted flags and the coverage exactly, the fitness to 1e-12 (relative; the numbers used are the
+  recomputed ones); the fitness history ends at the proxy's fitness (before constant tuning: the
+  tuning record's fitness), never rises, spans the stored iterations (all of the key's unless a time
+  limit or target stopped it; a time stop also took at least the limit); the seed in the proxy and
+  its info is the key's; the tuning record's rounds are the key's.
 
-    {"format": "casadi_sngp.checkpoint.proxy", "version": 1, "key": {...}, "evolved": {...}}
+What cannot be recomputed without evolving again is only bounded: the wall time ``seconds`` (finite,
+>= 0) and the expression itself — an expression edited so that it ranks every training state's
+actions as before scores the same (the fitness depends on rankings only), e.g. a constant changed in
+its 15th digit. Against those edits stands the content address: in version 2 any change that does
+not come with a recomputed ``sha256`` is caught. Version-1 files (no address; the shipped models'
+checkpoints) load through the same checks, without that protection. A file that fails any of them
+is set aside with a ``RuntimeWarning`` naming it and the proxy is evolved anew; a file of other
+settings is evolved anew silently.
 
-with ``evolved`` as written by :meth:`casadi_sngp.proxy.evolve.EvolvedProxy.to_dict`.
+Schema (version 2; version 1 is the same without ``sha256``)::
+
+    {"format": "casadi_sngp.checkpoint.proxy", "version": 2, "key": {...}, "evolved": {...},
+     "sha256": "<hex digest of the canonical JSON of the other four fields>"}
+
+with ``evolved`` as written by :meth:`casadi_sngp.proxy.evolve.EvolvedProxy.to_dict`; non-finite
+numbers (an infinite fitness) are the strings "inf", "-inf", "nan" (:mod:`casadi_sngp._json`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import tempfile
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from .. import _json
 from ..proxy.evolve import EvolvedProxy
-from ..proxy.fitness import fitted_flags
+from ..proxy.fitness import OrderClassFitness, fitted_flags
 
-__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "checkpoint_key", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "SUPPORTED_VERSIONS", "MAX_CHECKPOINT_BYTES", "checkpoint_key",
+           "checkpoint_path", "checkpoint_digest", "save_checkpoint", "load_checkpoint"]
 
 CHECKPOINT_FORMAT = "casadi_sngp.checkpoint.proxy"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
+#: most bytes a checkpoint file may hold (the shipped ones hold < 10 kB)
+MAX_CHECKPOINT_BYTES = 64 * 2**20
+#: relative tolerance between a stored and the recomputed fitness (a fitness is a sum; summation
+#: order may differ in the last bits across platforms) and between the history's end and the fitness
+_FITNESS_RTOL = 1e-12
+_HISTORY_RTOL = 1e-9
 
 
 def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
@@ -76,40 +111,136 @@ def checkpoint_path(out: Path, index: int) -> Path:
     return Path(out) / "checkpoints" / f"proxy_{index:03d}.json"
 
 
+def checkpoint_digest(data: dict) -> str:
+    """SHA-256 (hex) of the canonical JSON of a checkpoint's format, version, key and evolved fields:
+    sorted keys, no whitespace, ASCII, non-finite numbers as strings, so equal content gives equal bytes."""
+    content = {k: data.get(k) for k in ("format", "version", "key", "evolved")}
+    text = _json.dumps(content, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
 def save_checkpoint(path: Path, key: dict, evolved: EvolvedProxy) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "key": key, "evolved": evolved.to_dict()}
+    data = _json.encode({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "key": key, "evolved": evolved.to_dict()})
+    data["sha256"] = checkpoint_digest(data)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.chmod(tmp, 0o644)  # mkstemp makes it private; a checkpoint is a plain result file
         with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh)
+            fh.write(_json.dumps(data))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
+class _Rejected(ValueError):
+    """A checkpoint that parsed but does not hold what it claims (warned about as inconsistent)."""
+
+
 def load_checkpoint(path: Path, key: dict, training_set) -> EvolvedProxy | None:
-    """The checkpointed proxy at ``path`` if it belongs to ``key`` and still scores its stored coverage
-    on ``training_set``; None if there is no such file, it belongs to other settings, or it is damaged
-    (then with a warning)."""
+    """The checkpointed proxy at ``path`` if it belongs to ``key`` and passes every check of the module
+    docstring on ``training_set``; None if there is no such file, it belongs to other settings, or it
+    is damaged or inconsistent (then with a ``RuntimeWarning`` naming the file)."""
     path = Path(path)
     if not path.exists():
         return None
     try:
-        data = json.loads(path.read_text())
-        if data.get("format") != CHECKPOINT_FORMAT or data.get("version") != CHECKPOINT_VERSION:
-            raise ValueError(f"not a version-{CHECKPOINT_VERSION} proxy checkpoint")
-        if data.get("key") != key:
+        data = _json.read(path, max_bytes=MAX_CHECKPOINT_BYTES)
+        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT or data.get("version") not in SUPPORTED_VERSIONS:
+            raise ValueError(f"not a proxy checkpoint of version {' or '.join(map(str, SUPPORTED_VERSIONS))}")
+        fields = ["format", "version", "key", "evolved"] + (["sha256"] if data["version"] >= 2 else [])
+        if sorted(data) != sorted(fields):
+            raise ValueError(f"the fields must be {', '.join(fields)}; got {', '.join(sorted(map(str, data)))}")
+        if data["version"] >= 2 and data["sha256"] != checkpoint_digest(data):
+            raise ValueError("its content does not match its sha256 (the file was changed after it was written)")
+        if data["key"] != key:
             return None
-        evolved = EvolvedProxy.from_dict(data["evolved"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        warnings.warn(f"ignoring damaged checkpoint {path}: {exc}", RuntimeWarning, stacklevel=2)
+        evolved = _verified(data["evolved"], key, training_set)
+    except _Rejected as exc:
+        warnings.warn(f"ignoring inconsistent checkpoint {path}: {exc}; evolving the proxy again", RuntimeWarning, stacklevel=2)
         return None
-    fitted = fitted_flags(training_set.proxy_scores(evolved.proxy), training_set.best)
-    if fitted.shape != evolved.fitted.shape or not np.array_equal(fitted, evolved.fitted):
-        warnings.warn(f"ignoring stale checkpoint {path}: its proxy no longer fits the training set as stored", RuntimeWarning, stacklevel=2)
+    except (ValueError, KeyError, TypeError, OverflowError, RecursionError) as exc:
+        warnings.warn(f"ignoring damaged checkpoint {path}: {exc}; evolving the proxy again", RuntimeWarning, stacklevel=2)
         return None
     return evolved
+
+
+def _verified(raw, key: dict, training_set) -> EvolvedProxy:
+    """Parse ``raw`` within the key's bounds and check it against the key and the training set; the
+    proxy with its scores as recomputed. ``ValueError`` for a malformed record, ``_Rejected`` for one
+    that does not hold what it claims."""
+    iterations = key.get("iterations")
+    if type(iterations) is not int or iterations < 0:
+        raise ValueError("the key has no iteration count")
+    if isinstance(raw, dict) and isinstance(raw.get("fitted"), list) and len(raw["fitted"]) != training_set.n_samples:
+        raise _Rejected(f"it holds {len(raw['fitted'])} fitted flags for {training_set.n_samples} training states")
+    evolved = EvolvedProxy.from_dict(raw, max_history=iterations)
+    proxy, seed = evolved.proxy, key.get("proxy_seed")
+    names = training_set.variable_names
+    if proxy.inputs != training_set.proxy_inputs:
+        raise _Rejected(f"its proxy reads {proxy.inputs!r}, the run's proxies read {training_set.proxy_inputs!r}")
+    if tuple(proxy.expression.variables) != tuple(names):
+        raise _Rejected(f"its proxy's variables {list(proxy.expression.variables)} are not the plant's inputs {list(names)}")
+    if evolved.seed != seed or proxy.info.get("seed") != seed:
+        raise _Rejected(f"its seed is not the key's proxy_seed {seed}")
+    _check_stop(evolved, key)
+    tuning = _check_info(proxy.info, key, evolved.fitness)
+    P = training_set.proxy_scores(proxy)
+    fitted = fitted_flags(P, training_set.best)
+    if not np.array_equal(fitted, evolved.fitted):
+        raise _Rejected("stale: its proxy no longer fits the training set as stored")
+    fitness = float(OrderClassFitness(training_set)(P.T.reshape(1, -1))[0])
+    if not _close(fitness, evolved.fitness, _FITNESS_RTOL):
+        raise _Rejected(f"its stored fitness {evolved.fitness!r} is not the {fitness!r} its proxy scores")
+    coverage = float(fitted.mean())
+    if evolved.history.size:
+        start = evolved.fitness if tuning is None else tuning
+        if not _close(float(evolved.history[-1]), start, _HISTORY_RTOL):
+            raise _Rejected(f"its fitness history ends at {evolved.history[-1]!r}, not at the fitness {start!r}")
+    return replace(evolved, fitness=fitness, coverage=coverage, fitted=fitted)
+
+
+def _close(a: float, b: float, rtol: float) -> bool:
+    return a == b or math.isclose(a, b, rel_tol=rtol, abs_tol=0.0)
+
+
+def _check_stop(evolved: EvolvedProxy, key: dict) -> None:
+    iterations = key["iterations"]
+    if evolved.iterations > iterations:
+        raise _Rejected(f"it ran {evolved.iterations} iterations, the key allows {iterations}")
+    why = evolved.stopped_by
+    if why == "iterations" and evolved.iterations != iterations:
+        raise _Rejected(f"stopped by its iteration count after {evolved.iterations} of {iterations} iterations")
+    limit = key.get("time_limit")
+    # the engine checks its clock before each iteration, so a time stop leaves iterations undone
+    if why == "time" and (limit is None or evolved.iterations >= iterations or evolved.seconds < limit):
+        raise _Rejected(f"stopped by a time limit ({limit}) after {evolved.iterations} of {iterations} iterations "
+                        f"in {evolved.seconds:g} s: not how a time limit stops a run")
+    target = key.get("target_fitness")
+    if why == "target" and (target is None or (evolved.history.size and not evolved.history[-1] <= target)):
+        raise _Rejected("stopped by a target fitness it did not reach or the key does not set")
+    if why == "callback":
+        raise _Rejected("its run was stopped from outside (a callback): not a complete run")
+
+
+def _check_info(info: dict, key: dict, fitness: float) -> float | None:
+    """Check the proxy's provenance against the key; the fitness before constant tuning, if tuned."""
+    rounds = key.get("tune_constants", 0)
+    allowed = {"seed", "constant_tuning"} if rounds else {"seed"}
+    extra = sorted(str(k) for k in info if k not in allowed)
+    if extra:
+        raise _Rejected(f"its proxy's info has field(s) {extra} a proxy of these settings does not have")
+    if not rounds:
+        return None
+    tuning = info.get("constant_tuning")
+    if not isinstance(tuning, dict) or sorted(tuning) != ["coverage", "fitness", "rounds"] or tuning["rounds"] != rounds:
+        raise _Rejected(f"its constant-tuning record is not one of {rounds} rounds with fitness and coverage")
+    before = _json.number(tuning["fitness"], "constant_tuning.fitness")
+    coverage = _json.number(tuning["coverage"], "constant_tuning.coverage", finite=True)
+    # tuning keeps a result only if it lowers the fitness
+    if math.isnan(before) or before < fitness or not 0.0 <= coverage <= 1.0:
+        raise _Rejected("its constant-tuning record (fitness before tuning below the tuned one, or a coverage "
+                        "outside [0, 1]) cannot be")
+    return before

@@ -21,6 +21,17 @@ is a boolean. Unknown keys are rejected. Floats are written with Python's shorte
 so a save/load round-trip is exact bit for bit. The loader only parses data (``json.loads`` with
 NaN/Infinity rejected): no ``eval``, no ``pickle``, no imports. Every violation raises ``ValueError``
 naming the field and the node.
+
+Names and sizes: every variable name matches :data:`casadi_sngp._names.NAME_PATTERN` and is not
+reserved (writer and loader both check). The loader bounds what it accepts before building anything:
+at most :data:`MAX_VARIABLES` variables, :data:`MAX_NODES` nodes, :data:`MAX_TEXT_BYTES` of text and
+:data:`casadi_sngp._json.MAX_DEPTH` levels of nesting, and — because a shared sub-expression is stored
+once but printed (SymPy, LaTeX, the ``expression`` strings of results) once per use, so a small graph
+can stand for an astronomically large tree — optionally at most ``max_expanded`` nodes in the expanded
+tree of the root, counted on the graph with memoisation (:func:`expanded_size`). The expression format
+itself allows any shared graph (default ``max_expanded=None``: the evaluator works on the graph and
+never expands it); the loaders of proxies, checkpoints and results, whose expressions get printed,
+apply :data:`MAX_EXPANDED_NODES`.
 """
 
 from __future__ import annotations
@@ -30,16 +41,44 @@ import math
 import os
 from typing import Any
 
+from casadi_sngp._json import MAX_DEPTH, json_depth
+from casadi_sngp._names import check_names
 from casadi_sngp.sngp.expression import Expression, ExprNode, as_expression, check_variable_names
 from casadi_sngp.sngp.primitives import PRIMITIVES
 
-__all__ = ["FORMAT", "VERSION", "SUPPORTED_VERSIONS", "to_json", "from_json", "save_json", "load_json"]
+__all__ = ["FORMAT", "VERSION", "SUPPORTED_VERSIONS", "MAX_NODES", "MAX_VARIABLES", "MAX_EXPANDED_NODES",
+           "MAX_TEXT_BYTES", "to_json", "from_json", "save_json", "load_json", "expanded_size"]
 
 FORMAT = "casadi_sngp.expression"
 VERSION = 1
 SUPPORTED_VERSIONS = (1,)
 _TOP_KEYS = ("format", "version", "variables", "nodes")
 _NODE_KEYS = ("op", "args", "value", "var", "head")
+#: most nodes a stored graph may have (an SNGP population of the default size has 200)
+MAX_NODES = 100_000
+#: most variables (a plant's states and actions)
+MAX_VARIABLES = 256
+#: most nodes of the root's expanded tree (every use of a shared node counted): what printing costs.
+#: The shipped proxies expand to at most 110 nodes; on the development machine str() of a SymPy
+#: expression of ~29,000 tree nodes took 1.6 s, of ~115,000 7.4 s (LaTeX 10 s).
+MAX_EXPANDED_NODES = 50_000
+#: most bytes of JSON text from_json / load_json parse
+MAX_TEXT_BYTES = 64 * 2**20
+
+
+def expanded_size(nodes, root: int | None = None, limit: int | None = None) -> int:
+    """Nodes of the tree the graph ``nodes`` (ExprNodes or node dicts, operands lower) expands to at
+    ``root`` (default: the last node), counted once per node with memoisation; stops counting above
+    ``limit`` (returns ``limit + 1``) so no huge integer is built."""
+    nodes = list(nodes)
+    root = len(nodes) - 1 if root is None else root
+    cap = None if limit is None else limit + 1
+    size: list[int] = []
+    for node in nodes[: root + 1]:
+        args = node["args"] if isinstance(node, dict) else node.args
+        n = 1 + sum(size[a] for a in args)
+        size.append(n if cap is None else min(n, cap))
+    return size[root]
 
 
 def to_json(model) -> dict:
@@ -48,6 +87,7 @@ def to_json(model) -> dict:
     ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
     :class:`~casadi_sngp.proxy.Proxy` (only its expression: ``Proxy.to_dict`` keeps the rest)."""
     expr = as_expression(model)
+    check_names(expr.variables, "variables")
     nodes = []
     for node in expr.nodes:
         nodes.append(
@@ -79,10 +119,16 @@ def _check_keys(obj: dict, keys: tuple[str, ...], where: str) -> None:
         raise ValueError(f"{where}: unknown field(s) {', '.join(repr(k) for k in extra)} (allowed: {', '.join(keys)})")
 
 
-def from_json(data: dict | str) -> Expression:
+def from_json(data: dict | str, *, max_expanded: int | None = None) -> Expression:
     """Rebuild an :class:`Expression` from :func:`to_json` output (a dict or a JSON string), validating
-    every field; raises ``ValueError`` naming the offending field and node."""
+    every field and the limits of the module docstring (``max_expanded``: the expanded tree's size, None:
+    unlimited); raises ``ValueError`` naming the offending field and node."""
     if isinstance(data, (str, bytes, bytearray)):
+        if len(data) > MAX_TEXT_BYTES:
+            raise ValueError(f"expression JSON of {len(data)} characters is larger than {MAX_TEXT_BYTES}")
+        text = data.decode("utf-8", "replace") if isinstance(data, (bytes, bytearray)) else data
+        if json_depth(text) > MAX_DEPTH:
+            raise ValueError(f"expression JSON nested more than {MAX_DEPTH} levels deep")
         try:
             data = json.loads(data, parse_constant=_reject_constant)
         except ValueError as exc:
@@ -99,14 +145,24 @@ def from_json(data: dict | str) -> Expression:
     variables = data["variables"]
     if not isinstance(variables, list):
         raise ValueError(f"field 'variables' must be a list of strings; got {type(variables).__name__}")
+    if len(variables) > MAX_VARIABLES:
+        raise ValueError(f"field 'variables': {len(variables)} variables, at most {MAX_VARIABLES}")
     check_variable_names(variables)
+    check_names(variables, "variables")
 
     raw_nodes = data["nodes"]
     if not isinstance(raw_nodes, list):
         raise ValueError(f"field 'nodes' must be a list; got {type(raw_nodes).__name__}")
     if not raw_nodes:
         raise ValueError("field 'nodes' must not be empty")
+    if len(raw_nodes) > MAX_NODES:
+        raise ValueError(f"field 'nodes': {len(raw_nodes)} nodes, at most {MAX_NODES}")
     nodes = [_parse_node(i, raw, len(variables)) for i, raw in enumerate(raw_nodes)]
+    if max_expanded is not None:
+        size = expanded_size(nodes, limit=max_expanded)
+        if size > max_expanded:
+            raise ValueError(f"expression expands to more than {max_expanded} nodes as a tree (shared "
+                             "sub-expressions counted once per use): too large to print or parse")
     return Expression(nodes=tuple(nodes), variables=tuple(variables))
 
 
@@ -168,8 +224,11 @@ def save_json(model, path: str | os.PathLike) -> None:
         fh.write(text + "\n")
 
 
-def load_json(path: str | os.PathLike) -> Expression:
-    """Read and validate an expression written by :func:`save_json`."""
+def load_json(path: str | os.PathLike, *, max_expanded: int | None = None) -> Expression:
+    """Read and validate an expression written by :func:`save_json` (its size checked before reading)."""
+    size = os.stat(path).st_size
+    if size > MAX_TEXT_BYTES:
+        raise ValueError(f"{os.fspath(path)}: {size} bytes is more than the {MAX_TEXT_BYTES} bytes an expression file may hold")
     with open(path, encoding="utf-8") as fh:
         text = fh.read()
-    return from_json(text)
+    return from_json(text, max_expanded=max_expanded)

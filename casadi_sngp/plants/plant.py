@@ -48,9 +48,10 @@ import casadi as ca
 import numpy as np
 
 from .._checks import as_batch, check_finite, check_number, check_positive_int
+from .._names import check_names
 from . import _batched
 
-__all__ = ["BOUNDARY_RULES", "Plant", "make_plant", "rk4_transition"]
+__all__ = ["BOUNDARY_RULES", "NonFiniteError", "Plant", "make_plant", "rk4_transition"]
 
 #: boundary rules per state dimension: wrap into [lo, hi); clip to [lo, hi]; clip and set a velocity to 0
 BOUNDARY_RULES = ("wrap", "clip", "stop")
@@ -76,6 +77,11 @@ def _jit_mode() -> str:
     if mode in ("0", "off", "false", "no", "never", ""):
         return "never"
     return "auto" if mode == "auto" else "always"
+
+
+class NonFiniteError(ValueError):
+    """A plant's model (ODE, discrete map or reward) gave NaN or inf: the message names the state and
+    action (and, for a reward, the next state) of the first row where it happened."""
 
 
 class _BufferedCall:
@@ -154,6 +160,9 @@ class Plant:
     #: is the reward itself), for gradient-based optimal control; None when the reward is smooth already
     smooth_reward_function: ca.Function | None = None
     _maps: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        _check_plant_names(self.state_names, self.action_names)
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -262,8 +271,28 @@ class Plant:
         return out
 
     def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``step`` without input validation, for inner loops that already hold valid arrays."""
-        return self._evaluate(self.transition, self.n_states, X, U)
+        """``step`` without input validation, for inner loops that already hold valid arrays.
+        ``NonFiniteError`` if the model gives a NaN or inf for any row (the boundary rules never hide one)."""
+        out = self._evaluate(self.transition, self.n_states, X, U)
+        if not np.isfinite(out).all():  # one check per batch; rows are searched only on failure
+            self._nonfinite("transition", "next state", out, X, U)
+        return out
+
+    def _nonfinite(self, what: str, result: str, out: np.ndarray, *args: np.ndarray) -> None:
+        """Raise ``NonFiniteError`` naming the inputs of the first row of ``out`` that is not finite."""
+        bad = out.reshape(out.shape[0], -1)
+        i = int(np.flatnonzero(~np.isfinite(bad).all(axis=1))[0])
+        # an argument may be a single row broadcast over the batch
+        rows = [np.atleast_2d(np.asarray(a, dtype=float)) for a in args]
+        x, u = (r[min(i, r.shape[0] - 1)] for r in rows[:2])
+        value = _named(self.state_names, bad[i]) if bad.shape[1] == self.n_states else f"{float(bad[i, 0])!r}"
+        after = f" (next state {_named(self.state_names, rows[2][min(i, rows[2].shape[0] - 1)])})" if len(rows) > 2 else ""
+        raise NonFiniteError(f"plant {self.name!r}: the {what} gives a non-finite {result} {value} at "
+                             f"{self.describe(x, u)}{after}")
+
+    def describe(self, x, u) -> str:
+        """``state {name: value, ...} under action {name: value, ...}`` of one state and action (for messages)."""
+        return f"state {_named(self.state_names, x)} under action {_named(self.action_names, u)}"
 
     def step(self, X, U) -> np.ndarray:
         """Next states f(X, U) (wrapped/clipped) for X of shape (n, n_x) and U of shape (n, n_u)."""
@@ -284,7 +313,10 @@ class Plant:
         return self.step_all_unchecked(X, actions)
 
     def reward_unchecked(self, X: np.ndarray, U: np.ndarray, X_next: np.ndarray) -> np.ndarray:
-        return self._evaluate(self.reward_function, 1, X, U, X_next).reshape(X.shape[0])
+        out = self._evaluate(self.reward_function, 1, X, U, X_next)
+        if not np.isfinite(out).all():
+            self._nonfinite("reward", "reward", out, X, U, X_next)
+        return out.reshape(X.shape[0])
 
     def reward_all_unchecked(self, X: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> np.ndarray:
         """``reward_all`` without input validation; ``next_states`` is required (shape (n, M, n_x))."""
@@ -340,6 +372,17 @@ class Plant:
         )
 
 
+def _named(names, values) -> str:
+    return "{" + ", ".join(f"{n}: {float(v):.17g}" for n, v in zip(names, values)) + "}"
+
+
+def _check_plant_names(state_names, action_names) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    # names end up in SymPy, LaTeX, C and the expression strings of results: identifiers only
+    states, actions = check_names(state_names, "state_names"), check_names(action_names, "action_names")
+    check_names(states + actions, "state and action names")
+    return states, actions
+
+
 def _project_casadi(x: ca.SX, lower, upper, boundary, stop_velocity) -> ca.SX:
     comps = [x[j] for j in range(x.shape[0])]
     out = list(comps)
@@ -357,7 +400,9 @@ def _project_casadi(x: ca.SX, lower, upper, boundary, stop_velocity) -> ca.SX:
             hit = ca.logic_or(comps[j] < lo, comps[j] > hi)
             v = stop_velocity[j]
             out[v] = ca.if_else(hit, 0.0, out[v])
-    return ca.vertcat(*out)
+    # a clip would turn a NaN or inf from the model into a bound (a wrong state, no error): keep it
+    # non-finite instead (× exactly 1 or NaN) so the batch check in step_unchecked catches it
+    return ca.vertcat(*(ca.if_else(ca.fabs(c) < ca.inf, 1.0, np.nan) * o for c, o in zip(comps, out)))
 
 
 def make_plant(
@@ -387,6 +432,10 @@ def make_plant(
     plant defined by its update rule, such as Gymnasium's ``Pendulum-v1``; the boundary rules are
     applied after it, the plant's ``ode`` is None and ``substeps`` is 1).
 
+    ``state_names`` and ``action_names`` must be distinct identifiers matching
+    :data:`casadi_sngp._names.NAME_PATTERN` (``^[A-Za-z][A-Za-z0-9_]{0,31}$``), none a Python keyword or
+    one of :data:`casadi_sngp._names.RESERVED_NAMES` (SymPy names such as ``exp``, ``E``, ``pi``).
+
     ``ode(x, u)`` and ``reward(x, u, x_next)`` receive SX column vectors and return SX expressions
     (or are ready ``casadi.Function``s with those inputs). ``boundary`` gives per state dimension
     "wrap", "clip" (default) or "stop"; a "stop" dimension needs ``stop_velocity[j]``, the state that is
@@ -394,8 +443,7 @@ def make_plant(
     reward with kinks (|·|), rounds them off over a width proportional to the scalar ``s`` and equals
     the reward at s = 0; optimal control (:mod:`casadi_sngp.experiment.optimal_control`) uses it.
     """
-    state_names = tuple(state_names)
-    action_names = tuple(action_names)
+    state_names, action_names = _check_plant_names(state_names, action_names)
     nx, nu = len(state_names), len(action_names)
     if nx == 0 or nu == 0:
         raise ValueError("a plant needs at least one state and one action")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _json
 from .._checks import check_choice
 from ..sngp.constants import tune_constants as _tune
 from ..sngp.constants import tuning_seed
@@ -17,7 +18,16 @@ from .fitness import OrderClassFitness, fitted_flags
 from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet
 
-__all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES"]
+__all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES",
+           "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
+
+#: why an SNGP run ended (:attr:`casadi_sngp.sngp.engine.SNGPResult.stopped_by`)
+STOPPED_BY = ("iterations", "time", "target", "callback")
+#: most iterations a stored history may span (it is expanded to one float per iteration on loading)
+MAX_HISTORY_LENGTH = 100_000_000
+#: most training states a stored proxy's fitted flags may cover
+MAX_TRAINING_STATES = 10_000_000
+_EVOLVED_KEYS = ("proxy", "seed", "fitness", "coverage", "fitted", "history", "iterations", "seconds", "stopped_by")
 
 
 def proxy_seed(seed: int, index: int) -> int:
@@ -55,21 +65,50 @@ class EvolvedProxy:
         }
 
     @classmethod
-    def from_dict(cls, data: dict) -> "EvolvedProxy":
-        fitted = np.asarray(data["fitted"])
-        if fitted.ndim != 1 or not np.isin(fitted, (0, 1)).all():
+    def from_dict(cls, data: dict, *, max_history: int = MAX_HISTORY_LENGTH) -> "EvolvedProxy":
+        """The proxy of :meth:`to_dict`'s output, every field type- and range-checked before anything is
+        built (``max_history``: most iterations the history may span) and checked for consistency
+        (coverage = mean of the fitted flags, history length = iterations, history never rising);
+        ``ValueError`` naming the field otherwise. Non-finite numbers may be the strings "inf" etc."""
+        if not isinstance(data, dict):
+            raise ValueError(f"'evolved' must be an object; got {type(data).__name__}")
+        missing = [k for k in _EVOLVED_KEYS if k not in data]
+        extra = sorted(str(k) for k in data if k not in _EVOLVED_KEYS)
+        if missing or extra:
+            raise ValueError(f"'evolved': missing field(s) {missing}, unknown field(s) {extra}")
+        seed = _count(data["seed"], "seed", 2**64)
+        iterations = _count(data["iterations"], "iterations", max_history + 1)
+        raw_fitted = data["fitted"]
+        if not isinstance(raw_fitted, list) or len(raw_fitted) > MAX_TRAINING_STATES:
+            raise ValueError(f"'fitted' must be a list of at most {MAX_TRAINING_STATES} 0/1 flags")
+        if not all(type(f) is int and f in (0, 1) for f in raw_fitted):
             raise ValueError("'fitted' must be a list of 0/1 flags")
-        return cls(
-            proxy=Proxy.from_dict(data["proxy"]),
-            seed=int(data["seed"]),
-            fitness=float(data["fitness"]),
-            coverage=float(data["coverage"]),
-            fitted=fitted.astype(bool),
-            history=_unsteps(data["history"]),
-            iterations=int(data["iterations"]),
-            seconds=float(data["seconds"]),
-            stopped_by=str(data["stopped_by"]),
-        )
+        fitted = np.array(raw_fitted, dtype=bool)
+        fitness = _json.number(data["fitness"], "'fitness'")
+        coverage = _json.number(data["coverage"], "'coverage'", finite=True)
+        seconds = _json.number(data["seconds"], "'seconds'", finite=True)
+        if np.isnan(fitness):
+            raise ValueError("'fitness' is NaN")
+        if seconds < 0:
+            raise ValueError(f"'seconds' = {seconds!r} is negative")
+        if coverage != (float(fitted.mean()) if fitted.size else coverage):
+            raise ValueError(f"'coverage' = {coverage!r} is not the share of fitted flags ({float(fitted.mean())!r})")
+        stopped_by = data["stopped_by"]
+        if stopped_by not in STOPPED_BY:
+            raise ValueError(f"'stopped_by' must be one of {STOPPED_BY}; got {stopped_by!r}")
+        history = _unsteps(data["history"], max_length=max_history)
+        if history.size != iterations:
+            raise ValueError(f"'history' spans {history.size} iterations, 'iterations' is {iterations}")
+        if np.any(np.diff(history) > 0) or np.isnan(history).any():
+            raise ValueError("'history' must be a best-so-far fitness: never NaN, never rising")
+        return cls(proxy=Proxy.from_dict(data["proxy"]), seed=seed, fitness=fitness, coverage=coverage,
+                   fitted=fitted, history=history, iterations=iterations, seconds=seconds, stopped_by=stopped_by)
+
+
+def _count(value, name: str, bound: int) -> int:
+    if type(value) is not int or not 0 <= value < bound:
+        raise ValueError(f"'{name}' must be an integer in [0, {bound}); got {value!r}")
+    return value
 
 
 def _steps(history: np.ndarray) -> dict:
@@ -78,8 +117,16 @@ def _steps(history: np.ndarray) -> dict:
     return {"length": int(h.size), "at": at.tolist(), "value": h[at].tolist()}
 
 
-def _unsteps(data: dict) -> np.ndarray:
-    n, at, value = int(data["length"]), np.asarray(data["at"], dtype=int), np.asarray(data["value"], dtype=float)
+def _unsteps(data: dict, max_length: int = MAX_HISTORY_LENGTH) -> np.ndarray:
+    if not isinstance(data, dict) or sorted(data) != ["at", "length", "value"]:
+        raise ValueError("'history' must be an object with the fields length, at, value")
+    n, at, value = data["length"], data["at"], data["value"]
+    if type(n) is not int or not 0 <= n <= max_length:
+        raise ValueError(f"'history' length must be an integer in [0, {max_length}]; got {n!r}")
+    if not isinstance(at, list) or not isinstance(value, list) or len(at) > n or not all(type(a) is int for a in at):
+        raise ValueError("'history' steps must be lists of step indices and values inside its length")
+    at = np.array(at, dtype=np.int64)
+    value = np.array([_json.number(v, f"'history' value {k}") for k, v in enumerate(value)], dtype=float)
     if at.shape != value.shape or (n and (at.size == 0 or at[0] != 0)) or np.any(np.diff(at) <= 0) or (at.size and at[-1] >= n):
         raise ValueError("'history' steps must start at 0 and increase inside its length")
     return value[np.searchsorted(at, np.arange(n), side="right") - 1] if n else np.empty(0)

@@ -8,12 +8,12 @@ units; ``inputs="state_action"`` reads them as [x, u] (a Q-function-like P(x, u)
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .. import _json
 from .._checks import check_choice
 from ..plants.plant import Plant
 from ..sngp.expression import Expression
@@ -85,7 +85,10 @@ class Proxy:
 
     @classmethod
     def from_dict(cls, data: dict) -> "Proxy":
-        from ..export.json import from_json
+        """The proxy of :meth:`to_dict`'s output, every field checked (unknown fields rejected); its
+        expression must expand to at most :data:`~casadi_sngp.export.json.MAX_EXPANDED_NODES` tree
+        nodes, since proxies get printed (results, LaTeX)."""
+        from ..export.json import MAX_EXPANDED_NODES, from_json
 
         if not isinstance(data, dict) or data.get("format") != PROXY_FORMAT:
             raise ValueError(f"not a casadi_sngp proxy (format {data.get('format') if isinstance(data, dict) else None!r})")
@@ -93,17 +96,29 @@ class Proxy:
             raise ValueError(f"unsupported proxy version {data.get('version')!r} (this is version {PROXY_VERSION})")
         if "expression" not in data:
             raise ValueError("proxy file has no 'expression'")
-        return cls(expression=from_json(data["expression"]), inputs=data.get("inputs", "next_state"), info=dict(data.get("info", {})))
+        extra = sorted(str(k) for k in data if k not in _PROXY_KEYS)
+        if extra:
+            raise ValueError(f"proxy: unknown field(s) {extra} (allowed: {', '.join(_PROXY_KEYS)})")
+        inputs = data.get("inputs", "next_state")
+        if not isinstance(inputs, str):
+            raise ValueError(f"proxy field 'inputs' must be a string; got {type(inputs).__name__}")
+        info = data.get("info", {})
+        if not isinstance(info, dict):
+            raise ValueError(f"proxy field 'info' must be an object; got {type(info).__name__}")
+        expression = from_json(data["expression"], max_expanded=MAX_EXPANDED_NODES)
+        return cls(expression=expression, inputs=inputs, info=dict(info))
 
     def save(self, path) -> Path:
+        """Write :meth:`to_dict` as strict JSON (non-finite numbers in ``info`` as "inf"/"-inf"/"nan")."""
         path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
+        path.write_text(_json.dumps(self.to_dict(), indent=1))
         return path
 
     @classmethod
     def load(cls, path) -> "Proxy":
-        try:
-            data = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-        return cls.from_dict(data)
+        from ..export.json import MAX_TEXT_BYTES
+
+        return cls.from_dict(_json.read(path, max_bytes=MAX_TEXT_BYTES))
+
+
+_PROXY_KEYS = ("format", "version", "inputs", "info", "expression")

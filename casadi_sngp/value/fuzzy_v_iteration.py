@@ -16,7 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
-from ..plants.plant import Plant
+from ..plants.plant import NonFiniteError, Plant
 from .basis import Grid, make_grid
 from .value_function import ValueFunction
 
@@ -59,6 +59,17 @@ def grid_transitions(plant: Plant, grid: Grid) -> GridTransitions:
     R = plant.reward_all_unchecked(S, plant.actions, Xn)
     phi = [grid.basis(Xn[:, j, :]) for j in range(Xn.shape[1])]
     return GridTransitions(grid=grid, rewards=R, next_states=Xn, phi_next=phi, seconds=time.perf_counter() - t0)
+
+
+def _check_finite_transitions(plant: Plant, tr: GridTransitions) -> None:
+    """Refuse NaN/inf rewards or next states before any sweep (they would spread to every θ entry);
+    the plant raises on its own, this guards transitions handed in ready-made."""
+    for what, values in (("reward", tr.rewards), ("next state", tr.next_states)):
+        finite = np.isfinite(values.reshape(values.shape[0], values.shape[1], -1)).all(axis=2)
+        if not finite.all():
+            i, j = (int(k) for k in np.argwhere(~finite)[0])
+            raise NonFiniteError(f"fuzzy V-iteration on {plant.name}: the {what} is NaN or inf at grid "
+                                 f"{plant.describe(tr.grid.points[i], plant.actions[j])}; refusing to sweep")
 
 
 def _plain(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):
@@ -153,6 +164,7 @@ def fuzzy_v_iteration(
         transitions = grid_transitions(plant, g)
     elif transitions.grid.counts != g.counts:
         raise ValueError(f"transitions were computed on grid {transitions.grid.counts}, not {g.counts}")
+    _check_finite_transitions(plant, transitions)
     t0 = time.perf_counter()
     theta, residuals, ok = _SOLVERS[method](transitions, gamma, epsilon, max_iter, np.zeros(g.n_points))
     seconds = time.perf_counter() - t0

@@ -5,21 +5,28 @@ ranks, a CasADi export and a versioned NPZ file. The value layer imports only th
 
 from __future__ import annotations
 
-import json
+import math
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import _json
 from .._checks import as_batch
 from ..plants.plant import Plant
 from .basis import Grid, make_grid
 
-__all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION", "MAX_GRID_POINTS"]
 
 FORMAT = "casadi_sngp.value_function"
 FORMAT_VERSION = 1
+#: most grid points (θ entries) a value-function file may hold
+MAX_GRID_POINTS = 50_000_000
+#: most bytes of the file's JSON metadata
+_MAX_META_BYTES = 16 * 2**20
+_METHODS = ("plain", "policy")
 
 
 @dataclass(eq=False)
@@ -41,12 +48,30 @@ class ValueFunction:
         """V̂ at a batch of states (n, n_x) → (n,). States outside the grid are wrapped/clipped first."""
         return self.grid.basis(as_batch(X, self.grid.n_dims, "X")) @ self.theta
 
-    def check_plant(self, plant: Plant) -> None:
-        """Refuse a plant whose state dimension differs from the grid's."""
+    def check_plant(self, plant: Plant, *, strict: bool = False) -> None:
+        """Refuse a plant whose state dimension differs from the grid's; with ``strict``, also one that
+        is not the plant this value function was computed for (name, grid bounds and wrapping, and the
+        physical parameters and action set when the metadata records them)."""
         if self.grid.n_dims != plant.n_states:
             raise ValueError(
                 f"value function has {self.grid.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}"
             )
+        if not strict:
+            return
+        if self.plant_name != plant.name:
+            raise ValueError(f"value function was computed for plant {self.plant_name!r}, not {plant.name!r}")
+        wrap = tuple(b == "wrap" for b in plant.boundary)
+        if not (np.array_equal(self.grid.lower, plant.state_lower) and np.array_equal(self.grid.upper, plant.state_upper)
+                and tuple(self.grid.wrap) == wrap):
+            raise ValueError(f"value function's grid ({self.grid.lower.tolist()} .. {self.grid.upper.tolist()}, wrap "
+                             f"{list(self.grid.wrap)}) is not plant {plant.name!r}'s state domain "
+                             f"({plant.state_lower.tolist()} .. {plant.state_upper.tolist()}, wrap {list(wrap)})")
+        params = self.metadata.get("params")
+        if params is not None and params != _json.encode(dict(plant.params)):
+            raise ValueError(f"value function was computed for parameters {params}, plant {plant.name!r} has {dict(plant.params)}")
+        actions = self.metadata.get("actions")
+        if actions is not None and actions != plant.actions.tolist():
+            raise ValueError(f"value function was computed for actions {actions}, plant {plant.name!r} has {plant.actions.tolist()}")
 
     def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
         """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)) for every state of X (n, n_x) and every candidate
@@ -89,6 +114,8 @@ class ValueFunction:
 
     # ------------------------------------------------------------------ files
     def save(self, path) -> Path:
+        """Write a versioned NPZ: θ, the residuals and the metadata as strict JSON (non-finite numbers
+        as the strings "inf"/"-inf"/"nan")."""
         path = Path(path)
         meta = {
             "format": FORMAT,
@@ -108,46 +135,129 @@ class ValueFunction:
             "metadata": self.metadata,
         }
         with open(path, "wb") as fh:
-            np.savez_compressed(fh, theta=self.theta, residuals=self.residuals, meta=np.array(json.dumps(meta)))
+            np.savez_compressed(fh, theta=self.theta, residuals=self.residuals, meta=np.array(_json.dumps(meta)))
         return path
 
     @classmethod
-    def load(cls, path) -> "ValueFunction":
+    def load(cls, path, plant: Plant | None = None) -> "ValueFunction":
+        """Read a file written by :meth:`save`, checking every field: finite θ of the grid's shape,
+        0 < γ < 1, ε > 0, the grid's size (at most :data:`MAX_GRID_POINTS` points, checked before θ is
+        read); with ``plant``, that the file was computed for it (:meth:`check_plant` with
+        ``strict=True``). ``ValueError`` naming the file and the field otherwise."""
         if not Path(path).is_file():
             raise ValueError(f"{path}: no such value-function file")
         try:
             with np.load(Path(path), allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"]))
-                theta = np.asarray(data["theta"], dtype=float)
-                residuals = np.asarray(data["residuals"], dtype=float)
-        except (KeyError, ValueError, OSError) as exc:
+                if sorted(data.files) != ["meta", "residuals", "theta"]:
+                    raise ValueError(f"arrays {sorted(data.files)}, expected meta, residuals, theta")
+                raw = data["meta"]
+                if raw.dtype.kind != "U" or raw.shape != () or raw.nbytes > 4 * _MAX_META_BYTES:
+                    raise ValueError("'meta' must be one JSON string")
+                meta = _json.loads(str(raw), where="meta", max_bytes=_MAX_META_BYTES)
+                if not isinstance(meta, dict):
+                    raise ValueError("'meta' must be a JSON object")
+                if meta.get("format") != FORMAT:
+                    raise ValueError(f"format is {meta.get('format')!r}, expected {FORMAT!r}")
+                if meta.get("version") != FORMAT_VERSION:
+                    raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FORMAT_VERSION})")
+                grid = _grid(meta)
+                theta, residuals = np.asarray(data["theta"]), np.asarray(data["residuals"])
+        except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
             raise ValueError(f"{path}: not a casadi_sngp value-function file ({exc})") from exc
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{path}: format is {meta.get('format')!r}, expected {FORMAT!r}")
-        if meta.get("version") != FORMAT_VERSION:
-            raise ValueError(f"{path}: unsupported version {meta.get('version')!r} (this is version {FORMAT_VERSION})")
-        try:
-            g = meta["grid"]
-            grid = make_grid(g["lower"], g["upper"], g["counts"], g["wrap"])
-            if theta.shape != (grid.n_points,):
-                raise ValueError(f"theta has shape {theta.shape}, grid has {grid.n_points} points")
-            return cls(
-                theta=theta,
-                grid=grid,
-                plant_name=str(meta["plant"]),
-                gamma=float(meta["gamma"]),
-                epsilon=float(meta["epsilon"]),
-                iterations=int(meta["iterations"]),
-                converged=bool(meta["converged"]),
-                residuals=residuals,
-                method=str(meta["method"]),
-                metadata=dict(meta.get("metadata", {})),
-            )
         except KeyError as exc:
             raise ValueError(f"{path}: missing field {exc}") from exc
+        try:
+            vf = cls(theta=_theta(theta, grid), grid=grid, plant_name=_text(meta["plant"], "plant"),
+                     gamma=_number(meta["gamma"], "gamma", 0.0, 1.0), epsilon=_number(meta["epsilon"], "epsilon", 0.0),
+                     iterations=_count(meta["iterations"], "iterations"), converged=_flag(meta["converged"], "converged"),
+                     residuals=_residuals(residuals), method=_method(meta["method"]), metadata=_metadata(meta.get("metadata", {})))
+        except KeyError as exc:
+            raise ValueError(f"{path}: missing field {exc}") from exc
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        if plant is not None:
+            try:
+                vf.check_plant(plant, strict=True)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+        return vf
 
     def __repr__(self) -> str:
         return (
             f"ValueFunction({self.plant_name!r}, grid={self.grid.counts}, gamma={self.gamma}, "
             f"method={self.method!r}, iterations={self.iterations}, converged={self.converged})"
         )
+
+
+# ---------------------------------------------------------------------- field checks of load()
+def _grid(meta: dict) -> Grid:
+    g = meta["grid"]
+    if not isinstance(g, dict):
+        raise ValueError("'grid' must be an object")
+    counts = g["counts"]
+    if not isinstance(counts, list) or not counts or not all(type(c) is int for c in counts):
+        raise ValueError(f"grid counts must be a list of integers; got {str(counts)[:80]}")
+    # (counts below 2 are make_grid's to refuse)
+    if math.prod(max(c, 1) for c in counts) > MAX_GRID_POINTS:
+        raise ValueError(f"grid of {math.prod(counts)} points is larger than {MAX_GRID_POINTS}")
+    for name in ("lower", "upper", "wrap"):
+        if not isinstance(g[name], list) or len(g[name]) != len(counts):
+            raise ValueError(f"grid {name} must be a list of {len(counts)} entries")
+    if not all(isinstance(w, bool) for w in g["wrap"]):
+        raise ValueError("grid wrap must be a list of true/false")
+    lower = [_number(v, "grid lower") for v in g["lower"]]
+    upper = [_number(v, "grid upper") for v in g["upper"]]
+    return make_grid(lower, upper, counts, g["wrap"])
+
+
+def _theta(theta: np.ndarray, grid: Grid) -> np.ndarray:
+    if theta.dtype.kind not in "fiu" or theta.shape != (grid.n_points,):
+        raise ValueError(f"theta has shape {theta.shape}, grid has {grid.n_points} points (numbers expected, got {theta.dtype})")
+    theta = theta.astype(float)
+    if not np.isfinite(theta).all():
+        raise ValueError(f"theta holds NaN or inf (first at index {int(np.flatnonzero(~np.isfinite(theta))[0])})")
+    return theta
+
+
+def _residuals(residuals: np.ndarray) -> np.ndarray:
+    if residuals.dtype.kind not in "fiu" or residuals.ndim != 1 or np.isnan(residuals.astype(float)).any():
+        raise ValueError("residuals must be a 1-D array of numbers (no NaN)")
+    return residuals.astype(float)
+
+
+def _number(value, name: str, low: float | None = None, high: float | None = None) -> float:
+    x = _json.number(value, name, finite=True)
+    if (low is not None and not x > low) or (high is not None and not x < high):
+        bounds = f"in ({low:g}, {high:g})" if high is not None else f"> {low:g}"
+        raise ValueError(f"{name} must be {bounds}; got {x!r}")
+    return x
+
+
+def _count(value, name: str) -> int:
+    if type(value) is not int or value < 0:
+        raise ValueError(f"{name} must be an integer >= 0; got {value!r}")
+    return value
+
+
+def _flag(value, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be true or false; got {value!r}")
+    return value
+
+
+def _text(value, name: str) -> str:
+    if not isinstance(value, str):
+        raise ValueError(f"{name} must be a string; got {value!r}")
+    return value
+
+
+def _method(value) -> str:
+    if value not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}; got {value!r}")
+    return value
+
+
+def _metadata(value) -> dict:
+    if not isinstance(value, dict):
+        raise ValueError("metadata must be an object")
+    return dict(value)

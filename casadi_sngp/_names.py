@@ -1,0 +1,48 @@
+"""Names of states, actions and expression variables: identifiers of a documented pattern.
+
+A name travels into SymPy symbols, the ``expression`` strings of ``results.json`` (which users parse),
+LaTeX, C and JSON files, so it must be harmless in all of them: it matches :data:`NAME_PATTERN`
+(a letter, then up to 31 letters, digits or underscores) and is none of :data:`RESERVED_NAMES`
+(Python keywords, and the SymPy names that the printed expressions use or that ``parse_expr``'s
+number handling calls, which a variable of that name would shadow). Plants, the JSON expression
+format, proxies, checkpoints and results all check names with :func:`check_names`.
+"""
+
+from __future__ import annotations
+
+import keyword
+import re
+
+__all__ = ["NAME_PATTERN", "RESERVED_NAMES", "check_name", "check_names"]
+
+NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,31}$"
+_NAME = re.compile(NAME_PATTERN)
+
+#: the functions and atoms ``str(to_sympy(...))`` prints, the constructors ``sympy.parse_expr`` emits for
+#: numbers, and SymPy's one-letter / constant singletons (E = e, I = √-1, pi, oo, zoo, nan)
+_SYMPY_RESERVED = ("Abs", "And", "Or", "Not", "ITE", "Piecewise", "Min", "Max", "exp", "log", "sin", "sqrt",
+                   "Float", "Integer", "Rational", "Symbol", "E", "I", "pi", "oo", "zoo", "nan")
+RESERVED_NAMES = frozenset(keyword.kwlist) | frozenset(_SYMPY_RESERVED)
+
+
+def check_name(name, what: str = "name") -> str:
+    """``name`` if it is a valid identifier (:data:`NAME_PATTERN`, not reserved); else ``ValueError``."""
+    if not isinstance(name, str) or not _NAME.match(name):
+        shown = repr(name) if len(repr(name)) <= 60 else repr(name)[:57] + "..."
+        raise ValueError(f"{what} {shown} is not a valid name: names must match {NAME_PATTERN} "
+                         "(a letter, then up to 31 letters, digits or underscores)")
+    if name in RESERVED_NAMES:
+        raise ValueError(f"{what} {name!r} is reserved (a Python keyword or a SymPy name the printed expressions "
+                         "use); choose another name")
+    return name
+
+
+def check_names(names, what: str = "name") -> tuple[str, ...]:
+    """Every name valid (:func:`check_name`, reported as ``what[k]``) and no name twice; the names as a tuple."""
+    names = tuple(names)
+    for k, name in enumerate(names):
+        check_name(name, f"{what}[{k}]")
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"{what} must be unique; duplicated: {dup}")
+    return names
