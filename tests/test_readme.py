@@ -1,5 +1,6 @@
 """The README's examples run as written (at the README's own small budgets)."""
 
+import ast
 import re
 from pathlib import Path
 
@@ -23,3 +24,11 @@ def test_your_own_plant_example_runs(tmp_path, monkeypatch, capsys):
     printed = capsys.readouterr().out.splitlines()
     assert printed[0].endswith(f"coverage {run.results.best_proxy.coverage:.1%}")
     assert float(printed[1].split()[1]) == run.results.baseline.evaluation.average_return
+
+
+def test_reading_results_safely_example_runs(monkeypatch, capsys):
+    monkeypatch.chdir(README.parent)
+    exec(compile(_python_block("Reading results safely"), "README.md", "exec"), {})
+    names, variables = capsys.readouterr().out.strip().split("] ")
+    # the parsed string uses exactly the graph's variables (magman: y, v)
+    assert ast.literal_eval(names + "]") == sorted(ast.literal_eval(variables)) == ["v", "y"]

@@ -22,6 +22,8 @@ V1 = Path(__file__).parent / "data" / "results_v1_magman.json"
 
 def _small_results(paper=None) -> ExperimentResults:
     from casadi_sngp.experiment.results import ProxyRecord
+    from casadi_sngp.proxy.proxy import Proxy
+    from casadi_sngp.sngp.expression import Expression, ExprNode
 
     rng = np.random.default_rng(0)
     base = -rng.uniform(50, 100, 6)
@@ -32,7 +34,8 @@ def _small_results(paper=None) -> ExperimentResults:
     proxies = []
     for k in range(2):
         methods = {m: split(base * (1 - 0.1 * (k + 1) * (j + 1) / 4)) for j, m in enumerate(METHODS)}
-        proxies.append(ProxyRecord(seed=k, expression=f"x{k}", expression_graph={"k": k}, coverage=0.5 + 0.1 * k,
+        graph = Proxy(Expression((ExprNode("var", var=k),), ("p", "v"))).to_dict()  # P = p, then P = v
+        proxies.append(ProxyRecord(seed=k, expression=("p", "v")[k], expression_graph=graph, coverage=0.5 + 0.1 * k,
                                    fitness=10.0 - k, iterations=100, stopped_by="iterations", seconds=1.0, methods=methods))
     return ExperimentResults(
         benchmark="toy", state_names=("p", "v"), action_names=("a",), n_sims=3,

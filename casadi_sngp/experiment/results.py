@@ -8,11 +8,18 @@ that is missing or of the wrong type).
 Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's) and the methods
 Raw, Hybrid, HybridGrid; version 2 nests the SNGP settings under ``config.sngp`` and adds the method
 RawGrid, the trivial-proxy ``ablations`` and the proxy ``selection`` record. Both load.
+
+Strict JSON: ``results.json`` holds no NaN/Infinity tokens; a non-finite number (a P_r of a run whose
+method return is 0, an infinite fitness) is written as one of the strings ``"inf"``, ``"-inf"``,
+``"nan"`` and read back as that float (files with the bare tokens, written before, load too).
+The loader checks the names (:data:`casadi_sngp._names.NAME_PATTERN`), every proxy's expression graph
+(:meth:`casadi_sngp.proxy.Proxy.from_dict`: names, sizes) and that every ``expression`` string is a
+formula over the state names only (:func:`casadi_sngp.export.sympy.check_expression_text`), so the
+strings of a loaded file are safe for :func:`casadi_sngp.export.sympy.parse_expression`.
 """
 
 from __future__ import annotations
 
-import json
 import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,11 +27,17 @@ from typing import Any
 
 import numpy as np
 
+from .. import _json
+from .._names import check_names
+
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
     "CeilingSummary", "ProxyRecord", "AblationRecord", "ExperimentResults", "validate_results", "load_results",
-    "VERSION_1_METHODS",
+    "VERSION_1_METHODS", "MAX_RESULTS_BYTES",
 ]
+
+#: most bytes a results.json may hold
+MAX_RESULTS_BYTES = 512 * 2**20
 
 RESULTS_FORMAT = "casadi_sngp.reproduce"
 RESULTS_VERSION = 2
@@ -286,17 +299,18 @@ class ExperimentResults:
         )
 
     def save(self, path) -> Path:
+        """Write ``results.json`` as strict JSON (non-finite numbers as "inf"/"-inf"/"nan")."""
         path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
+        path.write_text(_json.dumps(self.to_dict(), indent=1))
         return path
 
 
 def load_results(path) -> ExperimentResults:
-    """Read a ``results.json`` (any supported version)."""
+    """Read a ``results.json`` (any supported version; size and nesting bounded before parsing)."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = _json.read(path, max_bytes=MAX_RESULTS_BYTES)
+    except ValueError as exc:
         raise ValueError(f"cannot read results file {str(path)!r}: {exc}") from exc
     return ExperimentResults.from_dict(data)
 
@@ -310,7 +324,7 @@ def _need(obj, key, kind, where):
         raise ValueError(f"results.json: missing field {where}{key}")
     value = obj[key]
     if kind is numbers.Real:
-        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)) or (isinstance(value, str) and value in _json.NONFINITE)
     else:
         ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
     if not ok:
@@ -325,6 +339,8 @@ def _need_summary(rec, where: str, runs: int | None = None) -> None:
         values = _need(rec, key, list, where)
         if runs is not None and len(values) != runs:
             raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
+        for k, v in enumerate(values):
+            _json.number(v, f"results.json: {where}{key}[{k}]")
 
 
 def _need_methods(rec: dict, where: str, methods: tuple[str, ...], runs: int) -> None:
@@ -343,8 +359,13 @@ def validate_results(data: dict) -> dict:
         raise ValueError(f"results.json: format must be {RESULTS_FORMAT!r}")
     if _need(data, "version", int, "") not in SUPPORTED_VERSIONS:
         raise ValueError(f"results.json: unsupported version {data['version']!r} (this version reads {SUPPORTED_VERSIONS})")
+    from ..export.sympy import check_expression_text
+    from ..proxy.proxy import Proxy
+
     _need(data, "benchmark", str, "")
     names = _need(data, "state_names", list, "")
+    check_names(names, "results.json: state_names")
+    check_names(data.get("action_names", []), "results.json: action_names")
     n = _need(data, "n_sims", int, "")
     states = _need(data, "initial_states", list, "")
     if len(states) != n or any(not isinstance(s, list) or len(s) != len(names) for s in states):
@@ -359,8 +380,12 @@ def validate_results(data: dict) -> dict:
     for k, p in enumerate(proxies):
         where = f"proxies[{k}]."
         _need(p, "seed", int, where)
-        _need(p, "expression", str, where)
-        _need(p, "expression_graph", dict, where)
+        expression = _need(p, "expression", str, where)
+        try:
+            graph = Proxy.from_dict(_need(p, "expression_graph", dict, where))
+            check_expression_text(expression, graph.expression.variables)
+        except ValueError as exc:
+            raise ValueError(f"results.json: {where}expression: {exc}") from None
         _need(p, "coverage", numbers.Real, where)
         _need(p, "fitness", numbers.Real, where)
         _need(p, "iterations", int, where)
@@ -374,6 +399,11 @@ def validate_results(data: dict) -> dict:
     if data["version"] >= 2:
         for name, a in _need(data, "ablations", dict, "").items():
             _need(a, "coverage", numbers.Real, f"ablations.{name}.")
+            if isinstance(a.get("expression"), str):
+                try:
+                    check_expression_text(a["expression"], names)
+                except ValueError as exc:
+                    raise ValueError(f"results.json: ablations.{name}.expression: {exc}") from None
             _need_methods(a, f"ablations.{name}.", methods_needed, n)
         if data.get("selection") is not None:
             selection = _need(data, "selection", dict, "")

@@ -5,6 +5,11 @@ The displayed numbers are *rounded* to ``precision`` significant digits for read
 is therefore a display format, not an exact one. Use :func:`casadi_sngp.export.to_json`,
 :func:`to_c` or :func:`to_sympy` for exact values.
 
+Names: every variable name must match :data:`casadi_sngp._names.NAME_PATTERN` (letters, digits,
+underscores) and not be reserved, else ``ValueError``, so no name reaches the LaTeX source raw: SymPy
+prints such a name as letters and digits, Greek-letter and accent macros (``alpha`` → ``\\alpha``,
+``xdot`` → ``\\dot{x}``) and sub-/superscripts only — never ``\\input``, ``\\write18`` or a stray brace.
+
 Printing is a tree walk: a heavily shared DAG (a sub-expression used many times, nested) prints with
 every use expanded, so the string (and the time to build it) can grow exponentially with the nesting.
 """
@@ -14,6 +19,8 @@ from __future__ import annotations
 import sympy
 
 from casadi_sngp._checks import check_positive_int
+from casadi_sngp._names import check_names
+from casadi_sngp.sngp.expression import as_expression
 
 from .sympy import to_sympy
 
@@ -26,6 +33,7 @@ def to_latex(model, *, fold_constants: bool = True, precision: int = 4) -> str:
     ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
     :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
     check_positive_int(precision, "precision")
+    check_names(as_expression(model).variables, "variables")
     e = to_sympy(model, fold_constants=fold_constants)
     rounded = e.xreplace({f: sympy.Float(f, precision) for f in e.atoms(sympy.Float)})
     return sympy.latex(rounded)

@@ -34,15 +34,19 @@
 
 from __future__ import annotations
 
+import io
+import tokenize
 from typing import Callable
 
 import numpy as np
 import sympy
 
+from casadi_sngp._names import check_names
 from casadi_sngp.sngp.expression import as_expression, build_graph, check_variable_names, constant_values
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
-__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable"]
+__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable", "parse_expression", "check_expression_text",
+           "PARSE_NAMES", "MAX_EXPRESSION_CHARS"]
 
 
 def _ite_to_and_or(e):
@@ -172,3 +176,57 @@ def _numerically_equal(a, b, symbols, *, n: int = 256, rtol: float = 1e-9) -> bo
     if not np.all(np.isfinite(yb[ok])):
         return False
     return bool(np.allclose(yb[ok], ya[ok], rtol=rtol, atol=rtol * (1.0 + np.max(np.abs(ya[ok]), initial=0.0))))
+
+
+# ----------------------------------------------------------------------------- reading printed expressions
+#: the names ``str(to_sympy(...))`` prints besides the variables (every one a SymPy function or atom)
+PARSE_NAMES: dict[str, object] = {
+    "Abs": sympy.Abs, "Piecewise": sympy.Piecewise, "Min": sympy.Min, "Max": sympy.Max, "exp": sympy.exp,
+    "log": sympy.log, "sin": sympy.sin, "sqrt": sympy.sqrt, "And": sympy.And, "Or": sympy.Or, "Not": sympy.Not,
+    "ITE": sympy.ITE, "True": sympy.true, "False": sympy.false, "oo": sympy.oo, "zoo": sympy.zoo, "nan": sympy.nan,
+}
+_PARSE_OPS = frozenset("+ - * / ** ( ) , < > <= >= == != & | ~".split())
+_SKIP = (tokenize.ENCODING, tokenize.NEWLINE, tokenize.NL, tokenize.ENDMARKER)
+#: longest expression string :func:`parse_expression` reads
+MAX_EXPRESSION_CHARS = 2_000_000
+
+
+def check_expression_text(text: str, variables) -> None:
+    """``ValueError`` unless ``text`` consists only of numbers, the operators SymPy prints, the names of
+    ``variables`` and :data:`PARSE_NAMES` — so no attribute access, no call of anything else, no string:
+    nothing that ``eval`` (which ``sympy.parse_expr`` uses) could turn into code."""
+    if not isinstance(text, str):
+        raise ValueError(f"an expression must be a string; got {type(text).__name__}")
+    if len(text) > MAX_EXPRESSION_CHARS:
+        raise ValueError(f"expression of {len(text)} characters is longer than {MAX_EXPRESSION_CHARS}")
+    names = set(check_names(variables, "variables")) | set(PARSE_NAMES)
+    try:
+        tokens = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    except (tokenize.TokenError, SyntaxError) as exc:
+        raise ValueError(f"expression is not a formula: {exc}") from None
+    for tok in tokens:
+        if tok.type in _SKIP:
+            continue
+        ok = ((tok.type == tokenize.NUMBER and "j" not in tok.string.lower() and "_" not in tok.string)
+              or (tok.type == tokenize.OP and tok.string in _PARSE_OPS)
+              or (tok.type == tokenize.NAME and tok.string in names))
+        if not ok:
+            raise ValueError(f"expression holds {tok.string!r} at column {tok.start[1]}: only numbers, + - * / ** "
+                             "( ) , comparisons, & | ~, the variables and " + ", ".join(PARSE_NAMES) + " may appear")
+
+
+def parse_expression(text: str, variables) -> sympy.Expr:
+    """The SymPy expression of an ``expression`` string of ``results.json`` (``str(to_sympy(...))``),
+    read safely: the text is checked first (:func:`check_expression_text`), then parsed by
+    ``sympy.parse_expr`` in a namespace of only the variables (real symbols) and :data:`PARSE_NAMES`,
+    with ``evaluate=False`` so no arithmetic runs while parsing (a crafted ``9**9**9**9`` costs
+    nothing). Numerically equal to the printed expression (whose numbers are rounded to 15 digits);
+    for the exact graph use ``Proxy.from_dict(record["expression_graph"])``."""
+    from sympy.parsing.sympy_parser import parse_expr
+
+    check_expression_text(text, variables)
+    local = {name: sympy.Symbol(name, real=True) for name in variables}
+    # the constructors parse_expr's transformed code calls (not reachable from the checked text)
+    built = ("Float", "Integer", "Rational", "Symbol", "Add", "Mul", "Pow", "Lt", "Gt", "Le", "Ge", "Eq", "Ne", "Xor")
+    namespace = {**PARSE_NAMES, **{name: getattr(sympy, name) for name in built}, "__builtins__": {}}
+    return parse_expr(text, local_dict=local, global_dict=namespace, evaluate=False)
