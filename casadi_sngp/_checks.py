@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import difflib
+import os
+import tempfile
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 
 import numpy as np
 
 __all__ = [
     "UnknownKeywordError", "check_kwargs", "did_you_mean", "as_batch", "check_positive_int", "check_number",
-    "is_real", "check_finite", "check_choice",
+    "is_real", "check_finite", "check_choice", "check_output_dir", "check_output_file",
 ]
 
 
@@ -97,3 +100,31 @@ def check_choice(value, choices: Iterable[str], name: str) -> None:
     choices = tuple(choices)
     if value not in choices:
         raise ValueError(f"{name} must be one of {choices}; got {value!r}")
+
+
+def check_output_dir(path) -> Path:
+    """``path`` as a directory this process can write (created if missing), checked before any work."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"output directory {str(out)!r} cannot be written: {exc.strerror or exc}") from exc
+    return out
+
+
+def check_output_file(path) -> Path:
+    """``path`` as a file that can be written: not a directory, in an existing, writable directory
+    (nothing is created), checked before any work."""
+    out = Path(path)
+    parent = out.parent
+    if out.is_dir():
+        reason = "it is a directory"
+    elif not parent.is_dir():
+        reason = f"no such directory {str(parent)!r}"
+    elif (out.exists() and not os.access(out, os.W_OK)) or not os.access(parent, os.W_OK | os.X_OK):
+        reason = "permission denied"
+    else:
+        return out
+    raise ValueError(f"cannot write {str(out)!r}: {reason}")

@@ -52,20 +52,26 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .experiment._parallel import Terminated, sigterm_raises
+
     args = _parser().parse_args(argv)
+    commands = {"reproduce": _reproduce, "export": _export, "design": _design, "controller": _controller,
+                "value": _value}
     try:
-        if args.command == "reproduce":
-            return _reproduce(args)
-        if args.command == "export":
-            return _export(args)
-        if args.command == "design":
-            return _design(args)
-        if args.command == "controller":
-            return _controller(args)
-        return _value(args)
+        # SIGTERM unwinds like Ctrl-C, so the workers are stopped and the finished proxies kept
+        with sigterm_raises():
+            return commands[args.command](args)
     except ValueError as exc:
         print(f"casadi-sngp: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        import signal
+
+        number = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        out = getattr(args, "out_dir", None)
+        kept = f"; finished proxies are kept in {out}/checkpoints: run the same command again to resume" if out else ""
+        print(f"casadi-sngp: interrupted by {number.name}{kept}", file=sys.stderr)
+        return 128 + int(number)
 
 
 def _run_pipeline(args, run, target, name: str) -> int:
@@ -77,6 +83,7 @@ def _run_pipeline(args, run, target, name: str) -> int:
 
     settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
     settings.setdefault("out", f"runs/{name}")
+    args.out_dir = settings["out"]  # for the message of an interrupted run
     result = run(target, **settings)
     print(format_table(result.results))
     print(f"artifacts in {settings['out']}/")
@@ -155,11 +162,11 @@ def load_proxy_file(path):
 def _export(args) -> int:
     from pathlib import Path
 
-    proxy = load_proxy_file(args.proxy)
+    from ._checks import check_output_file
+
     if args.output is not None:
-        out = Path(args.output)
-        if out.is_dir() or not out.parent.is_dir():
-            raise ValueError(f"cannot write {str(out)!r}: " + ("it is a directory" if out.is_dir() else "no such directory"))
+        check_output_file(args.output)
+    proxy = load_proxy_file(args.proxy)
     if args.to == "sympy":
         from .export.sympy import to_sympy
 
@@ -180,9 +187,16 @@ def _export(args) -> int:
     if args.output is None:
         sys.stdout.write(text)
     else:
-        Path(args.output).write_text(text)
+        _write(Path(args.output), text)
         print(f"wrote {args.output}", file=sys.stderr)
     return 0
+
+
+def _write(path, text: str) -> None:
+    try:
+        path.write_text(text)
+    except OSError as exc:
+        raise ValueError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
 
 
 def _controller(args) -> int:
@@ -190,6 +204,7 @@ def _controller(args) -> int:
     import json
     from pathlib import Path
 
+    from ._checks import check_output_dir
     from .experiment.config import ReproduceConfig
     from .experiment.results import load_results
     from .plants import PLANTS
@@ -201,6 +216,7 @@ def _controller(args) -> int:
     run = Path(args.run_dir)
     if not run.is_dir():
         raise ValueError(f"{str(run)!r} is not a run directory")
+    out = check_output_dir(args.output if args.output is not None else run / f"controller_{args.policy}")
     for name in ("results.json", "best_proxy.json", "value_function.npz"):
         if not (run / name).is_file():
             raise ValueError(f"{str(run)!r} has no {name}: not a complete run directory")
@@ -217,24 +233,24 @@ def _controller(args) -> int:
     if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
         raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
     source, header = controller_for(plant, proxy, args.policy, vf, weighting=cfg.weighting, grid_points=cfg.grid_points)
-    out = Path(args.output) if args.output is not None else run / f"controller_{args.policy}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "csngp_controller.c").write_text(source)
-        (out / "csngp_controller.h").write_text(header)
-    except OSError as exc:
-        raise ValueError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from exc
+    _write(out / "csngp_controller.c", source)
+    _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)
     return 0
 
 
 def _value(args) -> int:
+    from ._checks import check_output_file
     from .plants import get_plant
     from .value import fuzzy_v_iteration
 
+    target = check_output_file(args.out or f"{args.benchmark}_value.npz")
     plant = get_plant(args.benchmark)
     vf = fuzzy_v_iteration(plant, method=args.method)
-    path = vf.save(args.out or f"{args.benchmark}_value.npz")
+    try:
+        path = vf.save(target)
+    except OSError as exc:
+        raise ValueError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from exc
     print(f"{vf!r}\nsaved {path}")
     return 0
 

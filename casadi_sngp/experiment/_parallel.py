@@ -1,16 +1,68 @@
-"""Independent tasks of an experiment, in this process or on joblib workers, with a tqdm progress bar.
+"""Independent tasks of an experiment: in this process, on joblib's (loky's) worker processes, or on a
+Dask cluster, through one code path, with a tqdm progress bar.
 
-Every task is a pure function of its arguments, so the results (returned in task order) do not depend
-on the number of workers.
+Every task is a pure function of its arguments, so the results (returned in task order) depend neither
+on the number of workers nor on the backend. Results come back to this process as they complete;
+``on_result(index, result)`` runs here for each (so files such as checkpoints are written by the
+parent, which is also the only process that needs the output directory).
+
+On any exception while tasks run — ``KeyboardInterrupt`` from SIGINT, :class:`Terminated` from SIGTERM
+(see :func:`sigterm_raises`) or a task's own error — the pending tasks are cancelled and the workers
+this module started are killed before the exception propagates: no worker outlives an interrupted run.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
-from typing import Any, Callable, Iterable, Sequence
+import threading
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["worker_count", "run_tasks", "progress_bar"]
+__all__ = ["BACKENDS", "DASK_EXTRA", "Terminated", "Workers", "worker_count", "run_tasks", "progress_bar",
+           "sigterm_raises", "require_backend"]
+
+#: ``--backend``: joblib's loky process pool on this machine, or a Dask (distributed) cluster
+BACKENDS = ("joblib", "dask")
+#: what installs the Dask backend
+DASK_EXTRA = 'pip install "casadi-sngp[dask]"'
+#: thread pools of native libraries inside a worker process: the workers are the parallelism
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
+                     "NUMEXPR_NUM_THREADS")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread (a ``KeyboardInterrupt``, so it unwinds like Ctrl-C)."""
+
+    signal_number = signal.SIGTERM
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`Terminated` in the main thread (instead of ending the process
+    on the spot, which would orphan the workers); the previous handler is restored on exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def require_backend(backend: str) -> None:
+    """A ``ValueError`` naming what to install when ``backend`` cannot run here."""
+    if backend == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ValueError(f"backend 'dask' needs Dask's distributed scheduler: {DASK_EXTRA}") from None
 
 
 def worker_count(jobs: int | None, tasks: int) -> int:
@@ -27,6 +79,159 @@ def progress_bar(total: int, desc: str, enabled: bool = True):
     return tqdm(total=total, desc=desc, file=sys.stderr)
 
 
+class Workers:
+    """Where tasks run, open for the duration of a ``with`` block (one run shares it between its stages).
+
+    ``backend="joblib"``: ``jobs`` loky worker processes (None: one per core), started when first needed;
+    with one worker (or one task) the tasks run in this process. ``backend="dask"``: the Dask scheduler
+    at ``scheduler`` (its workers are the cluster's), or without one a ``distributed.LocalCluster`` of
+    ``jobs`` single-threaded worker processes on 127.0.0.1, started here and closed on exit.
+    """
+
+    def __init__(self, jobs: int | None = None, backend: str = "joblib", scheduler: str | None = None):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+        if scheduler is not None and backend != "dask":
+            raise ValueError("a scheduler address needs the Dask backend (--backend dask)")
+        require_backend(backend)
+        self.backend, self.scheduler = backend, scheduler
+        self._jobs = jobs if jobs is not None else (os.cpu_count() or 1)
+        self._executor = None
+        self._client = None
+        self._cluster = None
+
+    # ------------------------------------------------------------------ lifetime
+    def __enter__(self) -> "Workers":
+        if self.backend == "dask":
+            self._connect()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(kill=exc_type is not None)
+
+    def close(self, kill: bool = False) -> None:
+        """Stop what this object started (``kill``: without waiting for running tasks)."""
+        if self._executor is not None:
+            executor, self._executor = self._executor, None
+            executor.shutdown(wait=True, kill_workers=kill)
+        if self._client is not None:
+            client, self._client = self._client, None
+            client.close()
+        if self._cluster is not None:
+            cluster, self._cluster = self._cluster, None
+            cluster.close()
+
+    def _connect(self) -> None:
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        try:
+            if self.scheduler is None:
+                self._cluster = LocalCluster(n_workers=self._jobs, threads_per_worker=1, processes=True,
+                                             host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(self.scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            self.close(kill=True)
+            where = "start a local Dask cluster" if self.scheduler is None else f"reach the Dask scheduler at {self.scheduler!r}"
+            raise ValueError(f"cannot {where}: {exc}") from exc
+
+    @property
+    def size(self) -> int:
+        """How many tasks run at once: the loky workers, or the Dask cluster's worker threads."""
+        if self.backend == "dask":
+            if self._client is None:
+                self._connect()
+            return max(1, sum(self._client.nthreads().values()))
+        return self._jobs
+
+    # ------------------------------------------------------------------ running
+    def map(
+        self,
+        function: Callable[..., Any],
+        tasks: Sequence[tuple],
+        *,
+        progress: bool = False,
+        desc: str = "",
+        postfix: Callable[[Any], dict] | None = None,
+        on_result: Callable[[int, Any], None] | None = None,
+    ) -> list[Any]:
+        """``[function(*args) for args in tasks]``; the bar and ``on_result(index, result)`` follow the
+        tasks as they complete (in any order); the list is in task order."""
+        tasks = list(tasks)
+        if not tasks:
+            return []
+        in_process = self.backend == "joblib" and min(self._jobs, len(tasks)) <= 1
+        workers = 1 if in_process else min(self.size, len(tasks))
+        label = f"{desc} ({workers} {self.backend + ' ' if self.backend == 'dask' else ''}worker{'s' if workers > 1 else ''})"
+        bar = progress_bar(len(tasks), label if desc else "", progress)
+        out: list[Any] = [None] * len(tasks)
+        completed = ((k, function(*args)) for k, args in enumerate(tasks)) if in_process else (
+            self._dask(function, tasks) if self.backend == "dask" else self._loky(function, tasks))
+        try:
+            for index, result in completed:
+                out[index] = result
+                if on_result is not None:
+                    on_result(index, result)
+                if bar is not None:
+                    bar.update(1)
+                    if postfix is not None:
+                        bar.set_postfix(postfix(result))
+        except BaseException:
+            # raised here rather than inside the generator (e.g. by a signal during on_result): closing
+            # it runs its clean-up, which cancels the tasks and stops the workers
+            completed.close()
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        return out
+
+    def _loky(self, function, tasks) -> Iterator[tuple[int, Any]]:
+        from joblib.externals.loky import ProcessPoolExecutor, as_completed
+
+        if self._executor is None:
+            threads = str(max(1, (os.cpu_count() or 1) // self._jobs))
+            self._executor = ProcessPoolExecutor(max_workers=self._jobs, env={v: threads for v in _THREAD_VARIABLES})
+        futures = {self._executor.submit(function, *args): k for k, args in enumerate(tasks)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            # a task may still be running: only killing the processes stops it
+            executor, self._executor = self._executor, None
+            executor.shutdown(wait=True, kill_workers=True)
+            raise
+
+    def _dask(self, function, tasks) -> Iterator[tuple[int, Any]]:
+        from distributed import as_completed
+
+        client = self._client
+        # an argument every task shares (the plant, the training set, ...) travels to the cluster once
+        shared = {}
+        if len(tasks) > 1:
+            for j, value in enumerate(tasks[0]):
+                if not isinstance(value, (int, float, str, bool, type(None))) and all(t[j] is value for t in tasks):
+                    shared[j] = client.scatter(value, hash=False)
+        futures = {}
+        for k, args in enumerate(tasks):
+            args = tuple(shared.get(j, a) for j, a in enumerate(args))
+            futures[client.submit(function, *args, pure=False)] = k
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        except BaseException:
+            client.cancel(list(futures), force=True)
+            raise
+        finally:
+            for future in shared.values():
+                future.release()
+
+
 def run_tasks(
     function: Callable[..., Any],
     tasks: Sequence[tuple],
@@ -35,31 +240,13 @@ def run_tasks(
     progress: bool = False,
     desc: str = "",
     postfix: Callable[[Any], dict] | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
+    workers: Workers | None = None,
 ) -> list[Any]:
-    """``[function(*args) for args in tasks]``, on ``worker_count(jobs, len(tasks))`` joblib workers
-    when that is more than one; a progress bar advances as results arrive (``postfix(result)`` adds
-    fields to it)."""
+    """``[function(*args) for args in tasks]`` on ``workers`` (an open :class:`Workers`), or else on
+    ``worker_count(jobs, len(tasks))`` joblib workers started for this call; see :meth:`Workers.map`."""
+    if workers is not None:
+        return workers.map(function, tasks, progress=progress, desc=desc, postfix=postfix, on_result=on_result)
     tasks = list(tasks)
-    if not tasks:
-        return []
-    workers = worker_count(jobs, len(tasks))
-    results: Iterable[Any]
-    if workers <= 1:
-        results = (function(*args) for args in tasks)
-    else:
-        from joblib import Parallel, delayed
-
-        results = Parallel(n_jobs=workers, return_as="generator")(delayed(function)(*args) for args in tasks)
-    bar = progress_bar(len(tasks), f"{desc} ({workers} worker{'s' if workers > 1 else ''})" if desc else "", progress)
-    out = []
-    try:
-        for result in results:
-            out.append(result)
-            if bar is not None:
-                bar.update(1)
-                if postfix is not None:
-                    bar.set_postfix(postfix(result))
-    finally:
-        if bar is not None:
-            bar.close()
-    return out
+    with Workers(worker_count(jobs, len(tasks)) or 1) as own:
+        return own.map(function, tasks, progress=progress, desc=desc, postfix=postfix, on_result=on_result)

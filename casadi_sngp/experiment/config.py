@@ -15,8 +15,10 @@ from .._settings import int_at_least, nonnegative_int, number, positive_int, set
 from ..proxy.evolve import SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
+from ._parallel import BACKENDS, DASK_EXTRA
 
-__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS"]
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
+           "EXECUTION_SETTINGS"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
 #: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
@@ -39,6 +41,9 @@ QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
 #: other names accepted for SNGP settings in the Python API (the command line's names)
 SNGP_ALIASES = {"iterations": "max_iterations"}
 _SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
+#: settings that say how and where a run executes, not what it computes: two runs that differ only in
+#: these have the same results (``quick`` only sets budgets, which are compared themselves)
+EXECUTION_SETTINGS = ("jobs", "backend", "scheduler", "out", "progress", "resume", "overwrite", "quick")
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,15 @@ class ReproduceConfig:
                                  "proxies on", parse=positive_int)
     jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling "
                                "(default one per core; results do not depend on it)", parse=positive_int)
+    #: execution only, like ``jobs``: neither enters the checkpoint key nor changes a result
+    backend: str = setting("joblib", "where the parallel work runs: joblib worker processes on this machine, or "
+                           "a Dask cluster (dask: the one at --scheduler, else a local cluster of --jobs worker "
+                           f"processes started for the run; needs {DASK_EXTRA}); results do not depend on it",
+                           choices=BACKENDS)
+    scheduler: str | None = setting(None, "address of a running Dask scheduler, e.g. tcp://host:8786 "
+                                    "(with --backend dask)", metavar="ADDRESS")
+    overwrite: bool = setting(False, "replace the results of a run with other settings in --out (refused "
+                              "otherwise); its checkpoints that this run cannot reuse are deleted", parse=bool)
     out: str | None = setting(None, "output directory (default runs/<benchmark>)")
     ceiling: bool = setting(False, "also compute the optimal-control ceiling by direct multiple shooting (minutes)",
                             parse=bool)
@@ -94,6 +108,12 @@ class ReproduceConfig:
             check_positive_int(getattr(self, name), name)
         if self.jobs is not None:
             check_positive_int(self.jobs, "jobs")
+        check_choice(self.backend, BACKENDS, "backend")
+        if self.scheduler is not None:
+            if not isinstance(self.scheduler, str) or not self.scheduler:
+                raise ValueError(f"scheduler must be a Dask scheduler's address; got {self.scheduler!r}")
+            if self.backend != "dask":
+                raise ValueError("scheduler is a Dask scheduler's address: it needs backend 'dask' (--backend dask)")
         check_choice(self.weighting, WEIGHTINGS, "weighting")
         check_choice(self.features, SEARCH_FEATURES, "features")
         check_choice(self.proxy, PROXY_KINDS, "proxy")
@@ -128,6 +148,13 @@ class ReproduceConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON, the SNGP settings nested under ``sngp``."""
         return settings_to_dict(self)
+
+    def differences(self, other: "ReproduceConfig") -> list[str]:
+        """The settings (SNGP ones as ``sngp.<name>``) in which ``other`` would compute other results;
+        :data:`EXECUTION_SETTINGS` never count."""
+        mine, theirs = self.to_dict(), other.to_dict()
+        out = [k for k in mine if k not in EXECUTION_SETTINGS and k != "sngp" and mine[k] != theirs.get(k)]
+        return out + [f"sngp.{k}" for k in mine["sngp"] if mine["sngp"][k] != theirs["sngp"].get(k)]
 
     @classmethod
     def from_dict(cls, data: dict) -> "ReproduceConfig":

@@ -147,6 +147,7 @@ def optimal_control(
     max_defect: float = 1e-6,
     jobs: int | None = 1,
     progress: bool = False,
+    workers=None,
 ) -> OptimalControlResult:
     """The best trajectory found from every row of X0, starting IPOPT from each guess in turn.
 
@@ -155,6 +156,7 @@ def optimal_control(
     A solution counts only if its largest scaled dynamics defect is at most ``max_defect``.
     ``jobs`` > 1 (None: one per CPU core) shares the initial states between joblib worker processes,
     each building the NLP once; every state is solved on its own, so the result does not depend on it.
+    ``workers``, an open :class:`~._parallel.Workers` (e.g. a Dask cluster's), replaces ``jobs``.
     """
     X0 = plant.check_states(X0, "X0")
     if not guesses:
@@ -168,11 +170,11 @@ def optimal_control(
     n = X0.shape[0]
     # interleaved shares balance the cheap and the hard states; several per worker so that progress
     # shows while they run (a worker builds the NLP once and keeps it for its later shares)
-    tasks = min(n, _TASKS_PER_WORKER * worker_count(jobs, n))
+    tasks = min(n, _TASKS_PER_WORKER * (min(workers.size, n) if workers is not None else worker_count(jobs, n)))
     shares = [np.arange(k, n, tasks) for k in range(tasks)]
     parts = run_tasks(_solve_states, [(plant, T, max_iter, max_defect, X0[idx], [_rows(g, idx) for g in guesses])
                                       for idx in shares],
-                      jobs=jobs, progress=progress, desc=f"[{plant.name}] optimal control")
+                      jobs=jobs, workers=workers, progress=progress, desc=f"[{plant.name}] optimal control")
     order = np.concatenate(shares)
     inverse = np.argsort(order)
     states, actions, rewards, converged, defect, start = (np.concatenate(field)[inverse] for field in zip(*parts))

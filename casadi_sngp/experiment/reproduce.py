@@ -2,21 +2,24 @@
 
 Everything is a pure function of the seed: proxy k uses ``proxy_seed(seed, k)``; the two evaluation
 sets are uniform over the domain from fixed streams of the same seed. Proxies evolve, and are
-evaluated, in parallel with joblib when ``jobs > 1`` — same results for any number of workers.
+evaluated, in parallel (:mod:`._parallel`: joblib workers when ``jobs > 1``, or a Dask cluster) — same
+results for any number of workers and either backend.
 The settings are :class:`~casadi_sngp.experiment.config.ReproduceConfig`; the results are
 :class:`~casadi_sngp.experiment.results.ExperimentResults`; :mod:`.report` writes the files.
 """
 
 from __future__ import annotations
 
+import json
+import re
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_output_dir
 from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
@@ -26,7 +29,8 @@ from ..proxy.fitness import fitted_flags
 from ..proxy.training import make_training_set
 from ..proxy.trivial import trivial_proxies
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
-from ._parallel import run_tasks
+from ._parallel import Workers, run_tasks, sigterm_raises
+from ._sizes import check_run_size
 from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
 from .config import ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
@@ -56,13 +60,27 @@ def training_starts(plant, sims: int, seed: int) -> np.ndarray:
     return sample_initial_states(plant, sims, seed=[seed, _TRAINING_STREAM])
 
 
-def _check_writable(out: Path) -> None:
+def _check_other_run(plant, cfg: ReproduceConfig) -> None:
+    """Refuse to write over the results of a run with other settings in ``cfg.out`` unless
+    ``cfg.overwrite`` (the same settings resume from their checkpoints)."""
+    path = Path(cfg.out) / "results.json"
+    if cfg.overwrite or not path.exists():
+        return
+    give = "use another --out, or give --overwrite to replace them"
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
-    except OSError as exc:
-        raise ValueError(f"output directory {str(out)!r} cannot be written: {exc.strerror or exc}") from exc
+        data = json.loads(path.read_text())
+        other = ReproduceConfig.from_dict(data["config"])
+        differ = cfg.differences(other)
+        if data.get("benchmark") != plant.name:
+            differ.insert(0, "plant")
+        elif data.get("plant_params") != json.loads(json.dumps(dict(plant.params))):
+            differ.insert(0, "plant parameters")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{str(path)!r} holds results this run cannot read ({type(exc).__name__}: {exc}); "
+                         f"{give}") from exc
+    if differ:
+        raise ValueError(f"{str(Path(cfg.out))!r} holds the results of a run with other settings "
+                         f"({', '.join(differ)}); {give}")
 
 
 def _log(cfg: ReproduceConfig, msg: str) -> None:
@@ -70,16 +88,18 @@ def _log(cfg: ReproduceConfig, msg: str) -> None:
         print(f"[{cfg.benchmark}] {msg}", file=sys.stderr, flush=True)
 
 
-def _evolve_one(training_set, seed, cfg: ReproduceConfig, checkpoint=None) -> EvolvedProxy:
-    """Evolve one proxy; with ``checkpoint = (path, key)`` write it there as soon as it is done."""
-    evolved = evolve_proxy(training_set, seed=seed, config=cfg.sngp, features=cfg.features)
-    if checkpoint is not None:
-        save_checkpoint(*checkpoint, evolved)
-    return evolved
+def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
+    """Evolve one proxy. A pure function: runs on a worker, which needs no access to ``cfg.out``."""
+    return evolve_proxy(training_set, seed=seed, config=cfg.sngp, features=cfg.features)
 
 
-def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> tuple[list[EvolvedProxy], int]:
-    """The proxies of ``seeds`` (checkpointed ones loaded, the rest evolved) and how many were loaded."""
+#: a checkpoint file of proxy k, or a file beside it (``.tmp`` leftovers and the like)
+_CHECKPOINT_FILE = re.compile(r"^\.?proxy_(\d+)\.")
+
+
+def _evolve_all(training_set, seeds, cfg: ReproduceConfig, workers: Workers) -> tuple[list[EvolvedProxy], int]:
+    """The proxies of ``seeds`` (checkpointed ones loaded, the rest evolved) and how many were loaded.
+    Each evolved proxy's checkpoint is written by this process the moment its result arrives."""
     out: list[EvolvedProxy | None] = [None] * len(seeds)
     checkpoints = [None] * len(seeds)
     if cfg.out is not None:
@@ -89,15 +109,35 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig) -> tuple[list[Evolved
             checkpoints[k] = (path, key)
             if cfg.resume:
                 out[k] = load_checkpoint(path, key, training_set)
+        if cfg.overwrite:
+            _remove_checkpoints(Path(cfg.out), keep={k for k in range(len(seeds)) if out[k] is not None})
     todo = [k for k in range(len(seeds)) if out[k] is None]
     resumed = len(seeds) - len(todo)
     if resumed:
         _log(cfg, f"resumed {resumed} of {len(seeds)} proxies from {Path(cfg.out) / 'checkpoints'}")
-    done = run_tasks(_evolve_one, [(training_set, seeds[k], cfg, checkpoints[k]) for k in todo], jobs=cfg.jobs,
+
+    def keep(i: int, evolved: EvolvedProxy) -> None:
+        if checkpoints[todo[i]] is not None:
+            save_checkpoint(*checkpoints[todo[i]], evolved)
+
+    done = run_tasks(_evolve_one, [(training_set, seeds[k], cfg) for k in todo], workers=workers, on_result=keep,
                      progress=cfg.progress, desc="evolving proxies", postfix=lambda ev: {"coverage": f"{ev.coverage:.3f}"})
     for k, ev in zip(todo, done):
         out[k] = ev
     return out, resumed
+
+
+def _remove_checkpoints(out: Path, keep: set[int]) -> None:
+    """Delete the checkpoint files in ``out`` of every proxy index not in ``keep`` (``--overwrite``)."""
+    folder = checkpoint_path(out, 0).parent
+    removed = 0
+    for path in sorted(folder.iterdir()) if folder.is_dir() else ():
+        match = _CHECKPOINT_FILE.match(path.name)
+        if match and int(match.group(1)) not in keep and path.is_file():
+            path.unlink()
+            removed += 1
+    if removed:
+        print(f"removed {removed} checkpoint file(s) of other settings from {folder}", file=sys.stderr)
 
 
 def _policies(plant, vf, training_states, proxy, fitted, fine_actions) -> dict:
@@ -168,8 +208,23 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     """The pipeline of :func:`design` / :func:`reproduce` on ``plant`` under the validated ``cfg``."""
     if cfg.benchmark != plant.name:
         raise ValueError(f"the configuration is for plant {cfg.benchmark!r}, not {plant.name!r}")
+    # every check before any work: the output directory, another run's results in it, the memory the
+    # counts need, the backend (connecting to a Dask scheduler is part of the check)
     if cfg.out is not None:
-        _check_writable(Path(cfg.out))
+        check_output_dir(cfg.out)
+        _check_other_run(plant, cfg)
+    check_run_size(plant, cfg)
+    with sigterm_raises(), Workers(cfg.jobs, cfg.backend, cfg.scheduler) as workers:
+        out = _run(plant, cfg, workers, paper)
+    if write and cfg.out is not None:
+        from .report import write_report
+
+        write_report(out, Path(cfg.out))
+        _log(cfg, f"wrote {cfg.out}")
+    return out
+
+
+def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | None) -> ReproduceRun:
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
 
@@ -185,7 +240,7 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]
     t0 = time.perf_counter()
-    evolved, resumed = _evolve_all(training, seeds, cfg)
+    evolved, resumed = _evolve_all(training, seeds, cfg, workers)
     timings["evolution"] = time.perf_counter() - t0
 
     X_eval, X_held = evaluation_states(plant, cfg.sims, cfg.seed)
@@ -200,10 +255,10 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     evaluated = run_tasks(
         _evaluate_proxy,
         [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train) for ev in evolved],
-        jobs=cfg.jobs, progress=cfg.progress, desc="evaluating")
+        workers=workers, progress=cfg.progress, desc="evaluating")
     evaluations = [e for e, _ in evaluated]
     records = [_proxy_record(ev, evals, split) for ev, evals in zip(evolved, evaluations)]
-    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, cfg)
+    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers)
     timings["evaluation"] = time.perf_counter() - t0
 
     if cfg.select == "training":
@@ -219,7 +274,7 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     ceiling = None
     if cfg.ceiling:
         t0 = time.perf_counter()
-        ceiling = _ceiling(plant, X_all, base, evaluations[best]["HybridGrid"].trajectories, split, cfg)
+        ceiling = _ceiling(plant, X_all, base, evaluations[best]["HybridGrid"].trajectories, split, cfg, workers)
         timings["ceiling"] = time.perf_counter() - t0
     showcase = _showcase(plant, vf, training.states, evolved[best], fine, X_eval, records[best])
     timings["total"] = time.perf_counter() - t_start
@@ -244,16 +299,10 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
         ablations=ablations,
         selection=selection,
     )
-    out = ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
-    if write and cfg.out is not None:
-        from .report import write_report
-
-        write_report(out, Path(cfg.out))
-        _log(cfg, f"wrote {cfg.out}")
-    return out
+    return ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
 
 
-def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, cfg: ReproduceConfig) -> dict:
+def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, workers: Workers) -> dict:
     """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies."""
     from ..export.sympy import to_sympy
 
@@ -262,7 +311,7 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, c
     evaluated = run_tasks(
         _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False)
                           for name, p in proxies.items()],
-        jobs=cfg.jobs, progress=False)
+        workers=workers, progress=False)
     out = {}
     for (name, p), (evals, _) in zip(proxies.items(), evaluated):
         expression = str(to_sympy(p.expression)) if hasattr(p, "expression") else None
@@ -281,10 +330,10 @@ def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_ev
             **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 
 
-def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceConfig) -> CeilingSummary:
+def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceConfig, workers: Workers) -> CeilingSummary:
     """The optimal-control ceiling on both sets, started from the Baseline's and the best HybridGrid's runs."""
     _log(cfg, "optimal-control ceiling (direct multiple shooting)")
-    oc = optimal_control(plant, X_all, [base.trajectories, best_hybrid_grid], jobs=cfg.jobs, progress=cfg.progress)
+    oc = optimal_control(plant, X_all, [base.trajectories, best_hybrid_grid], workers=workers, progress=cfg.progress)
     both = SplitSummary.split(oc.returns, performance_ratio(base.returns, oc.returns), split,
                               oc.trajectories.input_total_variation, oc.trajectories.input_switches)
     return CeilingSummary(both.evaluation, both.heldout, improved=float(np.mean(oc.start >= 0)),

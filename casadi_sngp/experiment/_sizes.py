@@ -1,0 +1,94 @@
+"""How much memory a run's counts need at least, checked against this machine before any work.
+
+The estimate counts only arrays a run cannot do without (8-byte floats), so a refused run would
+certainly not fit; a run that passes may still need more (the proxies' intermediate values, V̂, ...):
+
+- a closed-loop batch of n initial states over T steps keeps states, actions and rewards,
+  ``8·n·((T+1)·n_x + T·(n_u+1))`` bytes, and every step builds the candidate next states of the n
+  states under the M candidate actions with their scores, ``8·n·M·(2·n_x + n_u + 1)`` bytes; one
+  evaluation task runs n = 2·sims states (both sets) with M the larger of the plant's action set and the
+  grid of ``grid_points``^n_u actions, a training-stream task ``training_sims`` states on the grid;
+- the results of every proxy stay in memory until results.json is written: per method (4) and
+  initial state (2·sims), its return, P_r, switch count and input variation per action dimension;
+- every local worker process holds a Python interpreter with NumPy and CasADi, :data:`WORKER_BYTES`.
+"""
+
+from __future__ import annotations
+
+import os
+
+from .config import ReproduceConfig
+from .simulate import horizon_steps
+
+__all__ = ["WORKER_BYTES", "FALLBACK_MEMORY", "physical_memory", "run_memory", "check_run_size"]
+
+#: what one worker process holds at least before its first task (measured: ~80 MB on Linux, Python 3.12)
+WORKER_BYTES = 64 * 2**20
+#: the memory assumed where the operating system does not say (os.sysconf)
+FALLBACK_MEMORY = 64 * 2**30
+#: the counts the check can name, with the smallest value each takes
+_COUNTS = {"sims": 1, "training_sims": 1, "grid_points": 2, "proxies": 1, "jobs": 1}
+
+
+def physical_memory() -> int:
+    """This machine's physical memory in bytes (:data:`FALLBACK_MEMORY` where it cannot be read)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return FALLBACK_MEMORY
+
+
+def _batch(n: int, T: int, M: int, nx: int, nu: int) -> int:
+    return 8 * n * ((T + 1) * nx + T * (nu + 1)) + 8 * n * M * (2 * nx + nu + 1)
+
+
+def run_memory(plant, cfg: ReproduceConfig, **counts) -> int:
+    """Bytes the run of ``cfg`` on ``plant`` needs at least (module docstring), with ``counts``
+    (``sims=…``, ``proxies=…``, …) in place of the configuration's."""
+    c = {name: getattr(cfg, name) for name in _COUNTS}
+    c.update(counts)
+    T, nx, nu = horizon_steps(plant), plant.n_states, plant.n_actions
+    grid = c["grid_points"] ** nu
+    task = max(_batch(2 * c["sims"], T, max(grid, len(plant.actions)), nx, nu),
+               _batch(c["training_sims"], T, grid, nx, nu) if cfg.select == "training" else 0)
+    results = c["proxies"] * 4 * 2 * c["sims"] * 8 * (3 + nu)
+    # a Dask cluster at --scheduler runs elsewhere; a local one has --jobs worker processes
+    local = 0 if cfg.scheduler is not None else (c["jobs"] if c["jobs"] is not None else (os.cpu_count() or 1))
+    return task + results + local * WORKER_BYTES
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} PB"
+
+
+def _largest(plant, cfg, name: str, limit: int) -> int | None:
+    """The largest value of count ``name`` (the others as configured) that fits in ``limit`` bytes."""
+    lo, hi = _COUNTS[name], getattr(cfg, name)
+    if hi is None or run_memory(plant, cfg, **{name: lo}) > limit:
+        return None
+    while lo < hi - 1:  # run_memory(lo) fits, run_memory(hi) does not
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if run_memory(plant, cfg, **{name: mid}) <= limit else (lo, mid)
+    return lo
+
+
+def check_run_size(plant, cfg: ReproduceConfig, memory: int | None = None) -> None:
+    """A ``ValueError`` saying the limits when the run cannot fit in ``memory`` bytes (default: this
+    machine's physical memory)."""
+    limit = physical_memory() if memory is None else int(memory)
+    need = run_memory(plant, cfg)
+    if need <= limit:
+        return
+    hints = []
+    for name in _COUNTS:
+        best = _largest(plant, cfg, name, limit)
+        if best is not None:
+            hints.append(f"--{name.replace('_', '-')} {best} (now {getattr(cfg, name)})")
+    fix = ("; with the other settings as given, at most " + " or ".join(hints)) if hints else ""
+    raise ValueError(f"this run needs at least {_size(need)} of memory, more than this machine's "
+                     f"{_size(limit)}{fix}")
+
