@@ -80,8 +80,9 @@ class ReproduceConfig:
     #: "Selection on the training stream")
     training_sims: int = setting(200, "initial states of the training stream that --select training compares the "
                                  "proxies on", parse=positive_int)
-    jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling "
-                               "(default one per core; results do not depend on it)", parse=positive_int)
+    jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling (default one per "
+                               "core; with --scheduler the cluster's workers instead; results do not depend on it)",
+                               parse=positive_int)
     #: execution only, like ``jobs``: neither enters the checkpoint key nor changes a result
     backend: str = setting("joblib", "where the parallel work runs: joblib worker processes on this machine, or "
                            "a Dask cluster (dask: the one at --scheduler, else a local cluster of --jobs worker "

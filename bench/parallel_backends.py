@@ -1,0 +1,64 @@
+"""Wall time of one reproduce run with --jobs 1, --jobs 2 and --backend dask (a 2-worker LocalCluster that
+the run starts itself, start-up included), medians over repeats, as ratios to --jobs 1.
+
+The budget is the default run's but 4 proxies of 5000 SNGP iterations (about a minute at --jobs 1 on a
+2-core machine): V-iteration, 4 proxies, 50 + 50 evaluation states, the 200-state training stream and the
+ablations. The three settings run interleaved (one of each per repeat) so that a noisy machine affects
+them alike; the script also checks that they give identical results.
+
+    python bench/parallel_backends.py [--benchmark pendulum] [--proxies 4] [--iterations 5000] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+from casadi_sngp.experiment.reproduce import reproduce
+
+SETTINGS = {"--jobs 1": {"jobs": 1}, "--jobs 2": {"jobs": 2}, "dask LocalCluster (2 workers)": {"backend": "dask", "jobs": 2}}
+
+
+def _comparable(results) -> str:
+    data = results.to_dict()
+    data.pop("timings")
+    data["config"] = {k: v for k, v in data["config"].items() if k not in ("jobs", "backend")}
+    data["proxies"] = [{k: v for k, v in p.items() if k != "seconds"} for p in data["proxies"]]
+    return json.dumps(data, sort_keys=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--benchmark", default="pendulum")
+    ap.add_argument("--proxies", type=int, default=4)
+    ap.add_argument("--iterations", type=int, default=5000)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"reproduce {args.benchmark}: {args.proxies} proxies x {args.iterations} iterations, defaults otherwise")
+    times: dict[str, list[float]] = {name: [] for name in SETTINGS}
+    reference = {}
+    for r in range(args.repeats):
+        for name, how in SETTINGS.items():
+            t0 = time.perf_counter()
+            run = reproduce(args.benchmark, proxies=args.proxies, iterations=args.iterations, progress=False,
+                            write=False, **how)
+            times[name].append(time.perf_counter() - t0)
+            reference.setdefault(_comparable(run.results), []).append(name)
+            print(f"  repeat {r + 1}: {name}: {times[name][-1]:.1f} s "
+                  f"(evolution {run.results.timings['evolution']:.1f} s, evaluation {run.results.timings['evaluation']:.1f} s)",
+                  flush=True)
+    print(f"identical results across settings and repeats: {'yes' if len(reference) == 1 else 'NO'}")
+    base = statistics.median(times["--jobs 1"])
+    print("\n| setting | median wall time | ratio to --jobs 1 |\n|---|---|---|")
+    for name, t in times.items():
+        m = statistics.median(t)
+        print(f"| {name} | {m:.1f} s | {m / base:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
