@@ -22,6 +22,7 @@ from casadi_sngp.experiment.checkpoint import (
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.plants import get_plant
 from casadi_sngp.proxy.evolve import evolve_proxy
+from casadi_sngp.proxy.fitness import OrderClassFitness, fitted_flags
 from casadi_sngp.proxy.training import make_training_set
 from casadi_sngp.value.value_function import ValueFunction
 
@@ -49,6 +50,9 @@ def _same(a, b, *, expression: bool = True) -> bool:
     da, db = a.to_dict(), b.to_dict()
     for d in (da, db):
         d.pop("seconds")
+        # the history's inner steps enter no result and cannot be recomputed without the run; its
+        # length and its end (checked against the fitness) can
+        d["history"] = (d["history"]["length"], d["history"]["value"][-1:])
         if not expression:
             d.pop("proxy")
     return json.dumps(da, sort_keys=True) == json.dumps(db, sort_keys=True)
@@ -289,8 +293,20 @@ def _check_mutated(setup, tmp_path, content: bytes, expression: bool = True):
         except (ValueError, AttributeError):
             other = False
         assert warned or other
-    else:
+    elif expression or out.proxy.to_dict() == evolved.proxy.to_dict():
         assert not warned and _same(out, evolved, expression=expression)
+    else:
+        # a forged expression that ranks every training state as the original does passes (see above);
+        # then every score it carries must be its own, recomputed, never the stored one of the original
+        assert not warned and _honest(out, ts)
+
+
+def _honest(out, ts) -> bool:
+    """The scores of a loaded proxy are those its expression earns on ``ts``."""
+    P = ts.proxy_scores(out.proxy)
+    fitted = fitted_flags(P, ts.best)
+    fitness = float(OrderClassFitness(ts)(P.T.reshape(1, -1))[0])
+    return np.array_equal(fitted, out.fitted) and out.coverage == float(fitted.mean()) and out.fitness == fitness
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

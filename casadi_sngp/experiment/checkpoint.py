@@ -68,7 +68,7 @@ MAX_CHECKPOINT_BYTES = 64 * 2**20
 #: relative tolerance between a stored and the recomputed fitness (a fitness is a sum; summation
 #: order may differ in the last bits across platforms) and between the history's end and the fitness
 _FITNESS_RTOL = 1e-12
-_HISTORY_RTOL = 1e-9
+_HISTORY_RTOL = _FITNESS_RTOL
 
 
 def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
