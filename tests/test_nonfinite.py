@@ -41,12 +41,14 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("label, kwargs, where, message", CASES, ids=[c[0] for c in CASES])
-@pytest.mark.parametrize("call", ["step", "step_all", "step_all_unchecked", "reward_all", "v_iteration"])
+CALLS = ["step", "step_all", "step_all_unchecked", "reward_all", "v_iteration"]
+# a bad reward does not touch the transition: the step calls only for bad transitions
+COMBINATIONS = [(*case, call) for case in CASES for call in CALLS if not (case[2] == "reward" and call.startswith("step"))]
+
+
+@pytest.mark.parametrize("label, kwargs, where, message, call", COMBINATIONS, ids=[f"{c[0]}-{c[4]}" for c in COMBINATIONS])
 def test_non_finite_model_values_raise_naming_the_state_and_action(label, kwargs, where, message, call):
     plant = _plant(**kwargs)
-    if where == "reward" and call.startswith("step"):
-        pytest.skip("a bad reward does not touch the transition")
     run = {
         "step": lambda: plant.step(X, np.array([[1.0]])),
         "step_all": lambda: plant.step_all(X, plant.actions),
