@@ -133,19 +133,15 @@ def _design(args) -> int:
 def load_proxy_file(path):
     """The proxy stored at ``path``: a proxy file (``Proxy.save``) or a proxy checkpoint of a run.
     A ``ValueError`` with one line of explanation for anything else; nothing in the file is executed."""
-    import json
     from pathlib import Path
 
-    from .experiment.checkpoint import CHECKPOINT_FORMAT
+    from . import _json
+    from .experiment.checkpoint import CHECKPOINT_FORMAT, MAX_CHECKPOINT_BYTES
     from .proxy.proxy import PROXY_FORMAT, Proxy
 
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{str(path)!r} is not a JSON file ({exc})") from exc
+    # bounded (size, nesting) before parsing: a shared file may be hostile
+    data = _json.read(path, max_bytes=MAX_CHECKPOINT_BYTES)
     fmt = data.get("format") if isinstance(data, dict) else None
     try:
         if fmt == CHECKPOINT_FORMAT:
@@ -223,12 +219,13 @@ def _controller(args) -> int:
     results = load_results(run / "results.json")
     cfg = ReproduceConfig.from_dict(results.config)
     proxy = load_proxy_file(run / "best_proxy.json")
-    vf = ValueFunction.load(run / "value_function.npz")
     if args.plant is None and results.benchmark not in PLANTS:
         raise ValueError(f"the run is of plant {results.benchmark!r}, which is not built in: give --plant MODULE:FACTORY")
     plant = load_plant(args.plant or results.benchmark)
-    if plant.name != results.benchmark or vf.plant_name != plant.name:
-        raise ValueError(f"the run is of plant {results.benchmark!r} (value function: {vf.plant_name!r}), not {plant.name!r}")
+    if plant.name != results.benchmark:
+        raise ValueError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
+    # with the plant: the value function must have been computed for it (domain, actions, parameters)
+    vf = ValueFunction.load(run / "value_function.npz", plant)
     # the controller embeds this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
     if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
         raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")

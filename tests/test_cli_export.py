@@ -51,8 +51,9 @@ def _hand_edited(tmp_path):
     "make, match",
     [
         (lambda t: t / "missing.json", "cannot read"),
-        (lambda t: (t / "broken.json").write_text("{not json") and t / "broken.json", "is not a JSON file"),
+        (lambda t: (t / "broken.json").write_text("{not json") and t / "broken.json", "not valid JSON"),
         (lambda t: (t / "list.json").write_text("[1, 2]") and t / "list.json", "neither a proxy file"),
+        (lambda t: (t / "deep.json").write_text("[" * 5000 + "]" * 5000) and t / "deep.json", "nested 5000 levels deep"),
         (lambda t: MODELS / "magman" / "results.json", "its format is 'casadi_sngp.reproduce'"),
         (_hand_edited, "unknown"),
     ],

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _json
 from .._checks import check_output_dir
 from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
@@ -36,7 +37,7 @@ from .config import ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
-from .results import METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
+from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
 from .simulate import Trajectories, sample_initial_states, simulate
 
 __all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experiment", "evaluation_states", "training_starts", "METHODS"]
@@ -68,7 +69,7 @@ def _check_other_run(plant, cfg: ReproduceConfig) -> None:
         return
     give = "use another --out, or give --overwrite to replace them"
     try:
-        data = json.loads(path.read_text())
+        data = _json.read(path, max_bytes=MAX_RESULTS_BYTES)
         other = ReproduceConfig.from_dict(data["config"])
         differ = cfg.differences(other)
         if data.get("benchmark") != plant.name:
