@@ -67,7 +67,8 @@ def expected(actions, X, k=K):
 STATES = np.array([[-2.5, 0.0], [-1.0, 3.0], [0.0, 0.0], [0.5, -4.0], [1.9, 1.0], [3.0, 0.0]])
 
 
-def test_hand_built_state_action_proxy_picks_its_known_argmax_in_every_policy(pendulum):
+@pytest.mark.parametrize("fit", ["U", "grid", (2, 3)])
+def test_hand_built_state_action_proxy_picks_its_known_argmax_in_every_policy(pendulum, fit):
     plant, vf = pendulum
     proxy = tracking_proxy(plant)
     fine = action_grid(plant, 11)
@@ -75,7 +76,8 @@ def test_hand_built_state_action_proxy_picks_its_known_argmax_in_every_policy(pe
         assert np.sort(d)[1] - np.sort(d)[0] > 1e-6
     np.testing.assert_array_equal(RawPolicy(plant, proxy)(STATES), expected(plant.actions, STATES))
     np.testing.assert_array_equal(RawPolicy(plant, proxy, actions=fine)(STATES), expected(fine, STATES))
-    ts = make_training_set(plant, vf, proxy_inputs="state_action")
+    ts = make_training_set(plant, vf, proxy_inputs="state_action", actions=None if fit == "U" else fine,
+                           sample=fit if isinstance(fit, tuple) else None)
     fitted = np.ones(ts.n_samples, dtype=bool)
     hybrid = HybridPolicy(plant, proxy, vf, ts.states, fitted)
     hybrid_grid = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=fine)
@@ -85,6 +87,44 @@ def test_hand_built_state_action_proxy_picks_its_known_argmax_in_every_policy(pe
     cont = ContinuousProxyPolicy(plant, proxy, RawPolicy(plant, proxy, actions=fine), iterations=60)
     target = np.clip(K * STATES[:, :1], plant.action_lower, plant.action_upper)
     np.testing.assert_allclose(cont(STATES), target, atol=1e-3)
+
+
+def test_grid_fitted_training_set_rows_and_actions(magman):
+    plant, vf = magman
+    grid = action_grid(plant, 11)
+    full = make_training_set(plant, vf, proxy_inputs="state_action", actions=grid, input_penalty=0.3)
+    N = full.n_samples
+    assert (full.n_candidates, full.action_index) == (121, None)
+    assert full.inputs().shape == (121 * N, 4) and full.next_states.shape == (N, 121, 2)
+    np.testing.assert_array_equal(full.inputs()[5 * N : 6 * N, 2:], np.repeat(grid[5:6], N, axis=0))
+    ts = make_training_set(plant, vf, proxy_inputs="state_action", actions=grid, input_penalty=0.3, sample=(3, 5))
+    idx = ts.action_index
+    assert idx.shape == (N, 8) and ts.n_candidates == 8 and ts.rhs.shape == (N, 8)
+    assert all(len(set(row)) == 8 for row in idx)  # distinct actions per state
+    # each state's 3 best grid actions by the penalised RHS are in its sample (the grid's best is its best)
+    top3 = np.argsort(-full.rhs, axis=1, kind="stable")[:, :3]
+    assert all(set(t) <= set(row) for t, row in zip(top3, idx))
+    np.testing.assert_array_equal(ts.rhs, np.take_along_axis(full.rhs, idx, axis=1))
+    np.testing.assert_array_equal(ts.next_states, np.take_along_axis(full.next_states, idx[:, :, None], axis=1))
+    np.testing.assert_array_equal(ts.rhs.max(axis=1), full.rhs.max(axis=1))
+    # inputs are [x^i, u^j] of each state's own sample, action-major, and proxy_scores agrees with them
+    Z = ts.inputs()
+    assert Z.shape == (8 * N, 4)
+    np.testing.assert_array_equal(Z[2 * N : 3 * N, :2], ts.states)
+    np.testing.assert_array_equal(Z[2 * N : 3 * N, 2:], grid[idx[:, 2]])
+    proxy = tracking_proxy(plant, k=5.0, action=1)
+    np.testing.assert_array_equal(ts.proxy_scores(proxy), proxy(Z).reshape(8, N).T)
+    assert OrderClassFitness(ts)(ts.rhs.T.reshape(1, -1))[0] == 0.0
+    # the random part is a pure function of the sample seed
+    again = make_training_set(plant, vf, proxy_inputs="state_action", actions=grid, input_penalty=0.3, sample=(3, 5))
+    other = make_training_set(plant, vf, proxy_inputs="state_action", actions=grid, input_penalty=0.3, sample=(3, 5),
+                              sample_seed=1)
+    np.testing.assert_array_equal(again.action_index, idx)
+    assert not np.array_equal(other.action_index, idx)
+    for bad, match in [((0, 0), "between 1 and the 121"), ((100, 22), "between 1 and the 121"),
+                       ((-1, 3), "top must be"), ((2, 1.5), "others must be"), (3, "pair")]:
+        with pytest.raises(ValueError, match=match):
+            make_training_set(plant, vf, actions=grid, sample=bad)
 
 
 def test_fitness_of_rhs_itself_is_zero_with_full_coverage(magman):
@@ -205,7 +245,8 @@ def test_reproduce_with_state_action_proxies():
 @pytest.mark.parametrize(
     "kwargs, match",
     [({"input_penalty": -1}, "input_penalty"), ({"input_penalty": float("nan")}, "input_penalty"),
-     ({"input_penalty": float("inf")}, "input_penalty"), ({"proxy": "q-function"}, "proxy must be one of")],
+     ({"input_penalty": float("inf")}, "input_penalty"), ({"proxy": "q-function"}, "proxy must be one of"),
+     ({"fit_actions": "fine"}, "fit_actions must be one of"), ({"fit_top": -1}, "fit_top"), ({"fit_others": 2.5}, "fit_others")],
 )
 def test_bad_proxy_settings_fail_before_any_work(monkeypatch, kwargs, match):
     monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
@@ -225,3 +266,19 @@ def test_cli_refuses_unknown_proxy_kind_and_parses_the_penalty(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["reproduce", "magman", "--input-penalty", "lots"])
     assert isinstance(parser, argparse.ArgumentParser)
+
+
+def test_grid_fitted_state_action_run_is_a_pure_function_of_its_seed():
+    kwargs = dict(proxy="state-action", fit_actions="grid", fit_top=2, fit_others=3, input_penalty=0.1, proxies=2,
+                  iterations=60, sims=3, training_sims=3, progress=False, write=False)
+    one = reproduce("magman", jobs=1, **kwargs)
+    two = reproduce("magman", jobs=2, **kwargs)
+    assert one.training_set.n_candidates == 5 and one.training_set.actions.shape == (121, 2)
+    assert one.results.config["fit_actions"] == "grid" and one.results.config["fit_top"] == 2
+    for a, b in zip(one.results.proxies, two.results.proxies):
+        assert a.expression == b.expression and a.coverage == b.coverage
+        for m in ("Raw", "RawGrid", "Hybrid", "HybridGrid"):
+            np.testing.assert_array_equal(a.methods[m].evaluation.returns, b.methods[m].evaluation.returns)
+    np.testing.assert_array_equal(one.evolved[0].fitted, fitted_flags(one.training_set.proxy_scores(one.evolved[0].proxy),
+                                                                      one.training_set.best))
+    assert ReproduceConfig.from_dict(one.results.config).fit_others == 3

@@ -16,11 +16,13 @@ from ..proxy.evolve import SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 
-__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS"]
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS", "FIT_ACTIONS"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
 #: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
 PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
+#: the actions the proxies are fitted on (``--fit-actions``): the plant's U, or HybridGrid's grid
+FIT_ACTIONS = ("U", "grid")
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
 #: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
@@ -106,6 +108,7 @@ class ReproduceConfig:
         check_positive_int(self.sngp.max_iterations, "iterations")
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
+        self._check_fit()
 
     @classmethod
     def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, **kwargs) -> "ReproduceConfig":
@@ -146,3 +149,24 @@ class ReproduceConfig:
             search = SNGPConfig.from_dict(sngp)
         check_kwargs(data, own, "ReproduceConfig")
         return cls(sngp=search, **data)
+
+    # ---- what the proxies are fitted on (issue #11): HybridGrid asks a state-action proxy about its grid,
+    # so fitting it on U alone leaves it extrapolating to actions it never saw (bench/README, "State-action")
+    fit_actions: str = setting("U", "the actions every training state's order classes are over: the plant's own "
+                               "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS)
+    fit_top: int = setting(0, "with --fit-others: fit each training state on only its fit-top best actions by RHS "
+                           "and fit-others random ones (both 0: on all of them)", parse=nonnegative_int)
+    fit_others: int = setting(0, "random actions per training state besides its fit-top best (see --fit-top)",
+                              parse=nonnegative_int)
+
+    def _check_fit(self) -> None:
+        check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")
+        for name in ("fit_top", "fit_others"):
+            check_positive_int(getattr(self, name), name, minimum=0)
+
+    def fit_options(self, plant) -> dict[str, Any]:
+        """``make_training_set``'s ``actions`` and ``sample`` for these settings."""
+        from ..policy.proxy_policies import action_grid
+
+        sample = (self.fit_top, self.fit_others) if self.fit_top or self.fit_others else None
+        return {"actions": action_grid(plant, self.grid_points) if self.fit_actions == "grid" else None, "sample": sample}

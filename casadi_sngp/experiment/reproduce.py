@@ -180,7 +180,7 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
 
     t0 = time.perf_counter()
     training = make_training_set(plant, vf, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
-                                 input_penalty=cfg.input_penalty)
+                                 input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
     timings["training_set"] = time.perf_counter() - t0
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]

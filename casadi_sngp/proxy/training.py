@@ -3,7 +3,12 @@ RHS (``ValueFunction.rhs``), order classes and weights. Imports plants and value
 
 A training set says which inputs its proxies take (``proxy_inputs``): the paper's next state f(x, u)
 (default) or the pair (x, u) of a state-action proxy P(x, u) (issue #11); the order classes are the
-same either way, over each training state's candidate actions."""
+same either way, over each training state's candidate actions.
+
+The candidate actions default to the plant's own U; a state-action proxy that HybridGrid will ask
+about its fine grid can be fitted on that grid instead (``actions=action_grid(plant)``), or on a
+per-state sample of it (``sample=(top, others)``: the ``top`` best grid actions by RHS and ``others``
+drawn at random from the rest), which keeps the fitness's rows at N·(top + others)."""
 
 from __future__ import annotations
 
@@ -11,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import check_choice, check_number
+from .._checks import check_choice, check_number, check_positive_int
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
 from .proxy import PROXY_INPUTS
 
-__all__ = ["ProxyTrainingSet", "make_training_set", "order_classes", "goal_weights", "action_penalty", "TIE_RTOL",
+__all__ = ["ProxyTrainingSet", "make_training_set", "sample_actions", "order_classes", "goal_weights", "action_penalty", "TIE_RTOL",
            "WEIGHTINGS", "PROXY_INPUTS"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
@@ -76,12 +81,16 @@ def goal_weights(plant: Plant, X: np.ndarray, weighting: str = "inverse_square")
 
 @dataclass(frozen=True, eq=False)
 class ProxyTrainingSet:
-    """For every training state x^i and action u^j: f(x^i, u^j), RHS(x^i, u^j) and its order class."""
+    """For every training state x^i and action u^j: f(x^i, u^j), RHS(x^i, u^j) and its order class.
+
+    Without ``action_index`` every state is fitted on every action of ``actions``; with it, state x^i
+    is fitted on ``actions[action_index[i]]`` only (a per-state sample of a larger pool, e.g. the grid),
+    and every per-action array below is over those M = ``action_index.shape[1]`` slots."""
 
     plant: Plant
     #: training states x^i, shape (N, n_x)
     states: np.ndarray
-    #: candidate actions u^j, shape (M, n_u)
+    #: candidate actions u^j (the pool, with ``action_index``), shape (M, n_u) (or (A, n_u))
     actions: np.ndarray
     #: f(x^i, u^j), shape (N, M, n_x) — the proxy's inputs, in physical units
     next_states: np.ndarray
@@ -95,9 +104,17 @@ class ProxyTrainingSet:
     proxy_inputs: str = "next_state"
     #: λ of the input penalty folded into ``rhs`` (0: none)
     input_penalty: float = 0.0
+    #: per state, the indices into ``actions`` of its M fitted actions, shape (N, M); None: all of them
+    action_index: np.ndarray | None = None
 
     def __post_init__(self):
         check_choice(self.proxy_inputs, PROXY_INPUTS, "proxy_inputs")
+        if self.action_index is not None:
+            idx = np.asarray(self.action_index)
+            if idx.ndim != 2 or idx.shape[0] != self.states.shape[0] or not np.issubdtype(idx.dtype, np.integer) \
+                    or idx.min() < 0 or idx.max() >= self.actions.shape[0]:
+                raise ValueError(f"action_index must be integer indices into the {self.actions.shape[0]} actions, "
+                                 f"one row per training state ({self.states.shape[0]}); got {idx.dtype} {idx.shape}")
 
     @property
     def n_samples(self) -> int:
@@ -105,7 +122,15 @@ class ProxyTrainingSet:
 
     @property
     def n_candidates(self) -> int:
-        return self.actions.shape[0]
+        """M: the actions every training state is fitted on."""
+        return self.actions.shape[0] if self.action_index is None else self.action_index.shape[1]
+
+    @property
+    def state_actions(self) -> np.ndarray:
+        """u^j of every training state's fitted actions, shape (N, M, n_u)."""
+        if self.action_index is None:
+            return np.broadcast_to(self.actions, (self.n_samples,) + self.actions.shape)
+        return self.actions[self.action_index]
 
     @property
     def best(self) -> np.ndarray:
@@ -121,7 +146,10 @@ class ProxyTrainingSet:
 
     def proxy_scores(self, proxy) -> np.ndarray:
         """P(f(x^i, u^j)) (or P(x^i, u^j), by ``proxy.inputs``) of ``proxy`` on the training set, shape (N, M)."""
-        return proxy.scores(self.plant, self.states, self.actions, self.next_states)
+        if self.action_index is None:
+            return proxy.scores(self.plant, self.states, self.actions, self.next_states)
+        # scored over the whole pool (any proxy scores states × actions), then each state's sample taken
+        return np.take_along_axis(proxy.scores(self.plant, self.states, self.actions), self.action_index, axis=1)
 
     def inputs(self) -> np.ndarray:
         """The proxy's inputs f(x^i, u^j) (or [x^i, u^j] for ``proxy_inputs="state_action"``) flattened
@@ -129,8 +157,8 @@ class ProxyTrainingSet:
         fitness then reduces over actions with contiguous element-wise maxima."""
         if self.proxy_inputs == "next_state":
             return self.next_states.transpose(1, 0, 2).reshape(-1, self.next_states.shape[-1])
-        N, M = self.n_samples, self.n_candidates
-        return np.hstack([np.tile(self.states, (M, 1)), np.repeat(self.actions, N, axis=0)])
+        U = self.state_actions
+        return np.hstack([np.tile(self.states, (self.n_candidates, 1)), U.transpose(1, 0, 2).reshape(-1, U.shape[-1])])
 
 
 def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarray:
@@ -145,6 +173,29 @@ def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarr
     return float(weight) * np.sum((np.asarray(actions, dtype=float) / span) ** 2, axis=-1)
 
 
+def _check_sample(sample, n_actions: int) -> tuple[int, int]:
+    if not isinstance(sample, (tuple, list)) or len(sample) != 2:
+        raise ValueError(f"sample must be a pair (top, others); got {sample!r}")
+    top, others = (check_positive_int(v, name, minimum=0) for v, name in zip(sample, ("top", "others")))
+    if not 1 <= top + others <= n_actions:
+        raise ValueError(f"sample: top + others must be between 1 and the {n_actions} actions; got ({top}, {others})")
+    return top, others
+
+
+def sample_actions(rhs: np.ndarray, top: int, others: int, seed: int = 0) -> np.ndarray:
+    """Per state (row of ``rhs``, shape (N, A)): the indices of its ``top`` best actions by RHS and of
+    ``others`` drawn uniformly without replacement from the rest, each row sorted, shape (N, top + others).
+
+    The best ones teach the proxy the order where the argmax is decided; the random ones keep it from
+    ranking far-off actions, which the grid policy also asks about, above them. Seeded by ``seed``."""
+    N, A = rhs.shape
+    top, others = _check_sample((top, others), A)
+    order = np.argsort(-rhs, axis=1, kind="stable")
+    keys = np.random.default_rng(seed).random((N, A))
+    np.put_along_axis(keys, order[:, :top], -1.0, axis=1)  # the best come first, the rest in random order
+    return np.sort(np.argsort(keys, axis=1, kind="stable")[:, : top + others], axis=1)
+
+
 def make_training_set(
     plant: Plant,
     value_function: ValueFunction,
@@ -153,6 +204,9 @@ def make_training_set(
     weighting: str = "inverse_square",
     proxy_inputs: str = "next_state",
     input_penalty: float = 0.0,
+    actions: np.ndarray | None = None,
+    sample: tuple[int, int] | None = None,
+    sample_seed: int = 0,
 ) -> ProxyTrainingSet:
     """The training set of SPEC §4 on the value function's grid states (or on given states);
     ``weighting`` chooses the sample weights (:func:`goal_weights`), ``proxy_inputs`` what its proxies
@@ -162,19 +216,29 @@ def make_training_set(
     it changes the order classes the proxies are fitted to and the fitted flags — never V̂, the Baseline
     or any reported return (simulations use the plant's own reward). The magnitude, not the rate
     ‖Δu/span‖²: a training state has no previous action.
+
+    ``actions`` (default: the plant's U) are the candidate actions, e.g. HybridGrid's grid
+    (:func:`~casadi_sngp.policy.proxy_policies.action_grid`); ``sample=(top, others)`` fits every state
+    on :func:`sample_actions` of them only (by the penalised RHS, seeded by ``sample_seed``).
     """
     # every argument checked before the transitions, not after
     check_choice(weighting, WEIGHTINGS, "weighting")
     check_choice(proxy_inputs, PROXY_INPUTS, "proxy_inputs")
     penalty = check_number(input_penalty, "input_penalty", minimum=0.0)
     value_function.check_plant(plant)
+    actions = plant.actions if actions is None else plant.check_actions(actions, "actions")
+    if sample is not None:
+        _check_sample(sample, len(actions))
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
-    actions = plant.actions
     Xn = plant.step_all_unchecked(X, actions)
     rhs = value_function.rhs_unchecked(plant, X, actions, next_states=Xn)
     if penalty:
         # the penalty is a reward term paid now, so it enters RHS undiscounted
         rhs = rhs - action_penalty(plant, actions, penalty)[None, :]
+    index = None
+    if sample is not None:
+        index = sample_actions(rhs, *sample, seed=sample_seed)
+        Xn, rhs = np.take_along_axis(Xn, index[:, :, None], axis=1), np.take_along_axis(rhs, index, axis=1)
     return ProxyTrainingSet(
         plant=plant,
         states=X,
@@ -185,5 +249,5 @@ def make_training_set(
         weights=goal_weights(plant, X, weighting),
         proxy_inputs=proxy_inputs,
         input_penalty=float(penalty),
+        action_index=index,
     )
-
