@@ -4,8 +4,10 @@ Run:  python bench/state_action.py [--plants magman] [--seeds 0 1 2 3] [--iterat
                                    [--kinds next-state sa:U:0 sa:3+5:0 sa:3+5:0.1 ...] [--training-only]
 
 A kind is ``next-state`` or ``sa:<fit>:<λ>``: a state-action proxy fitted on ``U`` (the plant's own
-actions), ``grid`` (every action of HybridGrid's grid) or ``<top>+<others>`` (per training state the
-``top`` best grid actions by RHS and ``others`` random ones, :func:`~casadi_sngp.proxy.training.sample_actions`),
+actions), ``grid`` (every action of HybridGrid's grid) or ``[c<coarse>+]<top>+<others>`` (per training
+state the ``top`` best grid actions by RHS and ``others`` random ones, with a coarse subgrid of ``coarse``
+points per dimension in every state's sample: :func:`~casadi_sngp.proxy.training.sample_actions`,
+``--fit-actions grid --fit-coarse C --fit-top T --fit-others O``),
 with the input penalty λ‖u/span‖² in the fitting RHS. For every seed s one proxy of each kind
 (``proxy_seed(s, 0)``) is evolved on the same V̂ and run as HybridGrid, RawGrid and Hybrid from the
 training starts of seed s (``training_starts``) and, unless ``--training-only``, from its evaluation +
@@ -37,7 +39,7 @@ from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
 from casadi_sngp.proxy.training import make_training_set
 from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration
 
-DEFAULT_KINDS = ("next-state", "sa:U:0", "sa:3+5:0", "sa:3+5:0.1", "sa:3+5:0.3")
+DEFAULT_KINDS = ("next-state", "sa:U:0", "sa:c3+3+0:0", "sa:c3+3+0:0.1", "sa:c3+3+0:0.3")
 #: HybridGrid (what the target is about), RawGrid (the proxy alone on the grid), Hybrid (over U)
 METHODS = ("HybridGrid", "RawGrid", "Hybrid")
 #: the issue's bound on the return loss against the next-state HybridGrid
@@ -46,25 +48,31 @@ RETURN_SLACK = 0.05
 FIGURES = ("ratio", "avg P_r", "median P_r", "TV", "switches")
 
 
-def parse_kind(spec: str) -> tuple[str, object, float]:
-    """``next-state`` → ("next_state", "U", 0); ``sa:<U|grid|top+others>:<λ>`` → ("state_action", fit, λ)."""
+def parse_kind(spec: str) -> tuple[str, dict, float]:
+    """``next-state`` → ("next_state", {}, 0); ``sa:<fit>:<λ>`` → ("state_action", ReproduceConfig's fit
+    settings, λ), ``<fit>`` one of ``U``, ``grid``, ``<top>+<others>`` or ``c<coarse>+<top>+<others>``."""
     if spec == "next-state":
-        return "next_state", "U", 0.0
+        return "next_state", {}, 0.0
     parts = spec.split(":")
     if len(parts) != 3 or parts[0] != "sa":
-        raise ValueError(f"a kind is 'next-state' or 'sa:<U|grid|top+others>:<lambda>'; got {spec!r}")
+        raise ValueError(f"a kind is 'next-state' or 'sa:<U|grid|[c<coarse>+]<top>+<others>>:<lambda>'; got {spec!r}")
     fit = parts[1]
-    if fit not in ("U", "grid"):
-        top, _, others = fit.partition("+")
-        fit = (int(top), int(others or 0))
-    return "state_action", fit, float(parts[2])
+    if fit == "U":
+        return "state_action", {}, float(parts[2])
+    opts = {"fit_actions": "grid"}
+    if fit != "grid":
+        counts = fit.split("+")
+        if counts[0].startswith("c"):
+            opts["fit_coarse"] = int(counts.pop(0)[1:])
+        opts["fit_top"], opts["fit_others"] = (int(c) for c in counts)
+    return "state_action", opts, float(parts[2])
 
 
-def _training_set(plant, vf, cfg, kind: str):
+def _training_set(plant, vf, kind: str, iterations: int):
     inputs, fit, lam = parse_kind(kind)
-    grid = action_grid(plant, cfg.grid_points)
+    cfg = ReproduceConfig.make(plant.name, iterations=iterations, **fit)
     return make_training_set(plant, vf, weighting=cfg.weighting, proxy_inputs=inputs, input_penalty=lam,
-                             actions=None if fit == "U" else grid, sample=fit if isinstance(fit, tuple) else None)
+                             **cfg.fit_options(plant))
 
 
 def _run(plant, vf, ts, seed: int, sngp, features, fine, starts: dict, baselines: dict) -> dict:
@@ -88,7 +96,7 @@ def choose(rows: dict, slack: float = RETURN_SLACK):
     """The grid-fitted state-action kind with the lowest median training HybridGrid TV among those whose
     median training HybridGrid return ratio is within ``slack`` of the next-state kind's (None if none)."""
     ref = rows["next-state"]["training", "HybridGrid"][0]
-    ok = [k for k in rows if k != "next-state" and parse_kind(k)[1] != "U"
+    ok = [k for k in rows if k != "next-state" and parse_kind(k)[1]
           and rows[k]["training", "HybridGrid"][0] >= (1 - slack) * ref]
     return min(ok, key=lambda k: rows[k]["training", "HybridGrid"][3]) if ok else None
 
@@ -110,7 +118,7 @@ def bench_plant(name: str, kinds, seeds, iterations: int, jobs: int, training_si
     rows, seconds = {}, {}
     for kind in kinds:
         t0 = time.perf_counter()
-        ts = _training_set(plant, vf, cfg, kind)
+        ts = _training_set(plant, vf, kind, iterations)
         runs = run_tasks(_run, [(plant, vf, ts, s, sngp, cfg.features, fine, *per_seed[s]) for s in seeds],
                          jobs=jobs, progress=False)
         rows[kind] = {key: np.median([r[key] for r in runs], axis=0) for key in runs[0]}

@@ -158,15 +158,24 @@ class ReproduceConfig:
                            "and fit-others random ones (both 0: on all of them)", parse=nonnegative_int)
     fit_others: int = setting(0, "random actions per training state besides its fit-top best (see --fit-top)",
                               parse=nonnegative_int)
+    #: a sample of the grid must hold its corners, or the proxy ranks the never-fitted ones first
+    fit_coarse: int = setting(0, "with --fit-actions grid: points per action dimension of a coarse subgrid (through "
+                              "the corners) that every training state is also fitted on (0: none)",
+                              parse=nonnegative_int)
 
     def _check_fit(self) -> None:
         check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")
-        for name in ("fit_top", "fit_others"):
+        for name in ("fit_top", "fit_others", "fit_coarse"):
             check_positive_int(getattr(self, name), name, minimum=0)
+        if self.fit_coarse and (self.fit_actions != "grid" or not 2 <= self.fit_coarse <= self.grid_points):
+            raise ValueError(f"fit_coarse must be 0 or, with fit_actions='grid', between 2 and grid_points "
+                             f"({self.grid_points}); got {self.fit_coarse}")
 
     def fit_options(self, plant) -> dict[str, Any]:
         """``make_training_set``'s ``actions`` and ``sample`` for these settings."""
-        from ..policy.proxy_policies import action_grid
+        from ..policy.proxy_policies import action_grid, subgrid_indices
 
-        sample = (self.fit_top, self.fit_others) if self.fit_top or self.fit_others else None
-        return {"actions": action_grid(plant, self.grid_points) if self.fit_actions == "grid" else None, "sample": sample}
+        sampled = self.fit_top or self.fit_others or self.fit_coarse
+        return {"actions": action_grid(plant, self.grid_points) if self.fit_actions == "grid" else None,
+                "sample": (self.fit_top, self.fit_others) if sampled else None,
+                "always": subgrid_indices(plant, self.grid_points, self.fit_coarse) if self.fit_coarse else None}

@@ -11,7 +11,7 @@ from ..value.value_function import ValueFunction
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy
 
-__all__ = ["RawPolicy", "HybridPolicy", "action_grid", "raw_policy", "hybrid_policy", "hybrid_grid_policy"]
+__all__ = ["RawPolicy", "HybridPolicy", "action_grid", "subgrid_indices", "raw_policy", "hybrid_policy", "hybrid_grid_policy"]
 
 
 def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
@@ -23,6 +23,18 @@ def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
     axes = [np.linspace(lo, hi, p) for lo, hi, p in zip(plant.action_lower, plant.action_upper, pts)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def subgrid_indices(plant: Plant, points: int, coarse: int) -> np.ndarray:
+    """Indices into ``action_grid(plant, points)`` of a coarse grid with ``coarse`` points per action
+    dimension, each the fine grid's point nearest to the equidistant one (so corners stay corners)."""
+    points = check_positive_int(points, "points", minimum=2)
+    coarse = check_positive_int(coarse, "coarse", minimum=2)
+    if coarse > points:
+        raise ValueError(f"coarse ({coarse}) must not exceed points ({points})")
+    axis = np.unique(np.round(np.linspace(0, points - 1, coarse)).astype(int))
+    mesh = np.meshgrid(*([axis] * plant.n_actions), indexing="ij")
+    return np.ravel_multi_index(tuple(m.ravel() for m in mesh), (points,) * plant.n_actions)
 
 
 class RawPolicy(ArgmaxPolicy):

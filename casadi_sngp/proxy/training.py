@@ -173,27 +173,39 @@ def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarr
     return float(weight) * np.sum((np.asarray(actions, dtype=float) / span) ** 2, axis=-1)
 
 
-def _check_sample(sample, n_actions: int) -> tuple[int, int]:
+def _check_sample(sample, n_actions: int, n_always: int = 0) -> tuple[int, int]:
     if not isinstance(sample, (tuple, list)) or len(sample) != 2:
         raise ValueError(f"sample must be a pair (top, others); got {sample!r}")
     top, others = (check_positive_int(v, name, minimum=0) for v, name in zip(sample, ("top", "others")))
-    if not 1 <= top + others <= n_actions:
-        raise ValueError(f"sample: top + others must be between 1 and the {n_actions} actions; got ({top}, {others})")
+    if not 1 <= n_always + top + others <= n_actions:
+        raise ValueError(f"sample: {n_always} always + top + others must be between 1 and the {n_actions} actions; "
+                         f"got ({top}, {others})")
     return top, others
 
 
-def sample_actions(rhs: np.ndarray, top: int, others: int, seed: int = 0) -> np.ndarray:
-    """Per state (row of ``rhs``, shape (N, A)): the indices of its ``top`` best actions by RHS and of
-    ``others`` drawn uniformly without replacement from the rest, each row sorted, shape (N, top + others).
+def _check_always(always, n_actions: int) -> np.ndarray:
+    idx = np.unique(np.asarray(always if always is not None else [], dtype=float))
+    if idx.size and (idx.min() < 0 or idx.max() >= n_actions or np.any(idx != np.round(idx))):
+        raise ValueError(f"always must be indices into the {n_actions} actions; got {always!r}")
+    return idx.astype(int)
 
-    The best ones teach the proxy the order where the argmax is decided; the random ones keep it from
-    ranking far-off actions, which the grid policy also asks about, above them. Seeded by ``seed``."""
+
+def sample_actions(rhs: np.ndarray, top: int, others: int, seed: int = 0, always=None) -> np.ndarray:
+    """Per state (row of ``rhs``, shape (N, A)): the actions ``always`` (indices, the same for every
+    state), then the indices of its ``top`` best other actions by RHS and of ``others`` drawn uniformly
+    without replacement from the rest, each row sorted, shape (N, len(always) + top + others).
+
+    The best ones teach the proxy the order where the argmax is decided; the common ones (e.g. a coarse
+    grid through the corners of the action box) and the random ones keep it from ranking actions it
+    was not fitted on, which the grid policy also asks about, above them. Seeded by ``seed``."""
     N, A = rhs.shape
-    top, others = _check_sample((top, others), A)
-    order = np.argsort(-rhs, axis=1, kind="stable")
-    keys = np.random.default_rng(seed).random((N, A))
-    np.put_along_axis(keys, order[:, :top], -1.0, axis=1)  # the best come first, the rest in random order
-    return np.sort(np.argsort(keys, axis=1, kind="stable")[:, : top + others], axis=1)
+    always = _check_always(always, A)
+    top, others = _check_sample((top, others), A, always.size)
+    keys = np.random.default_rng(seed).random((N, A))  # the rest in random order
+    order = np.argsort(np.where(np.isin(np.arange(A), always), np.inf, -rhs), axis=1, kind="stable")
+    np.put_along_axis(keys, order[:, :top], -1.0, axis=1)  # then the best
+    keys[:, always] = -2.0  # first the common ones
+    return np.sort(np.argsort(keys, axis=1, kind="stable")[:, : always.size + top + others], axis=1)
 
 
 def make_training_set(
@@ -207,6 +219,7 @@ def make_training_set(
     actions: np.ndarray | None = None,
     sample: tuple[int, int] | None = None,
     sample_seed: int = 0,
+    always=None,
 ) -> ProxyTrainingSet:
     """The training set of SPEC §4 on the value function's grid states (or on given states);
     ``weighting`` chooses the sample weights (:func:`goal_weights`), ``proxy_inputs`` what its proxies
@@ -219,7 +232,8 @@ def make_training_set(
 
     ``actions`` (default: the plant's U) are the candidate actions, e.g. HybridGrid's grid
     (:func:`~casadi_sngp.policy.proxy_policies.action_grid`); ``sample=(top, others)`` fits every state
-    on :func:`sample_actions` of them only (by the penalised RHS, seeded by ``sample_seed``).
+    on :func:`sample_actions` of them only (by the penalised RHS, seeded by ``sample_seed``), with the
+    actions of indices ``always`` in every state's sample.
     """
     # every argument checked before the transitions, not after
     check_choice(weighting, WEIGHTINGS, "weighting")
@@ -228,7 +242,7 @@ def make_training_set(
     value_function.check_plant(plant)
     actions = plant.actions if actions is None else plant.check_actions(actions, "actions")
     if sample is not None:
-        _check_sample(sample, len(actions))
+        _check_sample(sample, len(actions), _check_always(always, len(actions)).size)
     X = value_function.grid.points if states is None else plant.check_states(states, "states")
     Xn = plant.step_all_unchecked(X, actions)
     rhs = value_function.rhs_unchecked(plant, X, actions, next_states=Xn)
@@ -237,7 +251,7 @@ def make_training_set(
         rhs = rhs - action_penalty(plant, actions, penalty)[None, :]
     index = None
     if sample is not None:
-        index = sample_actions(rhs, *sample, seed=sample_seed)
+        index = sample_actions(rhs, *sample, seed=sample_seed, always=always)
         Xn, rhs = np.take_along_axis(Xn, index[:, :, None], axis=1), np.take_along_axis(rhs, index, axis=1)
     return ProxyTrainingSet(
         plant=plant,
