@@ -19,7 +19,7 @@ from casadi_sngp.export.c import to_c
 from casadi_sngp.export.latex import to_latex
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import ContinuousProxyPolicy
-from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
+from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid, subgrid_indices
 from casadi_sngp.proxy import OrderClassFitness, Proxy, fitted_flags, make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, search_features
 from casadi_sngp.proxy.training import action_penalty
@@ -121,6 +121,19 @@ def test_grid_fitted_training_set_rows_and_actions(magman):
                               sample_seed=1)
     np.testing.assert_array_equal(again.action_index, idx)
     assert not np.array_equal(other.action_index, idx)
+    # a coarse subgrid through the corners is in every state's sample, besides its 3 best other actions
+    coarse = subgrid_indices(plant, 11, 3)
+    np.testing.assert_array_equal(grid[coarse], action_grid(plant, 3))
+    with_coarse = make_training_set(plant, vf, proxy_inputs="state_action", actions=grid, input_penalty=0.3,
+                                    sample=(3, 0), always=coarse)
+    assert with_coarse.n_candidates == 12
+    for row, full_rhs in zip(with_coarse.action_index, full.rhs):
+        rest = np.setdiff1d(np.arange(121), coarse)
+        assert set(coarse) <= set(row) and set(rest[np.argsort(-full_rhs[rest], kind="stable")[:3]]) <= set(row)
+    with pytest.raises(ValueError, match="always must be indices"):
+        make_training_set(plant, vf, actions=grid, sample=(1, 0), always=[0, 121])
+    with pytest.raises(ValueError, match="9 always"):
+        make_training_set(plant, vf, actions=grid, sample=(100, 13), always=coarse)
     for bad, match in [((0, 0), "between 1 and the 121"), ((100, 22), "between 1 and the 121"),
                        ((-1, 3), "top must be"), ((2, 1.5), "others must be"), (3, "pair")]:
         with pytest.raises(ValueError, match=match):
@@ -246,7 +259,8 @@ def test_reproduce_with_state_action_proxies():
     "kwargs, match",
     [({"input_penalty": -1}, "input_penalty"), ({"input_penalty": float("nan")}, "input_penalty"),
      ({"input_penalty": float("inf")}, "input_penalty"), ({"proxy": "q-function"}, "proxy must be one of"),
-     ({"fit_actions": "fine"}, "fit_actions must be one of"), ({"fit_top": -1}, "fit_top"), ({"fit_others": 2.5}, "fit_others")],
+     ({"fit_actions": "fine"}, "fit_actions must be one of"), ({"fit_top": -1}, "fit_top"), ({"fit_others": 2.5}, "fit_others"),
+     ({"fit_coarse": 3}, "with fit_actions='grid'"), ({"fit_actions": "grid", "fit_coarse": 12}, "between 2 and grid_points")],
 )
 def test_bad_proxy_settings_fail_before_any_work(monkeypatch, kwargs, match):
     monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
@@ -269,11 +283,11 @@ def test_cli_refuses_unknown_proxy_kind_and_parses_the_penalty(capsys):
 
 
 def test_grid_fitted_state_action_run_is_a_pure_function_of_its_seed():
-    kwargs = dict(proxy="state-action", fit_actions="grid", fit_top=2, fit_others=3, input_penalty=0.1, proxies=2,
+    kwargs = dict(proxy="state-action", fit_actions="grid", fit_coarse=2, fit_top=2, fit_others=3, input_penalty=0.1, proxies=2,
                   iterations=60, sims=3, training_sims=3, progress=False, write=False)
     one = reproduce("magman", jobs=1, **kwargs)
     two = reproduce("magman", jobs=2, **kwargs)
-    assert one.training_set.n_candidates == 5 and one.training_set.actions.shape == (121, 2)
+    assert one.training_set.n_candidates == 4 + 5 and one.training_set.actions.shape == (121, 2)
     assert one.results.config["fit_actions"] == "grid" and one.results.config["fit_top"] == 2
     for a, b in zip(one.results.proxies, two.results.proxies):
         assert a.expression == b.expression and a.coverage == b.coverage
