@@ -154,8 +154,8 @@ class ReproduceConfig:
     # so fitting it on U alone leaves it extrapolating to actions it never saw (bench/README, "State-action")
     fit_actions: str = setting("U", "the actions every training state's order classes are over: the plant's own "
                                "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS)
-    fit_top: int = setting(0, "with --fit-others: fit each training state on only its fit-top best actions by RHS "
-                           "and fit-others random ones (both 0: on all of them)", parse=nonnegative_int)
+    fit_top: int = setting(0, "fit each training state on only its fit-top best actions by RHS, its fit-others random "
+                           "ones and the fit-coarse subgrid (all 0: on every action)", parse=nonnegative_int)
     fit_others: int = setting(0, "random actions per training state besides its fit-top best (see --fit-top)",
                               parse=nonnegative_int)
     #: a sample of the grid must hold its corners, or the proxy ranks the never-fitted ones first
