@@ -5,7 +5,7 @@ actions out. Next states come from ``Plant.step_all``, the Bellman right-hand si
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy, baseline_policy
 from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
-from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy
+from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy, subgrid_indices
 
 __all__ = [
     "Policy",
@@ -15,6 +15,7 @@ __all__ = [
     "RawPolicy",
     "HybridPolicy",
     "action_grid",
+    "subgrid_indices",
     "raw_policy",
     "hybrid_policy",
     "hybrid_grid_policy",

@@ -4,13 +4,14 @@ Imports plants, value functions, SNGP and export; never policy or experiment cod
 
 from .fitness import OrderClassFitness, coverage, fitted_flags, proxy_best, sample_penalties
 from .proxy import PROXY_INPUTS, Proxy
-from .training import ProxyTrainingSet, action_penalty, goal_weights, make_training_set, order_classes
+from .training import ProxyTrainingSet, action_penalty, goal_weights, make_training_set, order_classes, sample_actions
 
 __all__ = [
     "Proxy",
     "PROXY_INPUTS",
     "ProxyTrainingSet",
     "make_training_set",
+    "sample_actions",
     "order_classes",
     "goal_weights",
     "action_penalty",

@@ -7,8 +7,10 @@ same either way, over each training state's candidate actions.
 
 The candidate actions default to the plant's own U; a state-action proxy that HybridGrid will ask
 about its fine grid can be fitted on that grid instead (``actions=action_grid(plant)``), or on a
-per-state sample of it (``sample=(top, others)``: the ``top`` best grid actions by RHS and ``others``
-drawn at random from the rest), which keeps the fitness's rows at N·(top + others)."""
+per-state sample of it (``sample=(top, others)``, ``always``: a common subset such as a coarse subgrid
+through the box's corners, then the ``top`` best other grid actions by RHS and ``others`` drawn at
+random from the rest), which keeps the fitness's rows at N·(|always| + top + others). Without the
+corners in every sample, a proxy ranks the never-fitted corners first (bench/README, "State-action")."""
 
 from __future__ import annotations
 
@@ -21,8 +23,8 @@ from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
 from .proxy import PROXY_INPUTS
 
-__all__ = ["ProxyTrainingSet", "make_training_set", "sample_actions", "order_classes", "goal_weights", "action_penalty", "TIE_RTOL",
-           "WEIGHTINGS", "PROXY_INPUTS"]
+__all__ = ["ProxyTrainingSet", "make_training_set", "sample_actions", "order_classes", "goal_weights", "action_penalty",
+           "TIE_RTOL", "WEIGHTINGS", "PROXY_INPUTS"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
 #: floating-point computation, so only genuinely equal outcomes (e.g. two actions that drive the state
@@ -90,7 +92,7 @@ class ProxyTrainingSet:
     plant: Plant
     #: training states x^i, shape (N, n_x)
     states: np.ndarray
-    #: candidate actions u^j (the pool, with ``action_index``), shape (M, n_u) (or (A, n_u))
+    #: candidate actions u^j, shape (M, n_u); with ``action_index``, the pool its samples index, (A, n_u)
     actions: np.ndarray
     #: f(x^i, u^j), shape (N, M, n_x) — the proxy's inputs, in physical units
     next_states: np.ndarray
