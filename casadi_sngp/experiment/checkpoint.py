@@ -87,6 +87,12 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
         key["proxy"] = cfg.proxy
     if cfg.input_penalty != 0.0:
         key["input_penalty"] = float(cfg.input_penalty)
+    # the actions each training state is fitted on (issue #11): only off their defaults (U, no sample)
+    if cfg.fit_actions != "U":
+        key.update(fit_actions=cfg.fit_actions, grid_points=int(cfg.grid_points))
+    for name in ("fit_top", "fit_others", "fit_coarse"):
+        if getattr(cfg, name):
+            key[name] = int(getattr(cfg, name))
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))

@@ -18,11 +18,13 @@ from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
 
 __all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
-           "EXECUTION_SETTINGS"]
+           "FIT_ACTIONS", "EXECUTION_SETTINGS"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
 #: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
 PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
+#: the actions the proxies are fitted on (``--fit-actions``): the plant's U, or HybridGrid's grid
+FIT_ACTIONS = ("U", "grid")
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
 #: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
@@ -127,6 +129,7 @@ class ReproduceConfig:
         check_positive_int(self.sngp.max_iterations, "iterations")
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
+        self._check_fit()
 
     @classmethod
     def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, **kwargs) -> "ReproduceConfig":
@@ -174,3 +177,33 @@ class ReproduceConfig:
             search = SNGPConfig.from_dict(sngp)
         check_kwargs(data, own, "ReproduceConfig")
         return cls(sngp=search, **data)
+
+    # ---- what the proxies are fitted on (issue #11): HybridGrid asks a state-action proxy about its grid,
+    # so fitting it on U alone leaves it extrapolating to actions it never saw (bench/README, "State-action")
+    fit_actions: str = setting("U", "the actions every training state's order classes are over: the plant's own "
+                               "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS)
+    fit_top: int = setting(0, "fit each training state on only its fit-top best actions by RHS, its fit-others random "
+                           "ones and the fit-coarse subgrid (all 0: on every action)", parse=nonnegative_int)
+    fit_others: int = setting(0, "random actions per training state besides its fit-top best (see --fit-top)",
+                              parse=nonnegative_int)
+    #: a sample of the grid must hold its corners, or the proxy ranks the never-fitted ones first
+    fit_coarse: int = setting(0, "with --fit-actions grid: points per action dimension of a coarse subgrid (through "
+                              "the corners) that every training state is also fitted on (0: none)",
+                              parse=nonnegative_int)
+
+    def _check_fit(self) -> None:
+        check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")
+        for name in ("fit_top", "fit_others", "fit_coarse"):
+            check_positive_int(getattr(self, name), name, minimum=0)
+        if self.fit_coarse and (self.fit_actions != "grid" or not 2 <= self.fit_coarse <= self.grid_points):
+            raise ValueError(f"fit_coarse must be 0 or, with fit_actions='grid', between 2 and grid_points "
+                             f"({self.grid_points}); got {self.fit_coarse}")
+
+    def fit_options(self, plant) -> dict[str, Any]:
+        """``make_training_set``'s ``actions`` and ``sample`` for these settings."""
+        from ..policy.proxy_policies import action_grid, subgrid_indices
+
+        sampled = self.fit_top or self.fit_others or self.fit_coarse
+        return {"actions": action_grid(plant, self.grid_points) if self.fit_actions == "grid" else None,
+                "sample": (self.fit_top, self.fit_others) if sampled else None,
+                "always": subgrid_indices(plant, self.grid_points, self.fit_coarse) if self.fit_coarse else None}

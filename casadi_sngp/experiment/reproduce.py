@@ -236,7 +236,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
 
     t0 = time.perf_counter()
     training = make_training_set(plant, vf, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
-                                 input_penalty=cfg.input_penalty)
+                                 input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
     timings["training_set"] = time.perf_counter() - t0
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]
