@@ -449,3 +449,22 @@ def test_sngp_package_does_not_import_the_exports():
                 assert "export" not in module, (path.name, module)
             elif isinstance(node, ast.Import):
                 assert not any("export" in alias.name for alias in node.names), path.name
+
+
+def test_history_grows_as_the_run_goes():
+    """A huge max_iterations is not allocated up front: the history has the length of what ran, and it
+    is the same as the history of a run that was asked for exactly those iterations (growth crosses the
+    initial capacity several times here)."""
+    X, y = _data(30)
+    fit = MSEFitness(y, linear_scaling=True)
+    stop_at = 2500
+    huge = SNGP(population_size=60, max_iterations=10**15, random_state=4,
+                callback=lambda it, best: it == stop_at).run(X, fit)
+    exact = SNGP(population_size=60, max_iterations=stop_at, random_state=4).run(X, fit)
+    assert huge.stopped_by == "callback" and huge.iterations == stop_at == huge.history.shape[0]
+    np.testing.assert_array_equal(huge.history, exact.history)
+    assert huge.best_expression == exact.best_expression
+    res = SNGP(population_size=60, max_iterations=10**15, time_limit=0.2, random_state=4).run(X, fit)
+    assert res.stopped_by == "time" and res.history.shape == (res.iterations,) and res.iterations > 0
+    res = SNGP(population_size=60, max_iterations=10**15, target_fitness=0.5, random_state=4).run(X, fit)
+    assert res.stopped_by == "target" and res.history.shape == (res.iterations,) and res.history[-1] <= 0.5

@@ -74,6 +74,17 @@ class SNGPResult:
         return self.population.expression_of(i)
 
 
+#: initial capacity of a run's history (it doubles when full)
+_HISTORY_START = 1024
+
+
+def _grown(history: np.ndarray) -> np.ndarray:
+    """``history`` copied into an array of twice its capacity (amortised O(1) per iteration)."""
+    out = np.empty(max(2 * history.shape[0], 1))
+    out[: history.shape[0]] = history
+    return out
+
+
 #: the keywords of SNGP besides the SNGPConfig fields
 _ENGINE_KEYWORDS = ("config", "random_state", "callback", "progress")
 
@@ -190,7 +201,9 @@ class SNGP:
         initial = best
         config = self.config
         max_iterations = config.max_iterations
-        history = np.empty(max_iterations)
+        # grown by doubling as the run goes: a huge max_iterations stopped early by the time limit or the
+        # target costs only the iterations that ran
+        history = np.empty(min(max_iterations, _HISTORY_START))
         deadline = math.inf if config.time_limit is None else t0 + config.time_limit
         target = -math.inf if config.target_fitness is None else config.target_fitness
         mutations = config.mutations_per_iteration
@@ -248,6 +261,8 @@ class SNGP:
                             best = current_best = pop.best_fitness
                             last_gain = it
                             restarts += 1
+                    if it == history.shape[0]:
+                        history = _grown(history)
                     history[it] = best if archive is None else min(best, archive[0])
                     it += 1
                     if bar is not None:
