@@ -1,28 +1,26 @@
-"""SNGP vs gplearn on Nguyen-1…8 at equal wall-clock budgets (issue 3, bench (b)).
+"""SNGP vs Operon (pyoperon) vs gplearn on Nguyen-1…8 at equal wall-clock budgets (issues 3 and 14).
 
 Usage::
 
-    PYTHONPATH=. python bench/nguyen.py [--budget 4] [--seeds 10] [--problems 1,2,...] [--json out.json]
+    PYTHONPATH=. python bench/nguyen.py [--budget 4] [--seeds 10] [--problems 1,2,...]
+        [--engines sngp,operon,gplearn] [--json out.json]
 
 Problems (standard definitions, Uy et al. 2011): Nguyen-1…4 are x³+x²+x … x⁶+…+x on U[-1, 1],
 Nguyen-5 sin(x²)cos(x)−1 and Nguyen-6 sin(x)+sin(x+x²) on U[-1, 1], Nguyen-7 ln(x+1)+ln(x²+1) on U[0, 2],
 Nguyen-8 sqrt(x) on U[0, 4]; 20 training points per run (drawn with the run's seed), held-out set: 100
 fresh points on the same interval (another seed stream).
 
-Each run gets the same wall-clock budget:
-* SNGP: ``SNGPRegressor(population_size=200, max_iterations=10**9, time_limit=budget,
-  target_fitness=1e-12, ...)`` (the time limit is the stop; the target stops a solved run early);
-* gplearn: ``SymbolicRegressor(population_size=500, ...)`` grown one generation at a time with
-  ``warm_start=True`` until the next generation would overrun the budget (estimated from the last one)
-  or the training MSE reaches ``stopping_criteria=1e-12``.
-
-Function sets (comparable, close to the standard Nguyen set {+, −, ×, ÷, sin, cos, exp, ln} plus sqrt):
-* SNGP tail: add, sub, mul, div, sin, exp, ln, sqrt (protected div/exp/ln and sqrt(|x|) as in
-  ``casadi_sngp.sngp.primitives``); head: the default F_e (constant-valued expressions). SNGP has no
-  ``cos`` primitive: it must build cos(x) as sin(x + c) with an evolved constant c ≈ π/2.
-* gplearn: add, sub, mul, div, sin, cos, log, sqrt (its own protected versions) and a protected
-  exp(min(x, 20)) added with ``make_function``; constants in [-1, 1] (gplearn's default).
-SNGP uses linear scaling (the regressor's default: part of the method); gplearn has none.
+Each run gets the same wall-clock budget, one thread; for every problem and seed the engines run one
+after the other on the same data (interleaved, so machine load hits them alike):
+* SNGP (:func:`run_sngp`): ``SNGPRegressor`` with its defaults; only the budget is set
+  (``time_limit=budget``, ``max_iterations`` unbounded, ``target_fitness=1e-12`` stops a solved run);
+* Operon (:func:`run_operon`): ``pyoperon.sklearn.SymbolicRegressor`` with its defaults
+  (``add, sub, mul, div`` and constants, Levenberg–Marquardt on the constants), ``n_threads=1``,
+  ``max_time=budget`` (whole seconds: pyoperon takes an int);
+* gplearn (:func:`run_gplearn`): ``SymbolicRegressor(population_size=500, ...)`` grown one generation at
+  a time with ``warm_start=True`` until the next generation would overrun the budget (estimated from the
+  last one) or the training MSE reaches ``stopping_criteria=1e-12``; function set add, sub, mul, div,
+  sin, cos, log, sqrt and a protected exp(min(x, 20)); constants in [-1, 1] (gplearn's default).
 
 Success criterion: held-out RMSE < 1e-6 ("exact": the formula was recovered up to rounding). Also
 reported: the rate of held-out R² > 0.999 and the median held-out R².
@@ -44,7 +42,7 @@ import numpy as np
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-__all__ = ["NGUYEN", "run_nguyen_comparison", "run_sngp", "run_gplearn", "r2_score"]
+__all__ = ["NGUYEN", "ENGINES", "run_nguyen_comparison", "run_sngp", "run_operon", "run_gplearn", "r2_score"]
 
 NGUYEN: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
     "Nguyen-1": (lambda x: x**3 + x**2 + x, -1.0, 1.0),
@@ -60,9 +58,10 @@ N_TRAIN, N_TEST = 20, 100
 SUCCESS_RMSE = 1e-6
 R2_OK = 0.999
 TARGET_MSE = 1e-12
-SNGP_FUNCTIONS = ("add", "sub", "mul", "div", "sin", "exp", "ln", "sqrt")
 GPLEARN_FUNCTIONS = ("add", "sub", "mul", "div", "sin", "cos", "log", "sqrt")  # + protected exp
 GPLEARN_POPULATION = 500
+#: the engines compared, in the order they run on each problem and seed
+ENGINES = ("sngp", "operon", "gplearn")
 
 
 def make_data(problem: str, seed: int):
@@ -94,15 +93,8 @@ def run_sngp(X, y, budget: float, seed: int, *, regressor_factory=None):
         from casadi_sngp.sngp import SNGPRegressor
 
         regressor_factory = SNGPRegressor
-    model = regressor_factory(
-        population_size=200,
-        max_iterations=10**9,
-        time_limit=budget,
-        target_fitness=TARGET_MSE,
-        functions=SNGP_FUNCTIONS,
-        random_state=seed,
-        linear_scaling=True,
-    )
+    # SNGPRegressor's defaults: only the budget (time, no iteration cap, stop when solved) and the seed
+    model = regressor_factory(max_iterations=10**12, time_limit=budget, target_fitness=TARGET_MSE, random_state=seed)
     t0 = time.perf_counter()
     model.fit(X, y)
     return model, time.perf_counter() - t0, _describe_sngp(model)
@@ -120,6 +112,16 @@ def _describe_sngp(model) -> str:
 def _protected_exp(x):
     with np.errstate(over="ignore"):
         return np.exp(np.minimum(x, 20.0))
+
+
+def run_operon(X, y, budget: float, seed: int):
+    """Fit pyoperon's SymbolicRegressor (its defaults) on one thread within ``budget`` seconds."""
+    from pyoperon.sklearn import SymbolicRegressor
+
+    model = SymbolicRegressor(n_threads=1, max_time=max(1, int(round(budget))), random_state=seed)
+    t0 = time.perf_counter()
+    model.fit(X, y)
+    return model, time.perf_counter() - t0, model.get_model_string(model.model_, 6)
 
 
 def run_gplearn(X, y, budget: float, seed: int, *, population_size: int = GPLEARN_POPULATION):
@@ -161,12 +163,15 @@ def run_nguyen_comparison(
     *,
     problems: Sequence[str] | None = None,
     sngp_factory=None,
+    engines: Sequence[str] = ENGINES,
     verbose: bool = False,
 ) -> dict:
-    """Run both methods on every problem and seed at ``budget_seconds`` each.
+    """Run ``engines`` (names from :data:`ENGINES`) on every problem and seed at ``budget_seconds`` each,
+    interleaved (for every problem and seed, each engine in turn on the same data).
 
-    Returns ``{"budget_seconds", "seeds", "criterion", "problems": {name: {"sngp": stats, "gplearn":
-    stats}}, "overall": {"sngp": stats, "gplearn": stats}}``; ``stats`` has ``success_rate`` (held-out
+    Returns ``{"budget_seconds", "seeds", "engines", "criterion", "load", "problems": {name: {engine:
+    stats}}, "overall": {engine: stats}}``; ``load`` is the 1-minute load average at the start and the
+    end (the machine may be shared); ``stats`` has ``success_rate`` (held-out
     RMSE < 1e-6), ``r2_rate`` (held-out R² > 0.999), ``median_r2``, ``median_seconds`` and ``runs``
     (per-seed r2, rmse, seconds, expression).
     """
@@ -180,13 +185,23 @@ def run_nguyen_comparison(
     for p in problems:
         if p not in NGUYEN:
             raise ValueError(f"unknown problem {p!r}; known: {', '.join(NGUYEN)}")
-    runners = {
+    engines = list(engines)
+    for e in engines:
+        if e not in ENGINES:
+            raise ValueError(f"unknown engine {e!r}; known: {', '.join(ENGINES)}")
+    if not engines:
+        raise ValueError("engines must not be empty")
+    every = {
         "sngp": lambda X, y, s: run_sngp(X, y, budget_seconds, s, regressor_factory=sngp_factory),
+        "operon": lambda X, y, s: run_operon(X, y, budget_seconds, s),
         "gplearn": lambda X, y, s: run_gplearn(X, y, budget_seconds, s),
     }
+    runners = {e: every[e] for e in engines}
     out: dict = {
         "budget_seconds": budget_seconds,
         "seeds": seeds,
+        "engines": engines,
+        "load": [_load()],
         "criterion": f"held-out RMSE < {SUCCESS_RMSE:g} (success); also held-out R2 > {R2_OK}",
         "problems": {},
     }
@@ -210,7 +225,15 @@ def run_nguyen_comparison(
             out["problems"][p][method] = _stats(runs)
             all_runs[method].extend(runs)
     out["overall"] = {m: _stats(r) for m, r in all_runs.items()}
+    out["load"].append(_load())
     return out
+
+
+def _load() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except OSError:  # not available on this platform
+        return None
 
 
 def _stats(runs: list) -> dict:
@@ -224,20 +247,28 @@ def _stats(runs: list) -> dict:
 
 
 def format_table(result: dict) -> str:
-    lines = [
-        "| problem | SNGP success | gplearn success | SNGP R²>0.999 | gplearn R²>0.999 | SNGP median R² "
-        "| gplearn median R² | SNGP median s | gplearn median s |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
+    """Markdown table: per problem and overall, for every engine, the counts of exact recoveries
+    (held-out RMSE < 1e-6) and of held-out R² > 0.999, the median held-out R² and the median seconds."""
+    engines = result.get("engines") or list(result["overall"])
+    names = {"sngp": "SNGP", "operon": "Operon", "gplearn": "gplearn"}
+    head = ["problem"]
+    for label in ("exact", "R²>0.999", "median R²", "median s"):
+        head += [f"{names.get(e, e)} {label}" for e in engines]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     rows = list(result["problems"].items()) + [("**all**", result["overall"])]
     for name, r in rows:
-        s, g = r["sngp"], r["gplearn"]
-        lines.append(
-            f"| {name} | {s['success_rate']:.0%} | {g['success_rate']:.0%} | {s['r2_rate']:.0%} | "
-            f"{g['r2_rate']:.0%} | {s['median_r2']:.6f} | {g['median_r2']:.6f} | {s['median_seconds']:.2f} | "
-            f"{g['median_seconds']:.2f} |"
-        )
+        cells = [name]
+        cells += [_count(r[e], "success_rate") for e in engines]
+        cells += [_count(r[e], "r2_rate") for e in engines]
+        cells += [f"{r[e]['median_r2']:.6f}" for e in engines]
+        cells += [f"{r[e]['median_seconds']:.2f}" for e in engines]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _count(stats: dict, rate: str) -> str:
+    n = len(stats["runs"])
+    return f"{round(stats[rate] * n)}/{n}"
 
 
 def main(argv=None) -> int:
@@ -245,15 +276,18 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=float, default=4.0, help="wall-clock seconds per run (default 4)")
     ap.add_argument("--seeds", type=int, default=10, help="number of seeds 0..N-1 (default 10)")
     ap.add_argument("--problems", default="1,2,3,4,5,6,7,8", help="comma-separated Nguyen numbers")
+    ap.add_argument("--engines", default=",".join(ENGINES), help="comma-separated, from " + ", ".join(ENGINES))
     ap.add_argument("--json", default=None, help="also write the full result (all runs) to this file")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     problems = [f"Nguyen-{int(k)}" for k in args.problems.split(",")]
     t0 = time.perf_counter()
-    result = run_nguyen_comparison(args.budget, range(args.seeds), problems=problems, verbose=args.verbose)
+    result = run_nguyen_comparison(args.budget, range(args.seeds), problems=problems,
+                                   engines=args.engines.split(","), verbose=args.verbose)
     print(f"budget {args.budget:g} s per run, seeds 0..{args.seeds - 1}, success = {result['criterion']}")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"total {time.perf_counter() - t0:.0f} s")
+          f"total {time.perf_counter() - t0:.0f} s; load average {result['load'][0]} at the start, "
+          f"{result['load'][1]} at the end")
     print(format_table(result))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

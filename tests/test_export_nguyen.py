@@ -25,9 +25,8 @@ def _load():
 class StandIn:
     """Fits y ≈ a + b·sqrt(|x|) by least squares; accepts the SNGPRegressor keywords the bench passes."""
 
-    def __init__(self, *, population_size, max_iterations, time_limit, target_fitness, functions,
-                 random_state, linear_scaling):
-        self.functions = functions
+    def __init__(self, *, time_limit, random_state, **settings):
+        self.settings = settings
 
     def fit(self, X, y):
         A = np.column_stack([np.ones(len(X)), np.sqrt(np.abs(X[:, 0]))])

@@ -76,6 +76,10 @@ class SNGPConfig:
                                     "the population every move-interval iterations (off by default)",
                                     choices=MOVE_SIDES)
     move_interval: int = setting(50, "iterations between two moves of the best expression", parse=positive_int)
+    genes: int = setting(1, "multi-gene output: at most this many nodes combined linearly (least squares) in "
+                         "the model; 1: the best single node (the paper); needs an MSE fitness", parse=positive_int)
+    gene_penalty: float = setting(0.01, "multi-gene complexity penalty: the search compares MSE·(1 + "
+                                  "gene_penalty·n_genes)", parse=number)
     tune_constants: int = setting(0, "rounds of hill climbing on the best expression's constants after the "
                                   "search (0: off)", metavar="ROUNDS", parse=nonnegative_int)
 
@@ -111,6 +115,13 @@ class SNGPConfig:
         if self.move_best is not None:
             check_choice(self.move_best, MOVE_SIDES, "move_best")
         set_("move_interval", check_positive_int(self.move_interval, "move_interval"))
+        set_("genes", check_positive_int(self.genes, "genes"))
+        gp = self.gene_penalty
+        if not is_real(gp) or not 0.0 <= gp < math.inf:
+            raise ValueError(f"gene_penalty must be a finite number >= 0; got {gp!r}")
+        set_("gene_penalty", float(gp))
+        if self.genes > 1 and self.move_best is not None:
+            raise ValueError("genes > 1 and move_best cannot be combined: the move relocates the model's genes")
         set_("tune_constants", check_positive_int(self.tune_constants, "tune_constants", minimum=0))
         # the head needs constants and functions: checked here so a bad configuration fails before data arrive
         if self.head_fraction > 0 and not self.constants:

@@ -42,6 +42,7 @@ import numpy as np
 from .._checks import check_finite, check_kwargs
 from .config import DEFAULT_CONSTANTS, SNGPConfig
 from .expression import Expression
+from .multigene import GeneModel, MultiGene
 from .population import Population
 from .variation import hill_climb_step, move_best, random_smut, randomize
 
@@ -69,6 +70,9 @@ class SNGPResult:
     #: restarts from a fresh population (``restart_after``); ``best_*`` may come from before one, in
     #: which case ``best_index`` is the best node of the final population, not of ``best_expression``
     restarts: int = 0
+    #: the multi-gene model (``genes`` > 1; its genes are nodes of ``population``; None otherwise, and
+    #: None when ``best_expression`` comes from a population before a restart)
+    gene_model: GeneModel | None = None
 
     def expression_of(self, i: int) -> Expression:
         return self.population.expression_of(i)
@@ -197,9 +201,11 @@ class SNGP:
         t0 = time.perf_counter()
         rng = np.random.default_rng(self.random_state)
         pop = self.initialize(X, fitness, variable_names, rng)
-        best = pop.best_fitness
-        initial = best
         config = self.config
+        # multi-gene output: the search compares the model's penalised fitness instead of the best node's
+        multi = MultiGene(fitness, config.genes, config.gene_penalty) if config.genes > 1 else None
+        best = pop.best_fitness if multi is None else multi.reset(pop)
+        initial = best
         max_iterations = config.max_iterations
         # grown by doubling as the run goes: a huge max_iterations stopped early by the time limit or the
         # target costs only the iterations that ran
@@ -232,7 +238,14 @@ class SNGP:
                     if perf() >= deadline:
                         stopped = "time"
                         break
-                    if mutations == 1:
+                    if multi is not None:
+                        changes = [random_smut(pop, rng, selection) for _ in range(mutations)]
+                        if multi.accept(pop, [j for change in changes for j in change.dirty]):
+                            best = multi.model.fitness
+                        else:
+                            for change in reversed(changes):
+                                pop.undo(change)
+                    elif mutations == 1:
                         best = hill_climb_step(pop, rng, best, selection)
                     else:
                         changes = [random_smut(pop, rng, selection) for _ in range(mutations)]
@@ -255,10 +268,11 @@ class SNGP:
                             current_best, last_gain = best, it
                         elif it - last_gain >= restart_after:
                             if archive is None or best < archive[0]:
-                                archive = (best, pop.expression_of(pop.best_index))
+                                archive = (best, pop.expression_of(pop.best_index) if multi is None
+                                           else multi.expression(pop))
                             randomize(pop, rng)
                             pop.evaluate_all()
-                            best = current_best = pop.best_fitness
+                            best = current_best = pop.best_fitness if multi is None else multi.reset(pop)
                             last_gain = it
                             restarts += 1
                     if it == history.shape[0]:
@@ -279,9 +293,14 @@ class SNGP:
             if bar is not None:
                 bar.close()
         best_index = pop.best_index
-        best_expression, best_fitness = pop.expression_of(best_index), float(pop.fitness[best_index])
+        gene_model = None
+        if multi is None:
+            best_expression, best_fitness = pop.expression_of(best_index), float(pop.fitness[best_index])
+        else:
+            gene_model = multi.model
+            best_expression, best_fitness = multi.expression(pop), float(gene_model.fitness)
         if archive is not None and archive[0] < best_fitness:
-            best_fitness, best_expression = float(archive[0]), archive[1]
+            best_fitness, best_expression, gene_model = float(archive[0]), archive[1], None
         return SNGPResult(
             best_expression=best_expression,
             best_fitness=best_fitness,
@@ -294,4 +313,5 @@ class SNGP:
             initial_best_fitness=float(initial),
             evaluations=pop.evaluations,
             restarts=restarts,
+            gene_model=gene_model,
         )

@@ -221,21 +221,32 @@ class Population:
 
     def nodes_of(self, i: int) -> list[int]:
         """The nodes of the expression rooted at ``i``, in position order."""
+        return self._nodes_of_all([i])
+
+    def _nodes_of_all(self, roots: Sequence[int]) -> list[int]:
+        """The nodes of the expressions rooted at ``roots`` (their union), in position order."""
         mark = bytearray(self.size)
-        mark[i] = 1
+        for i in roots:
+            mark[i] = 1
+        top = max(roots)
         first, second, arity = self._operand0, self._operand1, self._arity
-        for j in range(i, self.head_start - 1, -1):
+        for j in range(top, self.head_start - 1, -1):
             if mark[j] and arity[j]:
                 mark[first[j]] = 1
                 mark[second[j]] = 1
-        return [j for j in range(i + 1) if mark[j]]
+        return [j for j in range(top + 1) if mark[j]]
 
     def expression_of(self, i: int) -> Expression:
         """The expression rooted at node ``i``: its sub-DAG, renumbered compactly, sharing preserved."""
         i = int(i)
         if not 0 <= i < self.size:
             raise ValueError(f"node index {i} out of range [0, {self.size})")
-        nodes = self.nodes_of(i)
+        return Expression(self.graph_of([i])[0], self.variables)
+
+    def graph_of(self, roots: Sequence[int]) -> tuple[tuple[ExprNode, ...], dict[int, int]]:
+        """The nodes of the expressions rooted at ``roots`` as one DAG (position order, renumbered
+        compactly, sharing preserved) and the map population position -> index in it."""
+        nodes = self._nodes_of_all(roots)
         new = {j: k for k, j in enumerate(nodes)}
         out = []
         for j in nodes:
@@ -252,7 +263,7 @@ class Population:
                         head=j < self.tail_start,
                     )
                 )
-        return Expression(tuple(out), self.variables)
+        return tuple(out), new
 
     def check(self) -> None:
         """Raise ``AssertionError`` if the structure is inconsistent (order, partition, user lists)."""

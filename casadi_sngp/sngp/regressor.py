@@ -33,12 +33,17 @@ class SNGPRegressor:
     ``time_limit`` (s), ``target_fitness`` (stop when the training (scaled) MSE ≤ it), ``linear_scaling``,
     ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
     ``head_functions`` (None → SPEC F_e), ``mutations_per_iteration``, ``move_best``, ``selection``,
+    ``genes`` and ``gene_penalty`` (multi-gene output, :mod:`.multigene`: the model is the least-squares
+    combination of up to ``genes`` evolved nodes; 1: one node with linear scaling),
     ``tune_constants`` (rounds of hill climbing on the evolved shape's constants on the same fitness,
     after the search, then the scaling refitted; 0: off), ``random_state``, ``progress``, ``callback``.
 
     Fitted attributes: ``expression_``, ``fitness_`` (training MSE), ``history_``, ``n_features_in_``,
     ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling),
     ``constant_tuning_`` (the :class:`~casadi_sngp.sngp.constants.ConstantTuning` of the shape, or None).
+    With ``genes`` > 1 ``expression_`` is the engine's whole model (``result_.best_expression``, genes in
+    ``result_.gene_model``) and ``scaling_`` is ``(0, 1)``; ``fitness_`` is always the training MSE of
+    ``expression_``.
     """
 
     def __init__(
@@ -56,6 +61,8 @@ class SNGPRegressor:
         mutations_per_iteration: int = 1,
         move_best: str | None = None,
         selection: str = "depthwise",
+        genes: int = 1,
+        gene_penalty: float = 0.01,
         tune_constants: int = 0,
         random_state: int | None = None,
         progress: bool = False,
@@ -75,6 +82,8 @@ class SNGPRegressor:
         self.mutations_per_iteration = mutations_per_iteration
         self.move_best = move_best
         self.selection = selection
+        self.genes = genes
+        self.gene_penalty = gene_penalty
         self.tune_constants = tune_constants
         self.random_state = random_state
         self.progress = progress
@@ -83,7 +92,7 @@ class SNGPRegressor:
     _PARAMS = (
         "population_size", "head_fraction", "max_iterations", "time_limit", "target_fitness",
         "linear_scaling", "constants", "functions", "head_functions", "mutations_per_iteration",
-        "move_best", "selection", "tune_constants", "random_state", "progress", "callback",
+        "move_best", "selection", "genes", "gene_penalty", "tune_constants", "random_state", "progress", "callback",
     )
 
     # scikit-learn compatibility (no sklearn import needed)
@@ -135,6 +144,8 @@ class SNGPRegressor:
             mutations_per_iteration=self.mutations_per_iteration,
             move_best=self.move_best,
             selection=self.selection,
+            genes=self.genes,
+            gene_penalty=self.gene_penalty,
             tune_constants=self.tune_constants,
         )
         if self.constants is not None:
@@ -158,6 +169,16 @@ class SNGPRegressor:
         engine.sizes(X.shape[1])  # L too small for the terminals -> ValueError before any work
         fitness = MSEFitness(y, linear_scaling=bool(self.linear_scaling))
         result = engine.run(X, fitness)
+        if config.genes > 1:
+            self._fit_multigene(X, y, config, result)
+        else:
+            self._fit_single(X, config, fitness, result)
+        self.result_: SNGPResult = result
+        self.history_ = result.history
+        self.n_features_in_ = X.shape[1]
+        return self
+
+    def _fit_single(self, X, config: SNGPConfig, fitness: MSEFitness, result: SNGPResult) -> None:
         shape, best = result.best_expression, float(result.best_fitness)
         self.constant_tuning_ = None
         if config.tune_constants:
@@ -173,13 +194,22 @@ class SNGPRegressor:
             a, b = float(a[0]), float(b[0])
         else:
             a, b = 0.0, 1.0
-        self.result_: SNGPResult = result
         self.scaling_ = (a, b)
         self.expression_: Expression = _scaled(shape, a, b)
         self.fitness_ = best
-        self.history_ = result.history
-        self.n_features_in_ = X.shape[1]
-        return self
+
+    def _fit_multigene(self, X, y, config: SNGPConfig, result: SNGPResult) -> None:
+        # the engine's model is already complete (intercept + coefficients): no separate scaling
+        model = result.best_expression
+        plain = MSEFitness(y)
+        self.constant_tuning_ = None
+        if config.tune_constants:
+            self.constant_tuning_ = tune_constants(model, X, plain, rounds=config.tune_constants,
+                                                   seed=tuning_seed(self.random_state))
+            model = self.constant_tuning_.expression
+        self.scaling_ = (0.0, 1.0)
+        self.expression_ = model
+        self.fitness_ = float(plain.explicit(model.evaluate(X)[None, :])[0])
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "expression_"):
