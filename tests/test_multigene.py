@@ -38,8 +38,9 @@ def test_exact_linear_combination_recovered_to_round_off():
     assert 6 in greedy.genes  # the forward pass picks sin(x) on the way (it correlates with y) ...
     model = multi.prune(pop, greedy)
     assert sorted(model.genes) == [2, 4, 5]  # ... pruning drops it: x, x², x³ (never the constant node)
-    coef = dict(zip(model.genes, model.coefficients))
-    np.testing.assert_allclose([coef[2], coef[4], coef[5], model.intercept], [1.5, -0.7, 3.0, 2.5], rtol=1e-12)
+    intercept, coefficients = multi.coefficients(pop, model)
+    coef = dict(zip(model.genes, coefficients))
+    np.testing.assert_allclose([coef[2], coef[4], coef[5], intercept], [1.5, -0.7, 3.0, 2.5], rtol=1e-12)
     assert model.mse < 1e-28 * np.var(y)
     np.testing.assert_allclose(multi.expression(pop, model).evaluate(X), y, rtol=0, atol=1e-13)
     # with room for only two genes the best pair is chosen and the model is worse, not wrong
@@ -76,11 +77,13 @@ def test_incremental_model_equals_from_scratch(run):
     outputs, fitness = pop.evaluate_from_scratch()
     np.testing.assert_array_equal(outputs, pop.outputs)
     np.testing.assert_allclose(fitness, pop.fitness, rtol=1e-9, atol=1e-12)  # batch-size rounding only
-    refit = MultiGene(MSEFitness(y), genes=5, gene_penalty=0.01).fit(pop, model.genes)
-    assert refit == model
+    multi = MultiGene(MSEFitness(y), genes=5, gene_penalty=0.01)
+    refit = multi.fit(pop, model.genes)
+    assert refit.genes == model.genes and refit.fitness == pytest.approx(model.fitness, rel=1e-12)
+    intercept, coefficients = multi.coefficients(pop, model)
     assert 1 <= len(model.genes) <= 5 and res.best_fitness == model.fitness
     assert model.fitness == pytest.approx(model.mse * (1 + 0.01 * len(model.genes)), rel=1e-15)
-    predicted = model.intercept + sum(c * outputs[g] for g, c in zip(model.genes, model.coefficients))
+    predicted = intercept + sum(c * outputs[g] for g, c in zip(model.genes, coefficients))
     np.testing.assert_allclose(res.best_expression.evaluate(X), predicted, rtol=1e-12, atol=1e-12)
     assert np.all(np.diff(res.history) <= 0) and res.history[-1] == res.best_fitness
     # better than the single best node with linear scaling of the same population

@@ -12,7 +12,8 @@ squares. The selection stops when one more gene does not lower the penalised fit
 
     MSE · (1 + gene_penalty · n_genes),
 
-which is the fitness the hill climber compares. With one gene this is SNGP with linear scaling (the first
+which is the fitness the hill climber compares (an MSE below 1e-26·mean(y²), an exact fit up to
+round-off, counts as that floor, so among exact fits the one with fewer genes wins). With one gene this is SNGP with linear scaling (the first
 pick is the best linearly scaled node).
 
 Evaluation is incremental, as the engine's: a change re-evaluates only the changed node and its
@@ -37,6 +38,9 @@ __all__ = ["MultiGene", "GeneModel"]
 
 #: a centred row whose squared norm is below this fraction of its (uncentred) squared norm is constant
 _CONSTANT_REL = 1e-11
+#: an MSE below this fraction of mean(y²) is an exact fit (residuals at the level of round-off): the
+#: penalised fitness does not tell such fits apart except by their number of genes
+_EXACT_REL = 1e-26
 #: a candidate whose part orthogonal to the chosen genes is below this fraction of its centred norm is
 #: collinear with them (it would only fit round-off)
 _COLLINEAR_REL = 1e-10
@@ -44,11 +48,10 @@ _COLLINEAR_REL = 1e-10
 
 @dataclass(frozen=True)
 class GeneModel:
-    """A multi-gene model over population nodes: ``intercept + Σ coefficients[k] · outputs[genes[k]]``."""
+    """A multi-gene model over population nodes (``genes``: their positions, in the order chosen); the
+    coefficients are the least-squares ones of their current outputs (:meth:`MultiGene.coefficients`)."""
 
     genes: tuple[int, ...]
-    coefficients: tuple[float, ...]
-    intercept: float
     #: training MSE and the penalised fitness the search compares
     mse: float
     fitness: float
@@ -67,12 +70,13 @@ class MultiGene:
         self._yc = self.y - self.y.mean()
         self.max_genes = int(genes)
         self.penalty = float(gene_penalty)
+        self._floor = _EXACT_REL * float(self.y @ self.y) / self.n
         #: the current model (set by :meth:`reset`)
         self.model: GeneModel | None = None
 
     # -------------------------------------------------------------------------------- selection
     def _penalised(self, mse: float, k: int) -> float:
-        return mse * (1.0 + self.penalty * k)
+        return max(mse, self._floor) * (1.0 + self.penalty * k)
 
     @staticmethod
     def candidates(population: Population) -> list[int]:
@@ -81,21 +85,32 @@ class MultiGene:
         return [j for j in range(population.n_constants, population.size)
                 if value[j] is None and fitness[j] < np.inf]
 
-    def select(self, population: Population) -> GeneModel:
-        """Greedy forward selection over the population's candidate nodes, then the least-squares fit."""
-        cand = self.candidates(population)
-        r = self._yc.copy()
+    def _pursuit(self, population: Population, nodes: list[int], forced: bool) -> GeneModel:
+        """Orthogonal matching pursuit over the centred outputs of ``nodes``: greedy (``forced=False``:
+        the best next node while the penalised fitness drops, at most ``max_genes``) or all of
+        ``nodes`` in order (``forced=True``). The residual is kept explicitly (accurate to round-off at
+        an exact fit); the norms of the candidates' parts orthogonal to the chosen ones are updated
+        from one product per step."""
+        r = self._yc
         sse = float(r @ r)
         chosen: list[int] = []
         best = self._penalised(sse / self.n, 0)
-        if cand:
-            with np.errstate(all="ignore"):
-                A = population.outputs[cand]
-                Ac = A - A.mean(axis=1, keepdims=True)
-                norms0 = np.einsum("ij,ij->i", Ac, Ac)
-                valid = (norms0 > _CONSTANT_REL * np.einsum("ij,ij->i", A, A)) & np.isfinite(norms0)
-                norms = norms0
-                for k in range(1, self.max_genes + 1):
+        if not nodes:
+            return GeneModel((), sse / self.n, best)
+        with np.errstate(all="ignore"):
+            A = population.outputs[nodes]
+            Ac = A - A.mean(axis=1, keepdims=True)
+            norms0 = np.einsum("ij,ij->i", Ac, Ac)
+            valid = (norms0 > _CONSTANT_REL * np.einsum("ij,ij->i", A, A)) & np.isfinite(norms0)
+            norms = norms0.copy()
+            basis: list[np.ndarray] = []
+            limit = len(nodes) if forced else self.max_genes
+            for k in range(1, limit + 1):
+                if forced:
+                    j = k - 1
+                    if not valid[j]:
+                        return GeneModel(tuple(nodes), np.inf, np.inf)  # constant or collinear: refuse
+                else:
                     if not valid.any():
                         break
                     c = Ac @ r
@@ -103,32 +118,35 @@ class MultiGene:
                     j = int(np.argmax(gain))
                     if not gain[j] > 0 or not self._penalised(max(sse - gain[j], 0.0) / self.n, k) < best:
                         break
-                    q = Ac[j] / np.sqrt(norms[j])
-                    r = r - (q @ r) * q
-                    sse = float(r @ r)
-                    best = self._penalised(sse / self.n, k)
-                    chosen.append(cand[j])
-                    Ac = Ac - np.outer(Ac @ q, q)
-                    norms = np.einsum("ij,ij->i", Ac, Ac)
-                    valid &= norms > _COLLINEAR_REL * norms0
-                    valid[j] = False
-        return self.fit(population, chosen)
+                q = Ac[j]
+                for b in basis:  # re-orthogonalised explicitly: the basis stays orthonormal to round-off
+                    q = q - (b @ q) * b
+                q = q / np.sqrt(q @ q)
+                basis.append(q)
+                r = r - (q @ r) * q
+                sse = float(r @ r)
+                best = self._penalised(sse / self.n, k)
+                chosen.append(nodes[j])
+                norms = norms - (Ac @ q) ** 2
+                valid &= norms > _COLLINEAR_REL * norms0
+                valid[j] = False
+        mse = sse / self.n
+        return GeneModel(tuple(chosen), mse, best) if np.isfinite(mse) else GeneModel(tuple(chosen), np.inf, np.inf)
+
+    def select(self, population: Population) -> GeneModel:
+        """Greedy forward selection over the population's candidate nodes."""
+        return self._pursuit(population, self.candidates(population), forced=False)
 
     def fit(self, population: Population, genes) -> GeneModel:
-        """Least-squares coefficients and intercept of the given genes (their current outputs)."""
-        genes = tuple(int(g) for g in genes)
-        design = np.column_stack([np.ones(self.n), *(population.outputs[g] for g in genes)])
-        with np.errstate(all="ignore"):
-            if np.all(np.isfinite(design)):
-                coef = np.linalg.lstsq(design, self.y, rcond=None)[0]
-                residual = self.y - design @ coef
-                mse = float(residual @ residual) / self.n
-            else:
-                coef, mse = np.zeros(len(genes) + 1), np.inf
-        if not np.isfinite(mse):
-            mse = np.inf
-        return GeneModel(genes, tuple(float(c) for c in coef[1:]), float(coef[0]), mse,
-                         self._penalised(mse, len(genes)))
+        """The model of the given genes at their current outputs (``inf`` if one is constant, collinear
+        with the others or non-finite)."""
+        return self._pursuit(population, [int(g) for g in genes], forced=True)
+
+    def coefficients(self, population: Population, model: GeneModel) -> tuple[float, tuple[float, ...]]:
+        """Least-squares intercept and coefficients of the model's genes at their current outputs."""
+        design = np.column_stack([np.ones(self.n), *(population.outputs[g] for g in model.genes)])
+        coef = np.linalg.lstsq(design, self.y, rcond=None)[0]
+        return float(coef[0]), tuple(float(c) for c in coef[1:])
 
     def prune(self, population: Population, model: GeneModel) -> GeneModel:
         """Backward elimination: drop the gene whose removal lowers the penalised fitness most, while one
@@ -158,11 +176,9 @@ class MultiGene:
             return True  # the genes and every candidate row are as they were: the model is unchanged
         new = self.select(population)
         if touched:
-            genes = model.genes
-            if all(value[g] is None and fitness[g] < np.inf for g in genes):
-                refit = self.fit(population, genes)
-                if refit.fitness < new.fitness:
-                    new = refit
+            refit = self.fit(population, model.genes)
+            if refit.fitness < new.fitness:
+                new = refit
         elif new.fitness > model.fitness:
             return True  # the previous genes are untouched, so the previous model still stands
         if new.fitness <= model.fitness:
@@ -174,17 +190,18 @@ class MultiGene:
     def expression(self, population: Population, model: GeneModel | None = None) -> Expression:
         """``intercept + Σ coefficient·gene`` as one Expression (the genes' graphs shared in one DAG)."""
         model = self.model if model is None else model
+        intercept, coefficients = self.coefficients(population, model)
         if not model.genes:
-            return Expression((ExprNode("const", value=model.intercept),), population.variables)
+            return Expression((ExprNode("const", value=intercept),), population.variables)
         nodes, where = population.graph_of(model.genes)
         nodes = list(nodes)
         total = None
-        for gene, coefficient in zip(model.genes, model.coefficients):
+        for gene, coefficient in zip(model.genes, coefficients):
             nodes.append(ExprNode("const", value=coefficient))
             nodes.append(ExprNode("mul", (len(nodes) - 1, where[gene])))
             if total is not None:
                 nodes.append(ExprNode("add", (total, len(nodes) - 1)))
             total = len(nodes) - 1
-        nodes.append(ExprNode("const", value=model.intercept))
+        nodes.append(ExprNode("const", value=intercept))
         nodes.append(ExprNode("add", (total, len(nodes) - 1)))
         return Expression(tuple(nodes), population.variables)
