@@ -24,50 +24,19 @@ Constant-valued sub-expressions are folded to their exact NumPy (reference) valu
 from __future__ import annotations
 
 import re
-from typing import Callable, Sequence
+from typing import Sequence
 
 import casadi
 import numpy as np
 
 from casadi_sngp._checks import is_real
 from casadi_sngp.sngp.expression import as_expression, build_graph, constant_values
-from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
+from casadi_sngp.sngp.casadi_ops import CASADI_OPS
+from casadi_sngp.sngp.casadi_ops import clamp as _clamp
 
 __all__ = ["to_casadi", "casadi_expression", "CASADI_OPS"]
 
 _SYMBOLIC = (casadi.SX, casadi.MX, casadi.DM)
-
-
-def _div(a, b):
-    if isinstance(b, float):  # folded constant divisor: decide the branch now (same test as NumPy)
-        return a / b if abs(b) > DIV_EPS else 1.0
-    ok = casadi.fabs(b) > DIV_EPS
-    return casadi.if_else(ok, a / casadi.if_else(ok, b, 1.0), 1.0)
-
-
-def _ln(a):
-    absa = casadi.fabs(a)
-    ok = absa > LN_EPS
-    return casadi.if_else(ok, casadi.log(casadi.if_else(ok, absa, 1.0)), 0.0)
-
-
-#: op name -> CasADi builder (works on SX, MX, DM and, for binary ops, a float operand)
-CASADI_OPS: dict[str, Callable] = {
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": _div,
-    "square": lambda a: a * a,
-    "cube": lambda a: a * a * a,
-    "sqrt": lambda a: casadi.sqrt(casadi.fabs(a)),
-    "exp": lambda a: casadi.exp(casadi.fmin(a, EXP_MAX)),
-    "sin": casadi.sin,
-    "ln": _ln,
-}
-
-
-def _clamp(v):
-    return casadi.fmin(casadi.fmax(v, -HEAD_LIMIT), HEAD_LIMIT)
 
 
 def _split_inputs(inputs, n: int) -> list:

@@ -1,4 +1,4 @@
-"""Constant tuning: hill climbing on the numeric constants of a finished expression.
+"""Constant tuning of a finished expression: hill climbing (any fitness) or Levenberg–Marquardt (MSE).
 
 SNGP builds its constants from a small terminal set (and the head), so an evolved expression's constants
 are only roughly right. Tuning keeps the expression's structure and moves its constants, one at a time, by
@@ -9,6 +9,12 @@ vectorised evaluation. The result is a pure function of the seed, and never wors
 
 A constant shared by several operations in the DAG stays shared: it is one parameter. Any SNGP fitness
 plug-in works (a callable mapping outputs of shape (k, n) to k fitness values, lower is better).
+
+:func:`optimize_constants` is the gradient alternative for the smooth loss of regression, the MSE
+against targets y: Levenberg–Marquardt on the same parameters, the residuals and their Jacobian with
+respect to the constants from CasADi (the expression built on the data with the constants as symbols,
+:mod:`.casadi_ops`). The result is judged by the NumPy evaluation (the reference semantics): it is
+returned only if its MSE is lower than the start's, so it is never worse.
 """
 
 from __future__ import annotations
@@ -18,9 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import check_positive_int
-from .expression import Evaluator, Expression, expression_constants, with_constants
+from .expression import Evaluator, Expression, build_graph, expression_constants, reachable_nodes, with_constants
 
-__all__ = ["ConstantTuning", "tune_constants", "tuning_seed", "expression_constants", "with_constants"]
+__all__ = ["ConstantTuning", "tune_constants", "optimize_constants", "tuning_seed", "expression_constants",
+           "with_constants"]
 
 #: relative step sizes are drawn log-uniformly from this range (10^-4 … 10^-1)
 STEP_RANGE = (-4.0, -1.0)
@@ -87,3 +94,88 @@ def tune_constants(
             accepted += 1
     tuned = with_constants(expression, index, current) if best < start else expression
     return ConstantTuning(tuned, start, min(best, start), rounds, accepted)
+
+
+#: Levenberg–Marquardt: initial damping (relative to the largest diagonal of JᵀJ), its factors on a
+#: failed / successful step, and the damping at which it gives up
+_LM_DAMPING, _LM_UP, _LM_DOWN, _LM_GIVE_UP = 1e-3, 4.0, 1.0 / 3.0, 1e10
+
+
+def _mse(expression: Expression, X, y) -> float:
+    with np.errstate(all="ignore"):
+        d = expression.evaluate(X) - y
+        value = float(d @ d) / y.shape[0]
+    return value if np.isfinite(value) else np.inf
+
+
+def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) -> ConstantTuning:
+    """Levenberg–Marquardt on the constants of ``expression`` for the MSE against ``y`` at ``X``.
+
+    At most ``iterations`` Jacobian evaluations (CasADi). Returns the optimised expression only if its
+    MSE (NumPy evaluation) is below the start's, else the start itself (``rounds``: iterations run,
+    ``accepted``: steps that lowered the squared error).
+    """
+    import casadi
+
+    from .casadi_ops import CASADI_OPS, clamp
+
+    check_positive_int(iterations, "iterations")
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if X.ndim != 2 or X.shape[1] != len(expression.variables):
+        raise ValueError(f"X must have shape (n, {len(expression.variables)}); got {X.shape}")
+    if y.shape != (X.shape[0],):
+        raise ValueError(f"y must have shape ({X.shape[0]},); got {y.shape}")
+    start = _mse(expression, X, y)
+    index, c0 = expression_constants(expression)
+    if index.size == 0 or not np.isfinite(start):
+        return ConstantTuning(expression, start, start, 0, 0)
+    p = casadi.SX.sym("p", index.size)
+    symbol = {int(i): p[k] for k, i in enumerate(index)}
+    columns = [casadi.DM(X[:, j]) for j in range(X.shape[1])]
+    # the constants as symbols (nothing folded), the variables as the data columns: the residuals over
+    # all samples. build_graph asks for the reachable 'const' nodes in node order, one call each.
+    reachable = iter(symbol[i] for i in reachable_nodes(expression) if i in symbol)
+    out = build_graph(expression, CASADI_OPS, constant=lambda value: next(reachable),
+                      variable=columns.__getitem__, clamp=clamp)
+    residual = casadi.repmat(out, y.shape[0] // out.numel(), 1) - casadi.DM(y)
+    f = casadi.Function("lm", [p], [residual, casadi.jacobian(residual, p)])
+
+    def evaluate(c):
+        r, J = f(c)
+        return np.asarray(r, dtype=float).ravel(), np.asarray(J, dtype=float).reshape(y.shape[0], index.size)
+
+    c = c0.copy()
+    r, J = evaluate(c)
+    sse = float(r @ r)
+    if not (np.isfinite(sse) and np.all(np.isfinite(J))):
+        return ConstantTuning(expression, start, start, 0, 0)
+    mu = None
+    accepted = rounds = 0
+    for rounds in range(1, iterations + 1):
+        g, H = J.T @ r, J.T @ J
+        d = np.diag(H).copy()
+        mu = _LM_DAMPING * max(float(d.max()), 1e-300) if mu is None else mu
+        d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))
+        while mu < _LM_GIVE_UP * max(float(d.max()), 1e-300):
+            with np.errstate(all="ignore"):
+                step = np.linalg.lstsq(H + mu * np.diag(d), -g, rcond=None)[0]
+                trial = c + step
+                r_new, J_new = evaluate(trial)
+                sse_new = float(r_new @ r_new)
+            if np.isfinite(sse_new) and sse_new < sse and np.all(np.isfinite(J_new)):
+                break
+            mu *= _LM_UP
+        else:
+            break  # no step lowers the error: a (local) minimum
+        improvement = sse - sse_new
+        c, r, J, sse = trial, r_new, J_new, sse_new
+        accepted += 1
+        mu *= _LM_DOWN
+        if improvement <= 1e-15 * sse:
+            break
+    tuned = with_constants(expression, index, c)
+    after = _mse(tuned, X, y)
+    if after < start:
+        return ConstantTuning(tuned, start, after, rounds, accepted)
+    return ConstantTuning(expression, start, start, rounds, accepted)

@@ -143,10 +143,19 @@ class MultiGene:
         return self._pursuit(population, [int(g) for g in genes], forced=True)
 
     def coefficients(self, population: Population, model: GeneModel) -> tuple[float, tuple[float, ...]]:
-        """Least-squares intercept and coefficients of the model's genes at their current outputs."""
-        design = np.column_stack([np.ones(self.n), *(population.outputs[g] for g in model.genes)])
-        coef = np.linalg.lstsq(design, self.y, rcond=None)[0]
-        return float(coef[0]), tuple(float(c) for c in coef[1:])
+        """Least-squares intercept and coefficients of the model's genes at their current outputs.
+
+        Solved on the centred outputs scaled to unit norm, as the pursuit sees them: gene outputs may
+        differ in scale by many orders of magnitude, and an unscaled least-squares solve would cut the
+        small singular values off and return another (much worse) model."""
+        if not model.genes:
+            return float(self.y.mean()), ()
+        A = population.outputs[list(model.genes)]
+        mean = A.mean(axis=1)
+        Ac = A - mean[:, None]
+        scale = np.sqrt(np.einsum("ij,ij->i", Ac, Ac))
+        beta = np.linalg.lstsq((Ac / scale[:, None]).T, self._yc, rcond=None)[0] / scale
+        return float(self.y.mean() - beta @ mean), tuple(float(b) for b in beta)
 
     def prune(self, population: Population, model: GeneModel) -> GeneModel:
         """Backward elimination: drop the gene whose removal lowers the penalised fitness most, while one
