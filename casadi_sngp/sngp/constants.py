@@ -153,13 +153,19 @@ def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) ->
     mu = None
     accepted = rounds = 0
     for rounds in range(1, iterations + 1):
-        g, H = J.T @ r, J.T @ J
+        with np.errstate(all="ignore"):
+            g, H = J.T @ r, J.T @ J
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H))):
+            break  # overflowing normal equations: no reliable step
         d = np.diag(H).copy()
         mu = _LM_DAMPING * max(float(d.max()), 1e-300) if mu is None else mu
         d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))
         while mu < _LM_GIVE_UP * max(float(d.max()), 1e-300):
             with np.errstate(all="ignore"):
-                step = np.linalg.lstsq(H + mu * np.diag(d), -g, rcond=None)[0]
+                try:
+                    step = np.linalg.lstsq(H + mu * np.diag(d), -g, rcond=None)[0]
+                except np.linalg.LinAlgError:
+                    step = np.full_like(c, np.nan)
                 trial = c + step
                 r_new, J_new = evaluate(trial)
                 sse_new = float(r_new @ r_new)

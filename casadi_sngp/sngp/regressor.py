@@ -13,9 +13,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .._checks import check_finite, check_kwargs
+from .._checks import check_finite, check_kwargs, check_positive_int
 from .config import SNGPConfig
-from .constants import tune_constants, tuning_seed
+from .constants import optimize_constants, tune_constants, tuning_seed
 from .engine import SNGP, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
@@ -36,14 +36,18 @@ class SNGPRegressor:
     ``genes`` and ``gene_penalty`` (multi-gene output, :mod:`.multigene`: the model is the least-squares
     combination of up to ``genes`` evolved nodes; 1: one node with linear scaling),
     ``tune_constants`` (rounds of hill climbing on the evolved shape's constants on the same fitness,
-    after the search, then the scaling refitted; 0: off), ``random_state``, ``progress``, ``callback``.
+    after the search, then the scaling refitted; 0: off), ``optimize_constants`` (Levenberg–Marquardt
+    iterations on the constants of the finished model, ``expression_``, for the training MSE, through
+    CasADi derivatives — :func:`~casadi_sngp.sngp.constants.optimize_constants`; kept only if the MSE
+    drops; 0: off), ``random_state``, ``progress``, ``callback``.
 
     Fitted attributes: ``expression_``, ``fitness_`` (training MSE), ``history_``, ``n_features_in_``,
     ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling),
     ``constant_tuning_`` (the :class:`~casadi_sngp.sngp.constants.ConstantTuning` of the shape, or None).
     With ``genes`` > 1 ``expression_`` is the engine's whole model (``result_.best_expression``, genes in
     ``result_.gene_model``) and ``scaling_`` is ``(0, 1)``; ``fitness_`` is always the training MSE of
-    ``expression_``.
+    ``expression_``. ``constant_optimisation_``: the Levenberg–Marquardt result (None when off); when it
+    moved the constants, ``scaling_`` is the search's scaling, not the constants in ``expression_``.
     """
 
     def __init__(
@@ -64,6 +68,7 @@ class SNGPRegressor:
         genes: int = 1,
         gene_penalty: float = 0.01,
         tune_constants: int = 0,
+        optimize_constants: int = 0,
         random_state: int | None = None,
         progress: bool = False,
         callback: Callable[[int, float], bool] | None = None,
@@ -85,6 +90,7 @@ class SNGPRegressor:
         self.genes = genes
         self.gene_penalty = gene_penalty
         self.tune_constants = tune_constants
+        self.optimize_constants = optimize_constants
         self.random_state = random_state
         self.progress = progress
         self.callback = callback
@@ -92,7 +98,7 @@ class SNGPRegressor:
     _PARAMS = (
         "population_size", "head_fraction", "max_iterations", "time_limit", "target_fitness",
         "linear_scaling", "constants", "functions", "head_functions", "mutations_per_iteration",
-        "move_best", "selection", "genes", "gene_penalty", "tune_constants", "random_state", "progress", "callback",
+        "move_best", "selection", "genes", "gene_penalty", "tune_constants", "optimize_constants", "random_state", "progress", "callback",
     )
 
     # scikit-learn compatibility (no sklearn import needed)
@@ -165,6 +171,7 @@ class SNGPRegressor:
         if not isinstance(self.linear_scaling, (bool, np.bool_)):
             raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
         config = self.sngp_config()
+        lm_iterations = check_positive_int(self.optimize_constants, "optimize_constants", minimum=0)
         engine = SNGP(config, random_state=self.random_state, callback=self.callback, progress=self.progress)
         engine.sizes(X.shape[1])  # L too small for the terminals -> ValueError before any work
         fitness = MSEFitness(y, linear_scaling=bool(self.linear_scaling))
@@ -173,6 +180,12 @@ class SNGPRegressor:
             self._fit_multigene(X, y, config, result)
         else:
             self._fit_single(X, config, fitness, result)
+        self.constant_optimisation_ = None
+        if lm_iterations:
+            self.constant_optimisation_ = optimize_constants(self.expression_, X, y, iterations=lm_iterations)
+            if self.constant_optimisation_.expression is not self.expression_:
+                self.expression_ = self.constant_optimisation_.expression
+                self.fitness_ = self.constant_optimisation_.fitness_after
         self.result_: SNGPResult = result
         self.history_ = result.history
         self.n_features_in_ = X.shape[1]
