@@ -13,7 +13,7 @@ fresh points on the same interval (another seed stream).
 Each run gets the same wall-clock budget, one thread; for every problem and seed the engines run one
 after the other on the same data (interleaved, so machine load hits them alike):
 * SNGP (:func:`run_sngp`): ``SNGPRegressor`` with its defaults; only the budget is set
-  (``time_limit=budget``, ``max_iterations`` unbounded, ``target_fitness=1e-12`` stops a solved run);
+  (``time_limit=budget``, ``max_iterations`` unbounded; no target, the whole budget is used);
 * Operon (:func:`run_operon`): ``pyoperon.sklearn.SymbolicRegressor`` with its defaults
   (``add, sub, mul, div`` and constants, Levenberg–Marquardt on the constants), ``n_threads=1``,
   ``max_time=budget`` (whole seconds: pyoperon takes an int);
@@ -93,8 +93,10 @@ def run_sngp(X, y, budget: float, seed: int, *, regressor_factory=None):
         from casadi_sngp.sngp import SNGPRegressor
 
         regressor_factory = SNGPRegressor
-    # SNGPRegressor's defaults: only the budget (time, no iteration cap, stop when solved) and the seed
-    model = regressor_factory(max_iterations=10**12, time_limit=budget, target_fitness=TARGET_MSE, random_state=seed)
+    # SNGPRegressor's defaults: only the budget (the time, no iteration cap) and the seed. No target: a
+    # multi-gene model can reach a training MSE of 1e-12 on 20 points with an inexact combination, so
+    # SNGP spends its whole budget, as Operon does
+    model = regressor_factory(max_iterations=10**12, time_limit=budget, random_state=seed)
     t0 = time.perf_counter()
     model.fit(X, y)
     return model, time.perf_counter() - t0, _describe_sngp(model)

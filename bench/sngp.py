@@ -4,10 +4,11 @@
     441 states × 7 actions) of 2 variables: wall and CPU time (median of ``--runs``), node evaluations
     per second, and the share of time inside NumPy kernels (tail kernels + the batched fitness calls,
     timed in an instrumented replay of the same seed) vs Python overhead. Target: ≤ 10 s.
-(b) ``SNGPRegressor`` vs gplearn on Nguyen-1…8 at equal wall-clock budgets — delegated to
+    ``--genes N``: the same with a multi-gene model (:mod:`casadi_sngp.sngp.multigene`), times only.
+(b) ``SNGPRegressor`` vs Operon and gplearn on Nguyen-1…8 at equal wall-clock budgets — delegated to
     ``bench/nguyen.py::run_nguyen_comparison(budget_seconds, seeds)``; skipped when that is missing.
 
-Run:  python bench/sngp.py [--runs 3] [--iterations 5000] [--budget 10] [--seeds 10] [--skip-nguyen]
+Run:  python bench/sngp.py [--runs 3] [--iterations 5000] [--genes 1] [--budget 10] [--seeds 10] [--skip-nguyen]
 BLAS is pinned to one thread (one core, as the target says) before NumPy is imported.
 """
 
@@ -45,8 +46,8 @@ def task(seed: int = 0):
     return X, y
 
 
-def run_once(X, fitness, iterations: int, seed: int):
-    eng = SNGP(population_size=200, max_iterations=iterations, time_limit=None, random_state=seed)
+def run_once(X, fitness, iterations: int, seed: int, genes: int = 1):
+    eng = SNGP(population_size=200, max_iterations=iterations, time_limit=None, random_state=seed, genes=genes)
     c0, w0 = time.process_time(), time.perf_counter()
     res = eng.run(X, fitness)
     return time.perf_counter() - w0, time.process_time() - c0, res
@@ -96,12 +97,12 @@ def instrumented(X, fitness, iterations: int, seed: int):
     return wall - overhead, acc, res
 
 
-def part_a(runs: int, iterations: int):
+def part_a(runs: int, iterations: int, genes: int = 1):
     X, y = task()
     fitness = MSEFitness(y, linear_scaling=True)
     walls, cpus, evals = [], [], []
     for r in range(runs):
-        wall, cpu, res = run_once(X, fitness, iterations, seed=r)
+        wall, cpu, res = run_once(X, fitness, iterations, seed=r, genes=genes)
         walls.append(wall)
         cpus.append(cpu)
         evals.append(res.evaluations)
@@ -109,6 +110,10 @@ def part_a(runs: int, iterations: int):
               f"best MSE {res.best_fitness:.4g}")
     w, c = statistics.median(walls), statistics.median(cpus)
     ev = statistics.median(evals)
+    if genes > 1:  # the kernel-share replay is for the engine of the paper only
+        print(f"(a) {iterations} iterations, L = 200, {N_SAMPLES} samples, genes = {genes}: wall median {w:.2f} s, "
+              f"CPU median {c:.2f} s (target <= 10 s CPU: {'PASS' if c <= 10 else 'FAIL'})")
+        return dict(wall=w, cpu=c)
     total, acc, _ = instrumented(X, fitness, iterations, seed=0)
     share_k = acc["kernel"] / total
     share_f = acc["fitness"] / total
@@ -144,9 +149,10 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=5000)
     ap.add_argument("--budget", type=float, default=10.0, help="seconds per fit in part (b)")
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--genes", type=int, default=1, help="part (a) with a multi-gene model (default 1: off)")
     ap.add_argument("--skip-nguyen", action="store_true")
     args = ap.parse_args(argv)
-    part_a(args.runs, args.iterations)
+    part_a(args.runs, args.iterations, args.genes)
     if not args.skip_nguyen:
         part_b(args.budget, args.seeds)
 

@@ -67,7 +67,7 @@ def run():
     X = rng.uniform(-1, 1, (60, 2))
     y = np.sin(X[:, 0]) + X[:, 0] * X[:, 1] ** 2 - 0.3 * X[:, 1]
     fitness = MSEFitness(y, linear_scaling=True)
-    return X, y, SNGP(population_size=80, genes=5, max_iterations=600, time_limit=None, random_state=3).run(X, fitness)
+    return X, y, SNGP(population_size=80, genes=5, gene_penalty=0.01, max_iterations=600, time_limit=None, random_state=3).run(X, fitness)
 
 
 def test_incremental_model_equals_from_scratch(run):
@@ -92,7 +92,7 @@ def test_incremental_model_equals_from_scratch(run):
 
 def test_seeded_runs_reproduce_exactly(run):
     X, y, res = run
-    again = SNGP(population_size=80, genes=5, max_iterations=600, time_limit=None, random_state=3).run(
+    again = SNGP(population_size=80, genes=5, gene_penalty=0.01, max_iterations=600, time_limit=None, random_state=3).run(
         X, MSEFitness(y, linear_scaling=True))
     assert again.best_expression == res.best_expression and again.gene_model == res.gene_model
     np.testing.assert_array_equal(again.history, res.history)
@@ -107,7 +107,7 @@ def test_restart_keeps_the_best_model():
     rng = np.random.default_rng(4)
     X = rng.uniform(-1, 1, (30, 1))
     y = np.sin(3 * X[:, 0]) + X[:, 0] ** 2
-    res = SNGP(population_size=40, genes=3, restart_after=40, max_iterations=400, time_limit=None,
+    res = SNGP(population_size=40, genes=3, gene_penalty=0.01, restart_after=40, max_iterations=400, time_limit=None,
                random_state=1).run(X, MSEFitness(y))
     assert res.restarts > 0 and np.all(np.diff(res.history) <= 0)
     mse = np.mean((res.best_expression.evaluate(X) - y) ** 2)
@@ -164,4 +164,4 @@ def test_key_unchanged_when_off():
     base = SNGPConfig().key()
     assert "genes" not in base and "gene_penalty" not in base
     assert SNGPConfig(genes=4).key() == {**base, "genes": 4}
-    assert SNGPConfig(gene_penalty=0.1).key() == {**base, "gene_penalty": 0.1}
+    assert SNGPConfig(gene_penalty=0.5).key() == {**base, "gene_penalty": 0.5}

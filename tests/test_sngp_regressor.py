@@ -45,7 +45,7 @@ def test_without_linear_scaling_and_determinism():
     rng = np.random.default_rng(1)
     X = rng.uniform(-1, 1, (100, 2))
     y = X[:, 0] * X[:, 1] + X[:, 0]
-    kw = dict(max_iterations=1500, linear_scaling=False, random_state=3, population_size=120)
+    kw = dict(max_iterations=1500, linear_scaling=False, random_state=3, population_size=120, genes=1)
     r1 = SNGPRegressor(**kw).fit(X, y)
     r2 = SNGPRegressor(**kw).fit(X, y)
     assert r1.scaling_ == (0.0, 1.0)
@@ -149,7 +149,7 @@ def test_the_regressor_runs_the_engine_on_its_config(data):
 
     X, y, _, _ = data
     reg = SNGPRegressor(population_size=60, max_iterations=150, time_limit=None, head_fraction=0.3,
-                        mutations_per_iteration=2, random_state=3, linear_scaling=False)
+                        mutations_per_iteration=2, random_state=3, linear_scaling=False, genes=1)
     assert reg.sngp_config() == SNGPConfig(population_size=60, max_iterations=150, time_limit=None,
                                            head_fraction=0.3, mutations_per_iteration=2)
     reg.fit(X, y)
@@ -162,7 +162,7 @@ def test_the_regressor_runs_the_engine_on_its_config(data):
 def test_constant_tuning_fits_better_and_stays_seeded(linear_scaling):
     X = np.linspace(-2.0, 2.0, 60)[:, None]
     y = 1.7 * np.sin(0.8 * X[:, 0]) + 0.3
-    kw = dict(max_iterations=300, random_state=4, linear_scaling=linear_scaling)
+    kw = dict(max_iterations=300, random_state=4, linear_scaling=linear_scaling, genes=1)
     plain = SNGPRegressor(**kw).fit(X, y)
     tuned = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
     again = SNGPRegressor(tune_constants=200, **kw).fit(X, y)

@@ -34,7 +34,8 @@ class SNGPRegressor:
     ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
     ``head_functions`` (None → SPEC F_e), ``mutations_per_iteration``, ``move_best``, ``selection``,
     ``genes`` and ``gene_penalty`` (multi-gene output, :mod:`.multigene`: the model is the least-squares
-    combination of up to ``genes`` evolved nodes; 1: one node with linear scaling),
+    combination of up to ``genes`` evolved nodes, default 8 — chosen on training data, see bench/README;
+    1: one node with linear scaling, the engine of the paper, where ``linear_scaling`` applies),
     ``tune_constants`` (rounds of hill climbing on the evolved shape's constants on the same fitness,
     after the search, then the scaling refitted; 0: off), ``optimize_constants`` (Levenberg–Marquardt
     iterations on the constants of the finished model, ``expression_``, for the training MSE, through
@@ -65,8 +66,8 @@ class SNGPRegressor:
         mutations_per_iteration: int = 1,
         move_best: str | None = None,
         selection: str = "depthwise",
-        genes: int = 1,
-        gene_penalty: float = 0.01,
+        genes: int = 8,
+        gene_penalty: float = 0.1,
         tune_constants: int = 0,
         optimize_constants: int = 0,
         random_state: int | None = None,
