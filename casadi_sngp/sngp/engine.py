@@ -25,6 +25,12 @@ acceptance (the copy reproduces the best node's output exactly, so it is normall
 ``restart_after``: a fresh random population after that many iterations without improvement, the best
 expression found before kept.
 
+``genes`` > 1 (multi-gene output, :mod:`.multigene`; needs an :class:`~.fitness.MSEFitness`): the model
+is the least-squares combination of up to ``genes`` nodes, and the hill climber keeps a change iff the
+model's penalised fitness MSE·(1 + gene_penalty·n_genes) does not get worse; ``best_expression`` is then
+the whole model (intercept + Σ coefficient·node), ``best_fitness`` and ``history`` its penalised
+fitness, ``gene_model`` its genes. It cannot be combined with ``move_best``.
+
 Determinism: everything random comes from one ``np.random.default_rng(random_state)``; the run is a pure
 function of ``random_state`` and the configuration (unless the time limit stops it).
 """
@@ -56,7 +62,8 @@ class SNGPResult:
     best_expression: Expression
     best_fitness: float
     best_index: int
-    #: best fitness after each iteration (length ``iterations``)
+    #: best fitness after each iteration (length ``iterations``; grown as the run goes, so a huge
+    #: ``max_iterations`` stopped early by the time limit or the target costs only what ran)
     history: np.ndarray
     iterations: int
     elapsed: float
