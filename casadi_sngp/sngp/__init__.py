@@ -2,8 +2,10 @@
 
 Modules: :mod:`.config` (``SNGPConfig``, the search settings), :mod:`.engine` (``SNGP`` and its run loop),
 :mod:`.population` (the population and its incremental evaluation; kernels in :mod:`.kernels`),
-:mod:`.variation` (selection, smut, move of the best), :mod:`.expression` (expression graphs and their
-NumPy evaluator), :mod:`.constants` (constant tuning), :mod:`.fitness`, :mod:`.primitives`,
+:mod:`.variation` (selection, smut, move of the best), :mod:`.multigene` (the multi-gene model: a
+least-squares combination of nodes), :mod:`.expression` (expression graphs and their NumPy evaluator),
+:mod:`.constants` (constant tuning: hill climbing, and Levenberg–Marquardt through CasADi derivatives),
+:mod:`.casadi_ops` (the CasADi builders of the primitives, imported lazily), :mod:`.fitness`, :mod:`.primitives`,
 :mod:`.regressor` (``SNGPRegressor``). Nothing here imports :mod:`casadi_sngp.export`; the exports take
 an Expression, a fitted regressor or a proxy.
 """
@@ -11,7 +13,7 @@ an Expression, a fitted regressor or a proxy.
 from __future__ import annotations
 
 from .config import DEFAULT_CONSTANTS, SNGPConfig
-from .constants import ConstantTuning, tune_constants
+from .constants import ConstantTuning, optimize_constants, tune_constants
 from .engine import SNGP, SNGPResult
 from .expression import Evaluator, Expression, ExprNode
 from .fitness import Fitness, MSEFitness
@@ -37,5 +39,6 @@ __all__ = [
     "HEAD_LIMIT",
     "get_primitive",
     "tune_constants",
+    "optimize_constants",
     "ConstantTuning",
 ]

@@ -78,10 +78,9 @@ class SNGPConfig:
     move_interval: int = setting(50, "iterations between two moves of the best expression", parse=positive_int)
     genes: int = setting(1, "multi-gene output: at most this many nodes combined linearly (least squares) in "
                          "the model; 1: the best single node (the paper); regression only (an MSE fitness, "
-                         "e.g. SNGPRegressor), not proxies: so not on the command line", parse=positive_int,
-                         cli=False)
+                         "e.g. SNGPRegressor), not proxies", parse=positive_int)
     gene_penalty: float = setting(0.1, "multi-gene complexity penalty: the search compares MSE·(1 + "
-                                  "gene_penalty·n_genes)", parse=number, cli=False)
+                                  "gene_penalty·n_genes)", parse=number)
     tune_constants: int = setting(0, "rounds of hill climbing on the best expression's constants after the "
                                   "search (0: off)", metavar="ROUNDS", parse=nonnegative_int)
 

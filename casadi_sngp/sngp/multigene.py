@@ -63,8 +63,8 @@ class MultiGene:
     def __init__(self, fitness, genes: int, gene_penalty: float):
         if not isinstance(fitness, MSEFitness):
             raise ValueError(
-                f"genes > 1 (a multi-gene model fitted by least squares) needs an MSEFitness; got "
-                f"{type(fitness).__name__}")
+                f"genes > 1 (a multi-gene model fitted by least squares) needs an MSEFitness (regression, "
+                f"e.g. SNGPRegressor); got {type(fitness).__name__} — use genes=1 for it (proxies: the default)")
         self.y = fitness.y
         self.n = self.y.shape[0]
         self._yc = self.y - self.y.mean()
