@@ -25,6 +25,12 @@ acceptance (the copy reproduces the best node's output exactly, so it is normall
 ``restart_after``: a fresh random population after that many iterations without improvement, the best
 expression found before kept.
 
+``genes`` > 1 (multi-gene output, :mod:`.multigene`; needs an :class:`~.fitness.MSEFitness`): the model
+is the least-squares combination of up to ``genes`` nodes, and the hill climber keeps a change iff the
+model's penalised fitness MSE·(1 + gene_penalty·n_genes) does not get worse; ``best_expression`` is then
+the whole model (intercept + Σ coefficient·node), ``best_fitness`` and ``history`` its penalised
+fitness, ``gene_model`` its genes. It cannot be combined with ``move_best``.
+
 Determinism: everything random comes from one ``np.random.default_rng(random_state)``; the run is a pure
 function of ``random_state`` and the configuration (unless the time limit stops it).
 """
@@ -42,6 +48,7 @@ import numpy as np
 from .._checks import check_finite, check_kwargs
 from .config import DEFAULT_CONSTANTS, SNGPConfig
 from .expression import Expression
+from .multigene import GeneModel, MultiGene
 from .population import Population
 from .variation import hill_climb_step, move_best, random_smut, randomize
 
@@ -55,7 +62,8 @@ class SNGPResult:
     best_expression: Expression
     best_fitness: float
     best_index: int
-    #: best fitness after each iteration (length ``iterations``)
+    #: best fitness after each iteration (length ``iterations``; grown as the run goes, so a huge
+    #: ``max_iterations`` stopped early by the time limit or the target costs only what ran)
     history: np.ndarray
     iterations: int
     elapsed: float
@@ -69,9 +77,23 @@ class SNGPResult:
     #: restarts from a fresh population (``restart_after``); ``best_*`` may come from before one, in
     #: which case ``best_index`` is the best node of the final population, not of ``best_expression``
     restarts: int = 0
+    #: the multi-gene model (``genes`` > 1; its genes are nodes of ``population``; None otherwise, and
+    #: None when ``best_expression`` comes from a population before a restart)
+    gene_model: GeneModel | None = None
 
     def expression_of(self, i: int) -> Expression:
         return self.population.expression_of(i)
+
+
+#: initial capacity of a run's history (it doubles when full)
+_HISTORY_START = 1024
+
+
+def _grown(history: np.ndarray) -> np.ndarray:
+    """``history`` copied into an array of twice its capacity (amortised O(1) per iteration)."""
+    out = np.empty(max(2 * history.shape[0], 1))
+    out[: history.shape[0]] = history
+    return out
 
 
 #: the keywords of SNGP besides the SNGPConfig fields
@@ -186,11 +208,15 @@ class SNGP:
         t0 = time.perf_counter()
         rng = np.random.default_rng(self.random_state)
         pop = self.initialize(X, fitness, variable_names, rng)
-        best = pop.best_fitness
-        initial = best
         config = self.config
+        # multi-gene output: the search compares the model's penalised fitness instead of the best node's
+        multi = MultiGene(fitness, config.genes, config.gene_penalty) if config.genes > 1 else None
+        best = pop.best_fitness if multi is None else multi.reset(pop)
+        initial = best
         max_iterations = config.max_iterations
-        history = np.empty(max_iterations)
+        # grown by doubling as the run goes: a huge max_iterations stopped early by the time limit or the
+        # target costs only the iterations that ran
+        history = np.empty(min(max_iterations, _HISTORY_START))
         deadline = math.inf if config.time_limit is None else t0 + config.time_limit
         target = -math.inf if config.target_fitness is None else config.target_fitness
         mutations = config.mutations_per_iteration
@@ -219,7 +245,14 @@ class SNGP:
                     if perf() >= deadline:
                         stopped = "time"
                         break
-                    if mutations == 1:
+                    if multi is not None:
+                        changes = [random_smut(pop, rng, selection) for _ in range(mutations)]
+                        if multi.accept(pop, [j for change in changes for j in change.dirty]):
+                            best = multi.model.fitness
+                        else:
+                            for change in reversed(changes):
+                                pop.undo(change)
+                    elif mutations == 1:
                         best = hill_climb_step(pop, rng, best, selection)
                     else:
                         changes = [random_smut(pop, rng, selection) for _ in range(mutations)]
@@ -242,12 +275,15 @@ class SNGP:
                             current_best, last_gain = best, it
                         elif it - last_gain >= restart_after:
                             if archive is None or best < archive[0]:
-                                archive = (best, pop.expression_of(pop.best_index))
+                                archive = (best, pop.expression_of(pop.best_index) if multi is None
+                                           else multi.expression(pop))
                             randomize(pop, rng)
                             pop.evaluate_all()
-                            best = current_best = pop.best_fitness
+                            best = current_best = pop.best_fitness if multi is None else multi.reset(pop)
                             last_gain = it
                             restarts += 1
+                    if it == history.shape[0]:
+                        history = _grown(history)
                     history[it] = best if archive is None else min(best, archive[0])
                     it += 1
                     if bar is not None:
@@ -264,9 +300,14 @@ class SNGP:
             if bar is not None:
                 bar.close()
         best_index = pop.best_index
-        best_expression, best_fitness = pop.expression_of(best_index), float(pop.fitness[best_index])
+        gene_model = None
+        if multi is None:
+            best_expression, best_fitness = pop.expression_of(best_index), float(pop.fitness[best_index])
+        else:
+            gene_model = multi.model
+            best_expression, best_fitness = multi.expression(pop), float(gene_model.fitness)
         if archive is not None and archive[0] < best_fitness:
-            best_fitness, best_expression = float(archive[0]), archive[1]
+            best_fitness, best_expression, gene_model = float(archive[0]), archive[1], None
         return SNGPResult(
             best_expression=best_expression,
             best_fitness=best_fitness,
@@ -279,4 +320,5 @@ class SNGP:
             initial_best_fitness=float(initial),
             evaluations=pop.evaluations,
             restarts=restarts,
+            gene_model=gene_model,
         )
