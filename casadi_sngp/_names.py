@@ -27,7 +27,8 @@ RESERVED_NAMES = frozenset(keyword.kwlist) | frozenset(_SYMPY_RESERVED)
 
 def check_name(name, what: str = "name") -> str:
     """``name`` if it is a valid identifier (:data:`NAME_PATTERN`, not reserved); else ``ValueError``."""
-    if not isinstance(name, str) or not _NAME.match(name):
+    # fullmatch: with match, "$" would accept a name ending in a newline
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         shown = repr(name) if len(repr(name)) <= 60 else repr(name)[:57] + "..."
         raise ValueError(f"{what} {shown} is not a valid name: names must match {NAME_PATTERN} "
                          "(a letter, then up to 31 letters, digits or underscores)")

@@ -37,6 +37,7 @@ BAD_NAMES = [
     ("leading underscore", "_x", r"is not a valid name"),
     ("too long", "x" * 33, r"is not a valid name"),
     ("empty", "", r"is not a valid name"),
+    ("trailing newline", "x\n", r"is not a valid name"),
     ("unicode", "θ", r"is not a valid name"),
     ("not a string", 3, r"is not a valid name"),
     ("python keyword", "lambda", r"is reserved"),

@@ -100,7 +100,7 @@ def to_casadi(model, *, kind: str = "SX", name: str = "proxy") -> casadi.Functio
     kinds = {"SX": casadi.SX, "MX": casadi.MX}
     if kind not in kinds:
         raise ValueError(f"kind must be 'SX' or 'MX'; got {kind!r}")
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise ValueError(f"name must be a valid CasADi function name (letter, then letters/digits/_); got {name!r}")
     x = kinds[kind].sym("x", len(expr.variables))
     y = casadi_expression(expr, x)
