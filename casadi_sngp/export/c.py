@@ -78,7 +78,7 @@ def to_c(model, *, name: str = "proxy", fold_constants: bool = True) -> str:
     expr = as_expression(model)
     if (
         not isinstance(name, str)
-        or not _IDENT.match(name)
+        or not _IDENT.fullmatch(name)
         or name in _C_KEYWORDS
         or name in _RESERVED
         or name.startswith("__")
