@@ -50,23 +50,41 @@ from casadi_sngp.sngp import SNGP, MSEFitness, SNGPConfig  # noqa: E402
 GENES = 8
 
 
-def multigene_proxy(run: StoredRun, config: SNGPConfig, seed: int):
-    """The multi-gene proxy of one seed, whether the multi-gene model itself was kept, the iterations."""
-    ts = run.training_set
-    fitness = OrderClassFitness(ts)
-    feats = search_features(ts.plant, run.config.get("features", "affine"), ts.proxy_inputs)
+def value_search(ts, config: SNGPConfig, seed: int, features: str = "affine", genes: int = GENES):
+    """SNGP fitted by least squares to the training set's RHS values (action-major, as the proxy's
+    inputs); returns the engine's result, the search features and their values Z."""
+    feats = search_features(ts.plant, features, ts.proxy_inputs)
     Z = np.column_stack([f.evaluate(ts.inputs()) for _, f in feats])
-    target = ts.rhs.T.reshape(-1)  # action-major, as the proxy's inputs
-    result = SNGP(config.replace(genes=GENES), random_state=seed).run(
-        Z, MSEFitness(target), variable_names=[name for name, _ in feats])
+    target = ts.rhs.T.reshape(-1)
+    fitness = MSEFitness(target, linear_scaling=genes == 1)
+    result = SNGP(config.replace(genes=genes), random_state=seed).run(
+        Z, fitness, variable_names=[name for name, _ in feats])
+    return result, feats, Z
+
+
+def order_gate(ts, result, Z):
+    """The multi-gene model if it orders the actions better (lower order-class fitness) than every
+    single node of the final population, else the best such node; and whether the model was kept."""
+    fitness = OrderClassFitness(ts)
     pop = result.population
     node_fitness = fitness(pop.outputs)
     best_node = int(np.argmin(node_fitness))
     model_fitness = float(fitness(result.best_expression.evaluate(Z)[None, :])[0])
     kept = model_fitness < node_fitness[best_node]
-    shape = result.best_expression if kept else pop.expression_of(best_node)
-    proxy = Proxy(shape.compose([f for _, f in feats]), inputs=ts.proxy_inputs, info={"seed": int(seed)})
-    return proxy, bool(kept), int(result.iterations)
+    return (result.best_expression if kept else pop.expression_of(best_node)), bool(kept)
+
+
+def as_proxy(ts, shape, feats, seed: int) -> Proxy:
+    """``shape`` (an expression of the search features) composed back to the proxy's physical inputs."""
+    return Proxy(shape.compose([f for _, f in feats]), inputs=ts.proxy_inputs, info={"seed": int(seed)})
+
+
+def multigene_proxy(run: StoredRun, config: SNGPConfig, seed: int):
+    """The multi-gene proxy of one seed, whether the multi-gene model itself was kept, the iterations."""
+    ts = run.training_set
+    result, feats, Z = value_search(ts, config, seed, run.config.get("features", "affine"))
+    shape, kept = order_gate(ts, result, Z)
+    return as_proxy(ts, shape, feats, seed), kept, int(result.iterations)
 
 
 def closed_loop(run: StoredRun, proxy) -> tuple[float, float]:
