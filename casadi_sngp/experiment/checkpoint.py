@@ -18,7 +18,8 @@ and fitness settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) m
 * every stored score was recomputed from the expression on the current training set and agrees: the
   fitted flags and the coverage exactly, the fitness to 1e-12 (relative; the numbers used are the
   recomputed ones); the fitness history ends at the proxy's fitness (before constant tuning: the
-  tuning record's fitness), never rises, spans the stored iterations (all of the key's unless a time
+  tuning record's fitness; not checked for ``proxy_fitness`` "value", whose history is the squared
+  error the search minimised), never rises, spans the stored iterations (all of the key's unless a time
   limit or target stopped it; a time stop also took at least the limit); the seed in the proxy and
   its info is the key's; the tuning record's rounds are the key's.
 
@@ -75,8 +76,9 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     """Everything proxy ``proxy_seed`` of a run configured by ``cfg`` depends on, as plain JSON: the
     plant, the value function's settings, the SNGP settings (:meth:`SNGPConfig.key`: a setting added
     later enters only when it differs from its default, so older checkpoints still match), what SNGP
-    searches on and the fitness weights; the proxy kind and the input penalty only when they differ from
-    their defaults (next-state, 0), so checkpoints written before those settings existed still match."""
+    searches on and the fitness weights; the proxy kind, the input penalty and the proxy fitness only when
+    they differ from their defaults (next-state, 0, order), so checkpoints written before those settings
+    existed still match."""
     key = {"benchmark": cfg.benchmark, "plant_params": dict(plant.params), "proxy_seed": int(proxy_seed)}
     if not _is_builtin(plant):
         # a user's plant is known by its functions, not by a name and parameters it may not have
@@ -87,6 +89,8 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
         key["proxy"] = cfg.proxy
     if cfg.input_penalty != 0.0:
         key["input_penalty"] = float(cfg.input_penalty)
+    if cfg.proxy_fitness != "order":
+        key["proxy_fitness"] = cfg.proxy_fitness
     # the actions each training state is fitted on (issue #11): only off their defaults (U, no sample)
     if cfg.fit_actions != "U":
         key.update(fit_actions=cfg.fit_actions, grid_points=int(cfg.grid_points))
@@ -201,7 +205,8 @@ def _verified(raw, key: dict, training_set) -> EvolvedProxy:
     if not _close(fitness, evolved.fitness, _FITNESS_RTOL):
         raise _Rejected(f"its stored fitness {evolved.fitness!r} is not the {fitness!r} its proxy scores")
     coverage = float(fitted.mean())
-    if evolved.history.size:
+    # a value-fitness search's history is its squared error, not the order-class fitness stored
+    if evolved.history.size and key.get("proxy_fitness", "order") == "order":
         start = evolved.fitness if tuning is None else tuning
         if not _close(float(evolved.history[-1]), start, _HISTORY_RTOL):
             raise _Rejected(f"its fitness history ends at {evolved.history[-1]!r}, not at the fitness {start!r}")

@@ -12,7 +12,7 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import int_at_least, nonnegative_int, number, positive_int, setting, settings_to_dict
-from ..proxy.evolve import SEARCH_FEATURES
+from ..proxy.evolve import PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
@@ -72,6 +72,11 @@ class ReproduceConfig:
     #: state has no previous action for a rate penalty); never in V̂, the Baseline or a reported return
     input_penalty: float = setting(0.0, "λ >= 0: fit the proxies to RHS with the reward minus λ·||u/span||² "
                                    "(reported returns keep the plant's reward)", parse=number)
+    #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
+    #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
+    proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
+                                 "order-class fitness) or the RHS values by least squares (value; with --genes > 1 a "
+                                 "multi-gene model)", choices=PROXY_FITNESSES)
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
@@ -120,6 +125,7 @@ class ReproduceConfig:
         check_choice(self.weighting, WEIGHTINGS, "weighting")
         check_choice(self.features, SEARCH_FEATURES, "features")
         check_choice(self.proxy, PROXY_KINDS, "proxy")
+        check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
@@ -127,6 +133,9 @@ class ReproduceConfig:
             raise ValueError(f"sngp must be an SNGPConfig; got {type(self.sngp).__name__}")
         # a run needs at least one iteration per proxy; the time limit is what bounds a run in any case
         check_positive_int(self.sngp.max_iterations, "iterations")
+        if self.sngp.genes > 1 and self.proxy_fitness != "value":
+            raise ValueError(f"genes = {self.sngp.genes} (a least-squares multi-gene model) needs "
+                             "proxy_fitness 'value' (--proxy-fitness value)")
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
         self._check_fit()

@@ -91,7 +91,7 @@ def _log(cfg: ReproduceConfig, msg: str) -> None:
 
 def _evolve_one(training_set, seed, cfg: ReproduceConfig) -> EvolvedProxy:
     """Evolve one proxy. A pure function: runs on a worker, which needs no access to ``cfg.out``."""
-    return evolve_proxy(training_set, seed=seed, config=cfg.sngp, features=cfg.features)
+    return evolve_proxy(training_set, seed=seed, config=cfg.sngp, features=cfg.features, fitness=cfg.proxy_fitness)
 
 
 #: a checkpoint file of proxy k, or a file beside it (``.tmp`` leftovers and the like)

@@ -14,13 +14,18 @@ from ..sngp.constants import tuning_seed
 from ..sngp.config import SNGPConfig
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
+from ..sngp.fitness import MSEFitness
+from ..sngp.regressor import _scaled
 from .fitness import OrderClassFitness, fitted_flags
 from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet
 
 __all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES",
-           "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
+           "PROXY_FITNESSES", "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
 
+#: what SNGP minimises: the order-class fitness (SPEC §4, the paper's), or the squared error against the
+#: training set's RHS values r + γ V̂(f(x, u)) (least squares; with ``genes`` > 1 a multi-gene model)
+PROXY_FITNESSES = ("order", "value")
 #: why an SNGP run ended (:attr:`casadi_sngp.sngp.engine.SNGPResult.stopped_by`)
 STOPPED_BY = ("iterations", "time", "target", "callback")
 #: most iterations a stored history may span (it is expanded to one float per iteration on loading)
@@ -173,6 +178,7 @@ def evolve_proxy(
     seed: int,
     config: SNGPConfig | None = None,
     features: str = "affine",
+    fitness: str = "order",
     progress: bool = False,
 ) -> EvolvedProxy:
     """Run SNGP once (a pure function of ``seed`` unless the time limit stops it) and wrap the best node.
@@ -184,24 +190,41 @@ def evolve_proxy(
     expression's constants for that many rounds (:func:`~casadi_sngp.sngp.constants.tune_constants`,
     seeded from ``seed``); the result is kept only if it scores a lower fitness, and
     ``proxy.info["constant_tuning"]`` records the fitness and coverage before tuning.
+
+    ``fitness="value"`` makes SNGP fit the training set's RHS values r + γ V̂(f(x, u)) by least
+    squares instead of their order (every sample weighted alike): with ``config.genes`` = 1 the proxy
+    is a + b·(best node), linearly scaled; with ``genes`` > 1 the multi-gene model. On the pendulum
+    its proxies swing up far more often alone (bench/README, "Value-regression proxies"). The
+    returned ``fitness`` and ``coverage`` are the order-class ones either way (comparable across
+    runs); ``history`` is the search's own fitness. ``genes`` > 1 needs ``fitness="value"``.
     """
     config = SNGPConfig() if config is None else config
-    fitness = OrderClassFitness(training_set)
+    check_choice(fitness, PROXY_FITNESSES, "fitness")
+    if fitness == "order" and config.genes > 1:
+        raise ValueError(f"genes = {config.genes} (a least-squares multi-gene model) needs the value fitness "
+                         "(fitness='value', --proxy-fitness value); the order-class fitness takes genes = 1")
+    order = OrderClassFitness(training_set)
+    search = order if fitness == "order" else MSEFitness(training_set.rhs.T.reshape(-1), linear_scaling=config.genes == 1)
     engine = SNGP(config, random_state=seed, progress=progress)
     feats = search_features(training_set.plant, features, training_set.proxy_inputs)
     names = [name for name, _ in feats]
     X = training_set.inputs()
     Z = np.column_stack([f.evaluate(X) for _, f in feats])
     t0 = time.perf_counter()
-    result = engine.run(Z, fitness, variable_names=names)
-    expression = result.best_expression.compose([f for _, f in feats])
+    result = engine.run(Z, search, variable_names=names)
+    shape = result.best_expression
+    if fitness == "value" and config.genes == 1:
+        # the search compared linearly scaled nodes: the proxy is the scaled one (b < 0 reverses the order)
+        a, b = search.scaling(result.population.outputs[result.best_index][None, :])
+        shape = _scaled(shape, float(a[0]), float(b[0]))
+    expression = shape.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs=training_set.proxy_inputs, info={"seed": int(seed)})
     if config.tune_constants:
-        proxy, fitted, score = tune_proxy(proxy, training_set, fitness, rounds=config.tune_constants, seed=seed)
+        proxy, fitted, score = tune_proxy(proxy, training_set, order, rounds=config.tune_constants, seed=seed)
     else:
         P = training_set.proxy_scores(proxy)
         fitted = fitted_flags(P, training_set.best)
-        score = float(fitness(P.T.reshape(1, -1))[0])
+        score = float(order(P.T.reshape(1, -1))[0])
     seconds = time.perf_counter() - t0
     return EvolvedProxy(
         proxy=proxy,
