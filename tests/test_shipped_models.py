@@ -26,6 +26,8 @@ from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
+#: every shipped folder and its plant: the default runs, and the pendulum with value-regression proxies
+FOLDERS = {**{name: name for name in BENCHMARKS}, "pendulum-value": "pendulum"}
 
 
 def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
@@ -38,12 +40,12 @@ def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
     )
 
 
-@pytest.fixture(scope="module", params=BENCHMARKS)
+@pytest.fixture(scope="module", params=list(FOLDERS))
 def shipped(request):
     name = request.param
     folder = MODELS / name
     results = validate_results(json.loads((folder / "results.json").read_text()))
-    plant = get_plant(name)
+    plant = get_plant(FOLDERS[name])
     vf = ValueFunction.load(folder / "value_function.npz")
     cfg = ReproduceConfig.from_dict(results["config"])
     ts = make_training_set(plant, vf, weighting=cfg.weighting)
