@@ -15,7 +15,7 @@ from ..sngp.config import SNGPConfig
 from ..sngp.engine import SNGP
 from ..sngp.expression import Expression, affine_feature, periodic_features
 from ..sngp.fitness import MSEFitness
-from ..sngp.regressor import _scaled
+from ..sngp.regressor import linearly_scaled
 from .fitness import OrderClassFitness, fitted_flags
 from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet
@@ -214,9 +214,9 @@ def evolve_proxy(
     result = engine.run(Z, search, variable_names=names)
     shape = result.best_expression
     if fitness == "value" and config.genes == 1:
-        # the search compared linearly scaled nodes: the proxy is the scaled one (b < 0 reverses the order)
-        a, b = search.scaling(result.population.outputs[result.best_index][None, :])
-        shape = _scaled(shape, float(a[0]), float(b[0]))
+        # the search compared linearly scaled nodes: the proxy is the scaled one (b < 0 reverses the order);
+        # the outputs of the expression itself, which may come from before a restart (restart_after)
+        shape = linearly_scaled(shape, shape.evaluate(Z), search)[0]
     expression = shape.compose([f for _, f in feats])
     proxy = Proxy(expression, inputs=training_set.proxy_inputs, info={"seed": int(seed)})
     if config.tune_constants:

@@ -204,12 +204,11 @@ class SNGPRegressor:
             shape, best = self.constant_tuning_.expression, self.constant_tuning_.fitness_after
         out = shape.evaluate(X) if tuned else result.population.outputs[result.best_index]
         if self.linear_scaling:
-            a, b = fitness.scaling(out[None, :])
-            a, b = float(a[0]), float(b[0])
+            expression, a, b = linearly_scaled(shape, out, fitness)
         else:
-            a, b = 0.0, 1.0
+            expression, a, b = shape, 0.0, 1.0
         self.scaling_ = (a, b)
-        self.expression_: Expression = _scaled(shape, a, b)
+        self.expression_: Expression = expression
         self.fitness_ = best
 
     def _fit_multigene(self, X, y, config: SNGPConfig, result: SNGPResult) -> None:
@@ -245,6 +244,13 @@ class SNGPRegressor:
         if ss_tot == 0.0:
             return 1.0 if ss_res == 0.0 else 0.0
         return 1.0 - ss_res / ss_tot
+
+
+def linearly_scaled(shape: Expression, outputs: np.ndarray, fitness: MSEFitness) -> tuple[Expression, float, float]:
+    """``a + b·shape`` with the least-squares ``a, b`` of ``fitness`` for ``shape``'s ``outputs``; and a, b."""
+    a, b = fitness.scaling(np.asarray(outputs)[None, :])
+    a, b = float(a[0]), float(b[0])
+    return _scaled(shape, a, b), a, b
 
 
 def _scaled(expr: Expression, a: float, b: float) -> Expression:
