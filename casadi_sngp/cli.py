@@ -13,7 +13,7 @@ EXPORT_TARGETS = ("sympy", "latex", "c", "casadi")
 
 def _parser() -> argparse.ArgumentParser:
     from ._settings import add_arguments
-    from .experiment.config import REPRODUCTION_SNGP, ReproduceConfig
+    from .experiment.config import BENCHMARK_DEFAULTS, FITNESS_DEFAULTS, REPRODUCTION_SNGP, ReproduceConfig
     from .plants import PLANTS
     from .sngp.config import SNGPConfig
 
@@ -25,7 +25,15 @@ def _parser() -> argparse.ArgumentParser:
         add_arguments(sub_parser, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
         add_arguments(sub_parser, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
 
-    r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)")
+    def pairs(settings: dict) -> str:
+        return ", ".join(f"--{k.replace('max_', '').replace('_', '-')} {v}" for k, v in settings.items())
+
+    # the help shows the generic defaults; say where a benchmark or a fitness has its own
+    own = "; ".join(f"{name}: {pairs(d)}" for name, d in BENCHMARK_DEFAULTS.items())
+    coming = "; ".join(f"--proxy-fitness {name} comes with {pairs(d)} unless given" for name, d in FITNESS_DEFAULTS.items())
+    r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)",
+                       epilog=f"Benchmark defaults over those shown: {own}. {coming}. The paper's settings: "
+                       "--proxy-fitness order --head-fraction 0.5 --iterations 5000 --select paper.")
     r.add_argument("benchmark", choices=sorted(PLANTS))
     run_options(r)
     d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory")

@@ -10,7 +10,7 @@ import pytest
 
 import casadi_sngp.experiment.reproduce as reproduce_module
 from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path
-from casadi_sngp.experiment.config import ReproduceConfig
+from casadi_sngp.experiment.config import REPRODUCTION_SNGP, ReproduceConfig
 from casadi_sngp.experiment.reproduce import reproduce
 from casadi_sngp.plants import get_plant
 from casadi_sngp.proxy import OrderClassFitness, fitted_flags, make_training_set
@@ -85,24 +85,48 @@ def test_value_run_resumes_from_its_checkpoints(tmp_path, monkeypatch):
 
 
 def test_checkpoint_key_names_proxy_fitness_only_off_default():
-    plant = get_plant("pendulum")
-    default = checkpoint_key(ReproduceConfig.make("pendulum"), plant, 7)
-    explicit = checkpoint_key(ReproduceConfig.make("pendulum", proxy_fitness="order"), plant, 7)
-    value = checkpoint_key(ReproduceConfig.make("pendulum", proxy_fitness="value"), plant, 7)
+    plant = get_plant("magman")
+    default = checkpoint_key(ReproduceConfig.make("magman"), plant, 7)
+    explicit = checkpoint_key(ReproduceConfig.make("magman", proxy_fitness="order"), plant, 7)
+    value = checkpoint_key(ReproduceConfig.make("magman", proxy_fitness="value", genes=1, iterations=20000), plant, 7)
     assert "proxy_fitness" not in default and explicit == default
     assert value["proxy_fitness"] == "value"
     assert {k: v for k, v in value.items() if k != "proxy_fitness"} == default
 
 
 @pytest.mark.parametrize(
+    "plant_name, kwargs, expected",
+    [("pendulum", {}, ("value", 8, 5000)),  # the pendulum's own default
+     ("pendulum", {"proxy_fitness": "order"}, ("order", 1, 20000)),  # the paper's fitness, generic SNGP settings
+     ("pendulum", {"quick": True}, ("value", 8, 300)),  # --quick budgets over the benchmark's
+     ("pendulum", {"genes": 3, "iterations": 700}, ("value", 3, 700)),  # explicit settings win
+     ("magman", {}, ("order", 1, 20000)),
+     ("magman", {"proxy_fitness": "value"}, ("value", 8, 5000)),  # the fitness brings its SNGP settings
+     ("gym-pendulum", {}, ("order", 1, 20000))],  # no benchmark defaults of its own
+)
+def test_benchmark_and_fitness_defaults(plant_name, kwargs, expected):
+    cfg = ReproduceConfig.make(plant_name, **kwargs)
+    assert (cfg.proxy_fitness, cfg.sngp.genes, cfg.sngp.max_iterations) == expected
+
+
+def test_design_and_an_explicit_sngp_config_take_no_defaults_they_did_not_ask_for():
+    assert ReproduceConfig.make("pendulum", builtin=False).proxy_fitness == "order"  # a user's plant named pendulum
+    given = REPRODUCTION_SNGP.replace(genes=2)
+    cfg = ReproduceConfig.make("pendulum", sngp=given)
+    assert (cfg.proxy_fitness, cfg.sngp) == ("value", given)
+
+
+@pytest.mark.parametrize(
     "kwargs, match",
     [({"proxy_fitness": "values"}, "proxy_fitness must be one of"), ({"proxy_fitness": 1}, "proxy_fitness"),
-     ({"genes": 4}, "needs proxy_fitness 'value'"), ({"genes": 4, "proxy_fitness": "order"}, "needs proxy_fitness 'value'")],
+     ({"genes": 4, "benchmark": "magman"}, "needs proxy_fitness 'value'"),  # magman's default fitness is order
+     ({"genes": 4, "proxy_fitness": "order"}, "needs proxy_fitness 'value'")],
 )
 def test_bad_proxy_fitness_fails_before_any_work(monkeypatch, kwargs, match):
     monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
+    kwargs = dict(kwargs)
     with pytest.raises(ValueError, match=match):
-        reproduce("pendulum", progress=False, write=False, **kwargs)
+        reproduce(kwargs.pop("benchmark", "pendulum"), progress=False, write=False, **kwargs)
 
 
 @pytest.mark.parametrize("kwargs, match", [({"fitness": "mse"}, "fitness must be one of"),

@@ -17,7 +17,7 @@ from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
 
-__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
+__all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "BENCHMARK_DEFAULTS", "FITNESS_DEFAULTS", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
            "FIT_ACTIONS", "EXECUTION_SETTINGS"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
@@ -40,6 +40,15 @@ SELECTION_RULES = ("training", "paper")
 REPRODUCTION_SNGP = SNGPConfig(max_iterations=20000, head_fraction=0.0)
 #: `--quick`: first contact and smoke tests, well under a minute
 QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
+#: defaults of one built-in benchmark over the generic ones (``reproduce`` only, not ``design``), each
+#: decided on training data: on the pendulum, value-regression proxies swung up alone in 12/12 runs
+#: against 2/12 for order-class ones; on magman they were worse on every column (bench/README,
+#: "Value-regression proxies"). ``--proxy-fitness order`` gives the pendulum the paper's fitness back.
+BENCHMARK_DEFAULTS: dict[str, dict[str, Any]] = {"pendulum": {"proxy_fitness": "value"}}
+#: the SNGP settings a proxy fitness comes with unless they are given: a value-regression proxy is a
+#: multi-gene least-squares model (single-gene ones swung the pendulum up in 2–3 of 6 runs against 6/6),
+#: and 5000 of its iterations (~5x the work of a single-gene one each) fit it in ~7 min per 10 proxies
+FITNESS_DEFAULTS: dict[str, dict[str, Any]] = {"value": {"genes": 8, "max_iterations": 5000}}
 #: other names accepted for SNGP settings in the Python API (the command line's names)
 SNGP_ALIASES = {"iterations": "max_iterations"}
 _SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
@@ -76,7 +85,7 @@ class ReproduceConfig:
     #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
                                  "order-class fitness) or the RHS values by least squares (value; with --genes > 1 a "
-                                 "multi-gene model)", choices=PROXY_FITNESSES)
+                                 "multi-gene model; default order, on the pendulum value)", choices=PROXY_FITNESSES)
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
@@ -141,14 +150,20 @@ class ReproduceConfig:
         self._check_fit()
 
     @classmethod
-    def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, **kwargs) -> "ReproduceConfig":
-        """Defaults, then `--quick` budgets, then explicit arguments (None means "not given").
+    def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, builtin: bool = True,
+             **kwargs) -> "ReproduceConfig":
+        """Generic defaults, then the benchmark's own (:data:`BENCHMARK_DEFAULTS`, with ``builtin``), then
+        the SNGP settings the proxy fitness comes with (:data:`FITNESS_DEFAULTS`, unless ``sngp`` is
+        given), then `--quick` budgets, then explicit arguments (None means "not given").
 
         SNGP settings may be given flat (``iterations=…``, ``head_fraction=…``) or as ``sngp``."""
         given = {SNGP_ALIASES.get(k, k): v for k, v in kwargs.items() if v is not None}
         known = [f.name for f in dataclasses.fields(cls) if f.name not in ("benchmark", "quick", "sngp")]
         check_kwargs(given, [*known, *_SNGP_FIELDS, *SNGP_ALIASES], "reproduce")
-        merged = {**(QUICK if quick else {}), **given}
+        own = dict(BENCHMARK_DEFAULTS.get(benchmark, {})) if builtin else {}
+        fitness = given.get("proxy_fitness", own.get("proxy_fitness", "order"))
+        coming = FITNESS_DEFAULTS.get(fitness, {}) if sngp is None and isinstance(fitness, str) else {}
+        merged = {**own, **coming, **(QUICK if quick else {}), **given}
         search = {k: merged.pop(k) for k in list(merged) if k in _SNGP_FIELDS}
         base = REPRODUCTION_SNGP if sngp is None else sngp
         return cls(benchmark=benchmark, quick=quick, sngp=base.replace(**search) if search else base, **merged)

@@ -201,7 +201,8 @@ def design(plant: Plant, *, quick: bool = False, write: bool = True, sngp=None, 
     :func:`reproduce`; the paper's numbers appear only there."""
     if not isinstance(plant, Plant):
         raise ValueError(f"design needs a casadi_sngp Plant (e.g. from make_plant); got {type(plant).__name__}")
-    cfg = ReproduceConfig.make(plant.name, quick=quick, sngp=sngp, **kwargs)
+    # a plant of the user's may share a benchmark's name: only reproduce applies a benchmark's defaults
+    cfg = ReproduceConfig.make(plant.name, quick=quick, sngp=sngp, builtin=False, **kwargs)
     return run_experiment(plant, cfg, paper=None, write=write)
 
 
