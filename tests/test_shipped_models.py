@@ -26,8 +26,8 @@ from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
-#: every shipped folder and its plant: the default runs, and the pendulum with value-regression proxies
-FOLDERS = {**{name: name for name in BENCHMARKS}, "pendulum-value": "pendulum"}
+#: every shipped folder and its plant: the default runs, and the pendulum with the paper's order-class fitness
+FOLDERS = {**{name: name for name in BENCHMARKS}, "pendulum-order": "pendulum"}
 
 
 def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
