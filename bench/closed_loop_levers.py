@@ -1,6 +1,7 @@
 """What makes the proxy a controller (issue #10): levers measured on TRAINING data only.
 
 Run:  python bench/closed_loop_levers.py [--plants pendulum,magman] [--proxies 4] [--iterations 20000]
+                                        [--fitness order|value] [--genes 1]
                                         [--levers base,target-51,target-101,dagger,...] [--seeds 0] [--jobs 2]
 
 Every lever evolves the same K proxy seeds ``proxy_seed(seed, k)`` with reproduce's defaults
@@ -109,12 +110,13 @@ def round0_name(spec: dict) -> str:
 
 
 # ----------------------------------------------------------------------------- worker tasks
-def _config(iterations: int) -> SNGPConfig:
-    return SNGPConfig(max_iterations=iterations, head_fraction=0.0, time_limit=300)
+def _config(search: dict) -> SNGPConfig:
+    return SNGPConfig(max_iterations=search["iterations"], head_fraction=0.0, time_limit=300, genes=search["genes"])
 
 
-def _evolve(ts, seed: int, iterations: int):
-    return evolve_proxy(ts, seed=seed, config=_config(iterations), features="affine")
+def _evolve(ts, seed: int, search: dict):
+    """``search``: iterations, fitness ("order" or "value") and genes of the SNGP run."""
+    return evolve_proxy(ts, seed=seed, config=_config(search), features="affine", fitness=search["fitness"])
 
 
 def _cap_weights(ts, cap: float | None):
@@ -139,7 +141,7 @@ def visited_states(plant, proxy, X0, every: int, limit: int, rng_seed) -> np.nda
     return X
 
 
-def dagger_task(plant, vf_label, grid_states, start, seed, iterations, rounds, X_train, every, cap, k):
+def dagger_task(plant, vf_label, grid_states, start, seed, search, rounds, X_train, every, cap, k):
     """DAgger for proxy k: ``rounds`` rounds of (simulate RawGrid, add visits, re-evolve with seed)."""
     X_aug = grid_states
     ts0 = make_training_set(plant, vf_label, states=grid_states, weighting=WEIGHTING)
@@ -151,7 +153,7 @@ def dagger_task(plant, vf_label, grid_states, start, seed, iterations, rounds, X
         X_aug = np.vstack([X_aug, new])
         ts = _cap_weights(make_training_set(plant, vf_label, states=X_aug, weighting=WEIGHTING), w_cap)
         sim_seconds = time.perf_counter() - t0
-        ev = _evolve(ts, seed, iterations)
+        ev = _evolve(ts, seed, search)
         out.append({"evolved": ev, "n_samples": int(X_aug.shape[0]), "added": int(new.shape[0]),
                     "seconds": ev.seconds + sim_seconds})
         proxy = ev.proxy
@@ -228,6 +230,7 @@ def run_plant(name, seed, levers, args, results):
     base_returns = {s: float(simulate(plant, BaselinePolicy(plant, vf), X).returns.mean()) for s, X in X_by_stream.items()}
     res = results.setdefault(name, {}).setdefault(str(seed), {"baseline_returns": base_returns, "levers": {}})
     seeds = [proxy_seed(seed, k) for k in range(args.proxies)]
+    search = {"iterations": args.iterations, "fitness": args.fitness, "genes": args.genes}
     vfs = {}
 
     def value_function(g):
@@ -245,7 +248,7 @@ def run_plant(name, seed, levers, args, results):
         vf_l = value_function(spec["target"])
         states = None if spec["states"] is None else value_function(spec["states"]).grid.points
         ts = make_training_set(plant, vf_l, states=ts_table.states if states is None else states, weighting=WEIGHTING)
-        evs = _parallel(_evolve, [(ts, s, args.iterations) for s in seeds], args.jobs)
+        evs = _parallel(_evolve, [(ts, s, search) for s in seeds], args.jobs)
         evolved[lname] = [(ev, ts.n_samples) for ev in evs]
         return evolved[lname]
 
@@ -274,7 +277,7 @@ def run_plant(name, seed, levers, args, results):
             start = evolve_lever(start_name, {**spec, "dagger": False})
             vf_l = value_function(spec["target"])
             grid_states = ts_table.states if spec["states"] is None else value_function(spec["states"]).grid.points
-            tasks = [(plant, vf_l, grid_states, ev.proxy, s, args.iterations, args.dagger_rounds, X_by_stream["train"],
+            tasks = [(plant, vf_l, grid_states, ev.proxy, s, search, args.dagger_rounds, X_by_stream["train"],
                       args.every, not args.no_weight_cap, k) for k, ((ev, _), s) in enumerate(zip(start, seeds))]
             outs = _parallel(dagger_task, tasks, args.jobs)
             for r in range(args.dagger_rounds):
@@ -296,6 +299,9 @@ def main(argv=None) -> None:
     ap.add_argument("--iterations", type=int, default=20000)
     ap.add_argument("--levers", default=",".join(DEFAULT_LEVERS),
                     help="comma-separated: base, target-G, states-G, dagger, dagger-target-G, dagger-states-G, reward-P, distance-P")
+    ap.add_argument("--fitness", choices=("order", "value"), default="order",
+                    help="what SNGP fits (reproduce's --proxy-fitness; the pendulum's default is value)")
+    ap.add_argument("--genes", type=int, default=1, help="multi-gene model size (with --fitness value)")
     ap.add_argument("--dagger-rounds", type=int, default=2)
     ap.add_argument("--every", type=int, default=5, help="DAgger: keep every n-th visited state")
     ap.add_argument("--no-weight-cap", action="store_true", help="DAgger: do not cap visited states' weights at the grid's largest")
