@@ -85,11 +85,15 @@ def _run(plant, vf, ts, seed: int, sngp, features, fine, starts: dict, baselines
     out = {"coverage": ev.coverage, "evolve_seconds": time.perf_counter() - t0}
     for where, X in starts.items():
         for m in METHODS:
-            traj = simulate(plant, policies[m], X)
-            pr = performance_ratio(baselines[where], traj.returns)
-            out[where, m] = np.array([np.mean(baselines[where]) / np.mean(traj.returns), np.mean(pr), np.median(pr),
-                                      traj.input_total_variation.sum(axis=1).mean(), traj.input_switches.mean()])
+            out[where, m] = figures(simulate(plant, policies[m], X), baselines[where])
     return out
+
+
+def figures(traj, baseline_returns) -> np.ndarray:
+    """:data:`FIGURES` of closed-loop runs against the Baseline's returns from the same starts."""
+    pr = performance_ratio(baseline_returns, traj.returns)
+    return np.array([np.mean(baseline_returns) / np.mean(traj.returns), np.mean(pr), np.median(pr),
+                     traj.input_total_variation.sum(axis=1).mean(), traj.input_switches.mean()])
 
 
 def choose(rows: dict, slack: float = RETURN_SLACK):

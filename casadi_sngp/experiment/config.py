@@ -72,6 +72,12 @@ class ReproduceConfig:
     #: state has no previous action for a rate penalty); never in V̂, the Baseline or a reported return
     input_penalty: float = setting(0.0, "λ >= 0: fit the proxies to RHS with the reward minus λ·||u/span||² "
                                    "(reported returns keep the plant's reward)", parse=number)
+    #: applied when the policies choose, never in the fitting (proxies and checkpoints do not change with it):
+    #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README, "Input-rate penalty")
+    rate_penalty: float = setting(0.0, "λ >= 0: at run time, Raw, RawGrid, Hybrid and HybridGrid of the evolved and "
+                                  "the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² (proxy "
+                                  "scores scaled to RHS units; no penalty at the first step); never the Baseline; "
+                                  "reported returns keep the plant's reward", parse=number)
     #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
     #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
@@ -127,6 +133,7 @@ class ReproduceConfig:
         check_choice(self.proxy, PROXY_KINDS, "proxy")
         check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
+        object.__setattr__(self, "rate_penalty", check_number(self.rate_penalty, "rate_penalty", minimum=0.0))
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
         if not isinstance(self.sngp, SNGPConfig):

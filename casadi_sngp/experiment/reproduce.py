@@ -25,6 +25,8 @@ from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
+from ..policy.rate_penalty import rate_penalised
+from ..proxy.calibration import proxy_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
 from ..proxy.training import make_training_set
@@ -141,21 +143,28 @@ def _remove_checkpoints(out: Path, keep: set[int]) -> None:
         print(f"removed {removed} checkpoint file(s) of other settings from {folder}", file=sys.stderr)
 
 
-def _policies(plant, vf, training_states, proxy, fitted, fine_actions) -> dict:
-    """The four policies of one proxy, by method (:data:`METHODS`)."""
-    return {
+def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: tuple[float, float] = (0.0, 1.0)) -> dict:
+    """The four policies of one proxy, by method (:data:`METHODS`); ``rate`` = (λ, a): the run-time
+    input-rate penalty λ against the proxy's scores scaled by a (:mod:`casadi_sngp.policy.rate_penalty`)."""
+    policies = {
         "Raw": RawPolicy(plant, proxy),
         "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
         "Hybrid": HybridPolicy(plant, proxy, vf, training_states, fitted),
         "HybridGrid": HybridPolicy(plant, proxy, vf, training_states, fitted, actions=fine_actions),
     }
+    return {m: rate_penalised(p, *rate) for m, p in policies.items()}
+
+
+def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float]:
+    """(λ, a) of ``proxy`` for :func:`_policies`; a is computed only when λ > 0."""
+    return (cfg.rate_penalty, proxy_scale(training, proxy)) if cfg.rate_penalty > 0 else (0.0, 1.0)
 
 
 def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,
-                    keep_grid_runs: bool, X_train=None):
+                    keep_grid_runs: bool, X_train=None, rate: tuple[float, float] = (0.0, 1.0)):
     """Every method of one proxy on every initial state, and (with ``X_train``) the selection method's
     returns on the training starts. A pure function: runs on a worker."""
-    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions)
+    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate)
     evals = {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
              for m, p in policies.items()}
     train = None if X_train is None else simulate(plant, policies[SELECTION_METHOD], X_train).returns
@@ -255,11 +264,12 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     # the ceiling starts from the best proxy's HybridGrid runs: keep them rather than simulate again
     evaluated = run_tasks(
         _evaluate_proxy,
-        [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train) for ev in evolved],
+        [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train,
+          _rate(cfg, training, ev.proxy)) for ev in evolved],
         workers=workers, progress=cfg.progress, desc="evaluating")
     evaluations = [e for e, _ in evaluated]
     records = [_proxy_record(ev, evals, split) for ev, evals in zip(evolved, evaluations)]
-    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers)
+    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers, cfg)
     timings["evaluation"] = time.perf_counter() - t0
 
     if cfg.select == "training":
@@ -277,7 +287,8 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
         t0 = time.perf_counter()
         ceiling = _ceiling(plant, X_all, base, evaluations[best]["HybridGrid"].trajectories, split, cfg, workers)
         timings["ceiling"] = time.perf_counter() - t0
-    showcase = _showcase(plant, vf, training.states, evolved[best], fine, X_eval, records[best])
+    showcase = _showcase(plant, vf, training.states, evolved[best], fine, X_eval, records[best],
+                         _rate(cfg, training, evolved[best].proxy))
     timings["total"] = time.perf_counter() - t_start
     results = ExperimentResults(
         benchmark=cfg.benchmark,
@@ -303,15 +314,16 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     return ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
 
 
-def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, workers: Workers) -> dict:
-    """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies."""
+def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, workers: Workers,
+               cfg: ReproduceConfig) -> dict:
+    """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies (and rate penalty)."""
     from ..export.sympy import to_sympy
 
     proxies = trivial_proxies(plant)
     flags = {name: fitted_flags(training.proxy_scores(p), training.best) for name, p in proxies.items()}
     evaluated = run_tasks(
-        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False)
-                          for name, p in proxies.items()],
+        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False, None,
+                           _rate(cfg, training, p)) for name, p in proxies.items()],
         workers=workers, progress=False)
     out = {}
     for (name, p), (evals, _) in zip(proxies.items(), evaluated):
@@ -321,12 +333,13 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, w
     return out
 
 
-def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord) -> dict[str, Trajectories]:
+def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,
+              rate: tuple[float, float] = (0.0, 1.0)) -> dict[str, Trajectories]:
     """Baseline, RawGrid and HybridGrid from the evaluation state where the Baseline does worst relative
     to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
     x0 = X_eval[k : k + 1]
-    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions)
+    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate)
     return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0),
             **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 

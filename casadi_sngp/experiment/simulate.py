@@ -76,7 +76,8 @@ def horizon_steps(plant: Plant, horizon: float | None = None) -> int:
 
 
 def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, horizon: float | None = None) -> Trajectories:
-    """Run ``policy`` in closed loop from every row of X0 for ``steps`` periods (or ``horizon`` seconds)."""
+    """Run ``policy`` in closed loop from every row of X0 for ``steps`` periods (or ``horizon`` seconds).
+    At step k the policy gets the actions of step k − 1 (:meth:`Policy.act_after`; None at k = 0)."""
     X = plant.check_states(X0, "X0")
     T = check_positive_int(steps, "steps") if steps is not None else horizon_steps(plant, horizon)
     n = X.shape[0]
@@ -84,13 +85,14 @@ def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, hori
     actions = np.empty((n, T, plant.n_actions))
     rewards = np.empty((n, T))
     states[:, 0] = X
+    U_prev = None
     for k in range(T):
-        U = np.asarray(policy.act(X), dtype=float).reshape(n, plant.n_actions)
+        U = np.asarray(policy.act_after(X, U_prev), dtype=float).reshape(n, plant.n_actions)
         Xn = plant.step_unchecked(X, U)
         rewards[:, k] = plant.reward_unchecked(X, U, Xn)
         actions[:, k] = U
         states[:, k + 1] = Xn
-        X = Xn
+        X, U_prev = Xn, U
     return Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
 
 

@@ -6,6 +6,7 @@ from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy, baseline_policy
 from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
 from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy, subgrid_indices
+from .rate_penalty import RatePenaltyPolicy, rate_penalised
 
 __all__ = [
     "Policy",
@@ -22,4 +23,6 @@ __all__ = [
     "ContinuousProxyPolicy",
     "hybrid_continuous_policy",
     "proxy_objective",
+    "RatePenaltyPolicy",
+    "rate_penalised",
 ]

@@ -17,7 +17,8 @@ __all__ = ["Policy", "ArgmaxPolicy"]
 
 
 class Policy(ABC):
-    """A state-feedback law u = h(x) for a plant. Call it on a batch of states."""
+    """A state-feedback law u = h(x) for a plant (or u = h(x, u_prev): :meth:`act_after`). Call it on a
+    batch of states (and, optionally, the previous actions)."""
 
     plant: Plant
 
@@ -25,9 +26,17 @@ class Policy(ABC):
     def act(self, X: np.ndarray) -> np.ndarray:
         """Actions for already-validated states X (n, n_x); returns (n, n_u)."""
 
-    def __call__(self, X) -> np.ndarray:
-        X = self.plant.check_states(X)
+    def act_after(self, X: np.ndarray, U_prev: np.ndarray | None) -> np.ndarray:
+        """Actions for states X given the previous step's actions U_prev (n, n_u), None at the first
+        step. A policy with memory (:class:`~casadi_sngp.policy.RatePenaltyPolicy`) overrides it; by
+        default the previous action is ignored."""
         return self.act(X)
+
+    def __call__(self, X, U_prev=None) -> np.ndarray:
+        X = self.plant.check_states(X)
+        if U_prev is None:
+            return self.act(X)
+        return self.act_after(X, self.plant.check_actions(U_prev, "U_prev").reshape(X.shape[0], self.plant.n_actions))
 
 
 class ArgmaxPolicy(Policy):

@@ -10,6 +10,9 @@ lets the proxy decide; elsewhere its value-function action is returned unchanged
 Steps: the gradient is normalised by its largest component and scaled per action dimension by the
 box width, starting at ``initial_step`` of the width; a kept step grows the next one by 1.5 (up to
 half the width), a refused one halves it. Everything is batched over states and deterministic.
+
+No input-rate penalty here (:mod:`casadi_sngp.policy.rate_penalty` wraps the argmax policies only):
+the climb is a local search from the start policy's action and keeps its own rule of never lowering P.
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 from ``Plant.step_all``, RHS from ``ValueFunction.rhs``), the order-class fitness and the evolved proxy.
 Imports plants, value functions, SNGP and export; never policy or experiment code."""
 
+from .calibration import proxy_scale
 from .fitness import OrderClassFitness, coverage, fitted_flags, proxy_best, sample_penalties
 from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet, action_penalty, goal_weights, make_training_set, order_classes, sample_actions
@@ -20,4 +21,5 @@ __all__ = [
     "fitted_flags",
     "coverage",
     "proxy_best",
+    "proxy_scale",
 ]

@@ -1,0 +1,56 @@
+"""A proxy's scores in RHS units: the scale a > 0 with a·P ≈ RHS + (a per-state offset).
+
+An order-class proxy is fitted to the order of RHS(x, u) over each training state's actions, so its
+own scale is arbitrary. A known term in RHS units — the run-time input-rate penalty
+(:mod:`casadi_sngp.policy.rate_penalty`) — can be added to it only after it is put in those units.
+Only differences between one state's actions matter to an argmax, so both P and RHS are centred
+within each training state first (each state's offset is irrelevant), and a is the least-squares
+slope of the centred RHS on the centred P over every (state, fitted action):
+
+    a = Σ_ij P̃_ij R̃_ij / Σ_ij P̃_ij²,   P̃_ij = P_ij − mean_j P_ij,  R̃_ij = RHS_ij − mean_j RHS_ij.
+
+A value-fitness proxy is already linearly scaled to RHS and gets a ≈ 1 from the same formula. If the
+slope is ≤ 0 or not finite (a proxy that orders the actions against RHS, or not at all), the ratio of
+the within-state standard deviations √(Σ R̃² / Σ P̃²) is used instead, with a ``RuntimeWarning``; a
+proxy constant within every state gets 1 (its scores then do not matter). States where a score or
+an RHS is not finite are left out.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .training import ProxyTrainingSet
+
+__all__ = ["proxy_scale", "centred_slope"]
+
+
+def centred_slope(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
+    """(least-squares slope of R on P, ratio of within-row standard deviations), both after centring
+    each row of P and R (shape (N, M)); rows with a non-finite value left out. NaN where undefined."""
+    P, R = np.asarray(P, dtype=float), np.asarray(R, dtype=float)
+    if P.shape != R.shape or P.ndim != 2:
+        raise ValueError(f"P and R must be arrays of the same shape (N, M); got {P.shape} and {R.shape}")
+    ok = np.isfinite(P).all(axis=1) & np.isfinite(R).all(axis=1)
+    Pc = P[ok] - P[ok].mean(axis=1, keepdims=True)
+    Rc = R[ok] - R[ok].mean(axis=1, keepdims=True)
+    pp, pr, rr = float(np.sum(Pc * Pc)), float(np.sum(Pc * Rc)), float(np.sum(Rc * Rc))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (pr / pp if pp > 0 else float("nan")), (float(np.sqrt(rr / pp)) if pp > 0 else float("nan"))
+
+
+def proxy_scale(training_set: ProxyTrainingSet, proxy) -> float:
+    """a > 0 such that a·P is ``proxy``'s score in the RHS units of ``training_set`` (module docstring)."""
+    slope, ratio = centred_slope(training_set.proxy_scores(proxy), training_set.rhs)
+    if np.isfinite(slope) and slope > 0:
+        return slope
+    if np.isfinite(ratio) and ratio > 0:
+        warnings.warn(f"the proxy's scores do not rise with RHS within the training states (slope {slope:g}): "
+                      f"scaled by the ratio of within-state standard deviations, {ratio:g}", RuntimeWarning,
+                      stacklevel=2)
+        return ratio
+    warnings.warn("the proxy's scores are constant within every training state: scale 1", RuntimeWarning,
+                  stacklevel=2)
+    return 1.0
