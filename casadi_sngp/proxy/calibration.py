@@ -34,7 +34,8 @@ def centred_slope(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
     if P.shape != R.shape or P.ndim != 2:
         raise ValueError(f"P and R must be arrays of the same shape (N, M); got {P.shape} and {R.shape}")
     ok = np.isfinite(P).all(axis=1) & np.isfinite(R).all(axis=1)
-    Pc = P[ok] - P[ok].mean(axis=1, keepdims=True)
+    # a row of equal scores centres to exactly 0 (its mean may differ from them in the last bit)
+    Pc = np.where(np.ptp(P[ok], axis=1, keepdims=True) > 0, P[ok] - P[ok].mean(axis=1, keepdims=True), 0.0)
     Rc = R[ok] - R[ok].mean(axis=1, keepdims=True)
     pp, pr, rr = float(np.sum(Pc * Pc)), float(np.sum(Pc * Rc)), float(np.sum(Rc * Rc))
     with np.errstate(divide="ignore", invalid="ignore"):
