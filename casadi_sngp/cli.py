@@ -229,7 +229,8 @@ def _controller(args) -> int:
     # the controller embeds this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
     if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
         raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
-    source, header = controller_for(plant, proxy, args.policy, vf, weighting=cfg.weighting, grid_points=cfg.grid_points)
+    source, header = controller_for(plant, proxy, args.policy, vf, weighting=cfg.weighting, grid_points=cfg.grid_points,
+                                    rate_penalty=cfg.rate_penalty)
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)
