@@ -21,6 +21,12 @@ median P_r, input TV per second (summed over action dimensions, mean over runs),
 coverage. The #11 target: the state-action HybridGrid at its chosen λ has TV ≤ 50 % of the next-state
 λ = 0 HybridGrid's at a return ratio at most 5 % lower (on the evaluation starts). Prints markdown.
 ``--cache DIR`` keeps the evolved proxies (JSON) so a rerun evaluates without evolving again.
+
+Diagnostic (why a kind does or does not take the penalty): on the training states, with a previous
+action drawn uniformly from the grid (seeded), the mean regret in the penalised one-step RHS_λ =
+RHS − λ‖(u − u_prev)/span‖² of the grid action that argmax a·P − penalty picks, against the regret of
+the unpenalised argmax P (which ignores the penalty); a·P − penalty is the better choice exactly where
+a·P ranks the grid like RHS beyond its top action.
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ from casadi_sngp.plants import get_plant  # noqa: E402
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, RawPolicy, action_grid, rate_penalised  # noqa: E402
 from casadi_sngp.proxy.calibration import proxy_scale  # noqa: E402
 from casadi_sngp.proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed  # noqa: E402
-from casadi_sngp.proxy.training import make_training_set  # noqa: E402
+from casadi_sngp.proxy.training import action_penalty, make_training_set  # noqa: E402
 from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration  # noqa: E402
 
 DEFAULT_KINDS = ("next-state", "sa:c3+3+0:0")
@@ -85,12 +91,28 @@ def _run(plant, vf, ts, seed: int, cfg, lambdas, fine, starts: dict, baselines: 
     base = {"RawGrid": RawPolicy(plant, ev.proxy, actions=fine),
             "HybridGrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted, actions=fine),
             "Hybrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted)}
-    out = {"coverage": ev.coverage, "scale": scale, "evolve_seconds": time.perf_counter() - t0}
+    out = {"coverage": ev.coverage, "scale": scale, "evolve_seconds": time.perf_counter() - t0,
+           "regret": rhs_regret(plant, vf, ts.states, fine, ev.proxy, scale, lambdas)}
     for lam in lambdas:
         for m in METHODS:
             policy = rate_penalised(base[m], lam, scale)
             for where, X in starts.items():
                 out[lam, where, m] = figures(simulate(plant, policy, X), baselines[where])
+    return out
+
+
+def rhs_regret(plant, vf, X, grid, proxy, scale: float, lambdas, seed: int = 0) -> dict:
+    """λ -> (mean RHS_λ regret of argmax a·P − penalty, of argmax P) over states X, previous actions
+    drawn uniformly from ``grid`` (module docstring)."""
+    R, P = vf.rhs_unchecked(plant, X, grid), proxy.scores(plant, X, grid)
+    prev = grid[np.random.default_rng(seed).integers(0, len(grid), len(X))]
+    rows = np.arange(len(X))
+    out = {}
+    for lam in lambdas:
+        Rl = R - action_penalty(plant, grid[None] - prev[:, None], lam)
+        best = Rl.max(axis=1)
+        out[lam] = (float(np.mean(best - Rl[rows, np.argmax(scale * P - (R - Rl), axis=1)])),
+                    float(np.mean(best - Rl[rows, np.argmax(P, axis=1)])))
     return out
 
 
@@ -137,6 +159,7 @@ def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, tr
         runs = run_tasks(_run, [(plant, vf, ts, s, cfg, lambdas, fine, *per_seed[s], cache, tag) for s in seeds],
                          jobs=jobs, progress=False)
         info[kind] = {"coverage": float(np.median([r["coverage"] for r in runs])),
+                      "regret": {lam: np.median([r["regret"][lam] for r in runs], axis=0) for lam in lambdas},
                       "scales": [r["scale"] for r in runs], "seconds": time.perf_counter() - t0}
         for lam in lambdas:
             rows[kind, lam] = {key[1:]: np.median([r[key] for r in runs], axis=0)
@@ -154,6 +177,12 @@ def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, tr
     for kind in kinds:
         lines.append(f"- {kind}: coverage {info[kind]['coverage']:.1%}, scale a per seed "
                      f"{', '.join(f'{a:.3g}' for a in info[kind]['scales'])}")
+    lines += ["", "RHS_λ regret on the training states (median over seeds; previous action uniform on the grid): "
+              "argmax a·P − penalty / argmax P ignoring it:", "",
+              "| kind | " + " | ".join(f"λ = {lam:g}" for lam in lambdas) + " |", "|---|" + "---|" * len(lambdas)]
+    for kind in kinds:
+        lines.append(f"| {kind} | " + " | ".join(f"{info[kind]['regret'][lam][0]:.3g} / {info[kind]['regret'][lam][1]:.3g}"
+                                                for lam in lambdas) + " |")
     lines.append("")
     for where in ("evaluation", "training"):
         for m in METHODS:

@@ -7,7 +7,9 @@ that is missing or of the wrong type).
 
 Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's) and the methods
 Raw, Hybrid, HybridGrid; version 2 nests the SNGP settings under ``config.sngp`` and adds the method
-RawGrid, the trivial-proxy ``ablations`` and the proxy ``selection`` record. Both load.
+RawGrid, the trivial-proxy ``ablations`` and the proxy ``selection`` record. Both load. Settings added
+to ``config`` later (e.g. ``rate_penalty``, issue #11) need no new version: a file without one reads
+as its default (:meth:`~casadi_sngp.experiment.config.ReproduceConfig.from_dict`).
 
 Strict JSON: ``results.json`` holds no NaN/Infinity tokens; a non-finite number (a P_r of a run whose
 method return is 0, an infinite fitness) is written as one of the strings ``"inf"``, ``"-inf"``,
