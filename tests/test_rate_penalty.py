@@ -9,6 +9,7 @@ import pytest
 import casadi_sngp.experiment.reproduce as reproduce_module
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.reproduce import reproduce
+from casadi_sngp.experiment.report import format_table
 from casadi_sngp.experiment.results import ExperimentResults
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.plants import get_plant
@@ -239,6 +240,9 @@ def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypat
     assert ReproduceConfig.from_dict(second.results.config).rate_penalty == 2.0
     loaded = ExperimentResults.from_dict(second.results.to_dict())
     assert loaded.config["rate_penalty"] == 2.0
+    assert "Input-rate penalty λ = 2" in (tmp_path / "table.md").read_text()
+    assert (tmp_path / "fig_time_response.png").stat().st_size > 0  # Fig. 7 from the penalised runs
+    assert "Input-rate penalty" not in format_table(first.results)
     # the Baseline is never penalised; the proxies' HybridGrid is
     assert second.results.baseline.evaluation.returns.tolist() == first.results.baseline.evaluation.returns.tolist()
     hg1 = first.results.proxies[0].methods["HybridGrid"].evaluation

@@ -51,6 +51,11 @@ def format_table(results: ExperimentResults) -> str:
         "better than the Baseline. RawGrid and Raw use the proxy alone (no V̂ at run time).",
         "",
     ]
+    rate = float((results.config or {}).get("rate_penalty", 0.0) or 0.0)
+    if rate > 0:
+        lines += [f"Input-rate penalty λ = {rate:g} at run time: every proxy policy (ablations too, not the "
+                  "Baseline) chooses argmax of its score in RHS units − λ‖(u − u_prev)/span‖²; returns use the "
+                  "plant's own reward.", ""]
     for label, heldout in (("evaluation set", False), ("held-out set", True)):
         def pick(split) -> RunSummary:
             return split.heldout if heldout else split.evaluation
