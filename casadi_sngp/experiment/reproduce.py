@@ -143,25 +143,27 @@ def _remove_checkpoints(out: Path, keep: set[int]) -> None:
         print(f"removed {removed} checkpoint file(s) of other settings from {folder}", file=sys.stderr)
 
 
-def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: tuple[float, float] = (0.0, 1.0)) -> dict:
+def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: tuple[float, float] | None = None) -> dict:
     """The four policies of one proxy, by method (:data:`METHODS`); ``rate`` = (λ, a): the run-time
-    input-rate penalty λ against the proxy's scores scaled by a (:mod:`casadi_sngp.policy.rate_penalty`)."""
+    input-rate penalty λ against the proxy's scores scaled by a (:mod:`casadi_sngp.policy.rate_penalty`);
+    None: none."""
     policies = {
         "Raw": RawPolicy(plant, proxy),
         "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
         "Hybrid": HybridPolicy(plant, proxy, vf, training_states, fitted),
         "HybridGrid": HybridPolicy(plant, proxy, vf, training_states, fitted, actions=fine_actions),
     }
-    return {m: rate_penalised(p, *rate) for m, p in policies.items()}
+    return policies if rate is None else {m: rate_penalised(p, *rate) for m, p in policies.items()}
 
 
-def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float]:
-    """(λ, a) of ``proxy`` for :func:`_policies`; a is computed only when λ > 0."""
-    return (cfg.rate_penalty, proxy_scale(training, proxy)) if cfg.rate_penalty > 0 else (0.0, 1.0)
+def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float] | None:
+    """(λ, a) of ``proxy`` for :func:`_policies`, None without a penalty (a is computed only when λ > 0;
+    None, not a shared tuple, so the Dask backend does not scatter it as a collection)."""
+    return (cfg.rate_penalty, proxy_scale(training, proxy)) if cfg.rate_penalty > 0 else None
 
 
 def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,
-                    keep_grid_runs: bool, X_train=None, rate: tuple[float, float] = (0.0, 1.0)):
+                    keep_grid_runs: bool, X_train=None, rate: tuple[float, float] | None = None):
     """Every method of one proxy on every initial state, and (with ``X_train``) the selection method's
     returns on the training starts. A pure function: runs on a worker."""
     policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate)
@@ -334,7 +336,7 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, w
 
 
 def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,
-              rate: tuple[float, float] = (0.0, 1.0)) -> dict[str, Trajectories]:
+              rate: tuple[float, float] | None = None) -> dict[str, Trajectories]:
     """Baseline, RawGrid and HybridGrid from the evaluation state where the Baseline does worst relative
     to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
