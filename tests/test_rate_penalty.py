@@ -243,6 +243,12 @@ def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypat
     assert "Input-rate penalty λ = 2" in (tmp_path / "table.md").read_text()
     assert (tmp_path / "fig_time_response.png").stat().st_size > 0  # Fig. 7 from the penalised runs
     assert "Input-rate penalty" not in format_table(first.results)
+    # the run's C controller takes the previous action
+    from casadi_sngp.cli import main
+    from casadi_sngp.policy.c_controller import DECLARATION_RATE
+
+    assert main(["controller", str(tmp_path), "--policy", "rawgrid", "-o", str(tmp_path / "c")]) == 0
+    assert DECLARATION_RATE in (tmp_path / "c" / "csngp_controller.h").read_text()
     # the Baseline is never penalised; the proxies' HybridGrid is
     assert second.results.baseline.evaluation.returns.tolist() == first.results.baseline.evaluation.returns.tolist()
     hg1 = first.results.proxies[0].methods["HybridGrid"].evaluation
