@@ -4,7 +4,8 @@ Run:  python bench/rate_penalty.py [--plants magman pendulum] [--seeds 0 1 2 3] 
                                    [--kinds next-state sa:c3+3+0:0] [--lambdas 0 0.5 1 2 4] [--jobs 1]
                                    [--cache DIR]
 
-For every plant, kind (``bench/state_action.py``'s ``parse_kind``) and seed s: one proxy
+For every plant, kind (``bench/state_action.py``'s ``parse_kind``; a suffix ``@value`` makes it a
+value-regression proxy, ``--proxy-fitness value`` with its 8 genes) and seed s: one proxy
 (``proxy_seed(s, 0)``) evolved once on the plant's V̂ with explicit settings (affine features, 1/d
 weights, order-class fitness, the reproduction's SNGP settings with ``--iterations``; not
 ``ReproduceConfig.make``'s per-benchmark defaults), its scale a (``proxy_scale`` on its own training
@@ -44,7 +45,7 @@ from state_action import METHODS, RETURN_SLACK, figures, parse_kind  # noqa: E40
 
 from casadi_sngp._json import dumps, loads  # noqa: E402
 from casadi_sngp.experiment._parallel import run_tasks  # noqa: E402
-from casadi_sngp.experiment.config import REPRODUCTION_SNGP, ReproduceConfig  # noqa: E402
+from casadi_sngp.experiment.config import FITNESS_DEFAULTS, REPRODUCTION_SNGP, ReproduceConfig  # noqa: E402
 from casadi_sngp.experiment.reproduce import evaluation_states, training_starts  # noqa: E402
 from casadi_sngp.experiment.simulate import simulate  # noqa: E402
 from casadi_sngp.plants import get_plant  # noqa: E402
@@ -61,10 +62,19 @@ SETTINGS = {"features": "affine", "weighting": "inverse", "proxy_fitness": "orde
 
 
 def _config(name: str, kind: str, iterations: int) -> tuple[ReproduceConfig, float]:
+    """A kind of ``parse_kind``, optionally suffixed ``@value``: value-regression proxies (least squares on
+    the RHS values, FITNESS_DEFAULTS' genes) instead of order-class ones."""
+    kind, _, fitness = kind.partition("@")
+    if fitness not in ("", "value"):
+        raise ValueError(f"a kind's suffix is '@value' or nothing; got {fitness!r}")
     inputs, fit, lam = parse_kind(kind)
     proxy = "state-action" if inputs == "state_action" else "next-state"
-    cfg = ReproduceConfig(benchmark=name, proxy=proxy, input_penalty=lam, **SETTINGS, **fit,
-                          sngp=REPRODUCTION_SNGP.replace(max_iterations=iterations))
+    search = REPRODUCTION_SNGP.replace(max_iterations=iterations)
+    settings = dict(SETTINGS)
+    if fitness:
+        settings["proxy_fitness"] = fitness
+        search = search.replace(genes=FITNESS_DEFAULTS[fitness]["genes"])
+    cfg = ReproduceConfig(benchmark=name, proxy=proxy, input_penalty=lam, **settings, **fit, sngp=search)
     return cfg, lam
 
 
