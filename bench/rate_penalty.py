@@ -235,7 +235,7 @@ def main() -> None:
     if "next-state" not in args.kinds or 0.0 not in args.lambdas:
         ap.error("--kinds must include next-state and --lambdas 0 (the reference)")
     for kind in args.kinds:
-        parse_kind(kind)  # bad kinds fail before any work
+        _config(args.plants[0], kind, args.iterations)  # bad kinds fail before any work
     if any(not np.isfinite(lam) or lam < 0 for lam in args.lambdas):
         ap.error("--lambdas must be finite and >= 0")
     if args.cache is not None:
