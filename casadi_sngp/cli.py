@@ -210,6 +210,7 @@ def _controller(args) -> int:
 
     from ._checks import check_output_dir
     from .experiment.config import ReproduceConfig
+    from .experiment.reproduce import run_training_set
     from .experiment.results import load_results
     from .plants import PLANTS
     from .policy.c_controller import POLICY_KINDS, controller_for
@@ -237,8 +238,10 @@ def _controller(args) -> int:
     # the controller embeds this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
     if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
         raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
-    source, header = controller_for(plant, proxy, args.policy, vf, weighting=cfg.weighting, grid_points=cfg.grid_points,
-                                    rate_penalty=cfg.rate_penalty)
+    # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
+    needs_training = args.policy.startswith("hybrid") or cfg.rate_penalty > 0
+    source, header = controller_for(plant, proxy, args.policy, vf, grid_points=cfg.grid_points, rate_penalty=cfg.rate_penalty,
+                                    training_set=run_training_set(plant, vf, cfg) if needs_training else None)
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)

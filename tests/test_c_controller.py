@@ -239,3 +239,22 @@ def test_cli_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, args, match):
     err = capsys.readouterr().err
     assert err.startswith("casadi-sngp: error: ") and match in err and err.count("\n") == 1
     assert "Traceback" not in err
+
+
+def test_cli_controller_of_a_state_action_run_takes_the_runs_own_training_set(tmp_path):
+    """A state-action run fitted on a grid sample has another training set than the default (next-state
+    over U): the controller's Hybrid flags must be the run's, not the default set's."""
+    from casadi_sngp.experiment.reproduce import reproduce, run_training_set
+
+    run = reproduce("magman", proxy="state-action", fit_actions="grid", fit_coarse=3, fit_top=3, proxies=1,
+                    iterations=300, sims=3, training_sims=3, jobs=1, out=str(tmp_path / "run"), progress=False)
+    plant, cfg = get_plant("magman"), run.config
+    vf = ValueFunction.load(tmp_path / "run" / "value_function.npz")
+    own = run_training_set(plant, vf, cfg)
+    _, flags = fitted_training_flags(plant, run.best.proxy, vf, training_set=own)
+    _, default_flags = fitted_training_flags(plant, run.best.proxy, vf, weighting=cfg.weighting)
+    assert np.array_equal(flags, run.best.fitted)  # the run's HybridPolicy flags
+    assert not np.array_equal(default_flags, flags)  # so this case tells the two training sets apart
+    assert main(["controller", str(tmp_path / "run"), "--policy", "hybridgrid", "-o", str(tmp_path / "c")]) == 0
+    source, _ = controller_for(plant, run.best.proxy, "hybridgrid", vf, grid_points=cfg.grid_points, training_set=own)
+    assert (tmp_path / "c" / "csngp_controller.c").read_text() == source

@@ -42,7 +42,8 @@ from .paper import paper_results
 from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
 from .simulate import Trajectories, sample_initial_states, simulate
 
-__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experiment", "evaluation_states", "training_starts", "METHODS"]
+__all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experiment", "run_training_set", "evaluation_states",
+           "training_starts", "METHODS"]
 
 # stream tags for the two evaluation sets and the training starts (kept apart from the proxy seeds,
 # which use small indices)
@@ -237,6 +238,13 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     return out
 
 
+def run_training_set(plant: Plant, value_function, cfg: ReproduceConfig):
+    """The training set a run with ``cfg`` fits its proxies on — and takes its Hybrid policies' fitted
+    flags and the rate penalty's proxy scale from (proxy inputs, fitted actions, input penalty, weights)."""
+    return make_training_set(plant, value_function, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
+                             input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
+
+
 def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | None) -> ReproduceRun:
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
@@ -247,8 +255,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     _log(cfg, f"V-iteration: {vf.iterations} sweeps, converged={vf.converged} ({timings['value_iteration']:.2f} s)")
 
     t0 = time.perf_counter()
-    training = make_training_set(plant, vf, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
-                                 input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
+    training = run_training_set(plant, vf, cfg)
     timings["training_set"] = time.perf_counter() - t0
 
     seeds = [proxy_seed(cfg.seed, k) for k in range(cfg.proxies)]

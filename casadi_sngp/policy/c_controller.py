@@ -491,25 +491,33 @@ def generate_controller(
     return source, header
 
 
-def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *, weighting: str = "inverse_square"):
-    """(training states, fitted flags) of ``proxy`` on the training set of ``value_function`` — the
-    Hybrid policies' inputs, recomputed the way a run computes them."""
+def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *, weighting: str = "inverse_square",
+                          training_set=None):
+    """(training states, fitted flags) of ``proxy`` — the Hybrid policies' inputs — on ``training_set``
+    (a run's own: :func:`casadi_sngp.experiment.reproduce.run_training_set`), by default on the
+    next-state training set of ``value_function`` over U with ``weighting``."""
     from ..proxy.fitness import fitted_flags
+
+    training = _training(plant, value_function, weighting, training_set)
+    return training.states, fitted_flags(training.proxy_scores(proxy), training.best)
+
+
+def _training(plant: Plant, value_function, weighting: str, training_set):
     from ..proxy.training import make_training_set
 
-    training = make_training_set(plant, value_function, weighting=weighting)
-    return training.states, fitted_flags(training.proxy_scores(proxy), training.best)
+    return make_training_set(plant, value_function, weighting=weighting) if training_set is None else training_set
 
 
 def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
                    weighting: str = "inverse_square", grid_points: int | tuple[int, ...] = 11,
-                   rate_penalty: float = 0.0, scale: float | None = None) -> tuple[str, str]:
+                   rate_penalty: float = 0.0, scale: float | None = None, training_set=None) -> tuple[str, str]:
     """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run:
-    ``weighting`` and ``grid_points`` as in its configuration. With ``rate_penalty`` > 0 the proxy's
-    ``scale`` defaults to :func:`~casadi_sngp.proxy.calibration.proxy_scale` on the training set of
-    ``value_function`` (the plant's U, next-state RHS; pass ``scale`` to match a run fitted otherwise)."""
+    ``weighting`` and ``grid_points`` as in its configuration. The flags and, with ``rate_penalty`` > 0,
+    the proxy's ``scale`` (:func:`~casadi_sngp.proxy.calibration.proxy_scale`, unless given) come from
+    ``training_set`` — pass the run's own (:func:`casadi_sngp.experiment.reproduce.run_training_set`): a
+    state-action run fitted on the grid or with an input penalty has another one than the default, the
+    next-state training set of ``value_function`` over U with ``weighting``."""
     from ..proxy.calibration import proxy_scale
-    from ..proxy.training import make_training_set
 
     check_choice(kind, POLICY_KINDS, "policy kind")
     rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
@@ -519,8 +527,8 @@ def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction
             raise ValueError(f"policy kind {kind!r}" + (" with a rate penalty" if rate_penalty > 0 else "")
                              + " needs the value function")
     if kind.startswith("hybrid"):
-        states, fitted = fitted_training_flags(plant, proxy, value_function, weighting=weighting)
+        states, fitted = fitted_training_flags(plant, proxy, value_function, weighting=weighting, training_set=training_set)
     if rate_penalty > 0 and scale is None:
-        scale = proxy_scale(make_training_set(plant, value_function, weighting=weighting), proxy)
+        scale = proxy_scale(_training(plant, value_function, weighting, training_set), proxy)
     return generate_controller(plant, proxy, kind, None, value_function, states, fitted, grid_points=grid_points,
                                rate_penalty=rate_penalty, scale=1.0 if scale is None else scale)
