@@ -4,8 +4,8 @@ Run:  python bench/rate_penalty.py [--plants magman pendulum] [--seeds 0 1 2 3] 
                                    [--kinds next-state sa:c3+3+0:0] [--lambdas 0 0.5 1 2 4] [--jobs 1]
                                    [--cache DIR]
 
-For every plant, kind (``bench/state_action.py``'s ``parse_kind``; a suffix ``@value`` makes it a
-value-regression proxy, ``--proxy-fitness value`` with its 8 genes) and seed s: one proxy
+For every plant, kind (``bench/state_action.py``'s ``parse_kind``; a suffix ``@value`` / ``@advantage`` makes it a
+least-squares proxy, ``--proxy-fitness value|advantage`` with its 8 genes) and seed s: one proxy
 (``proxy_seed(s, 0)``) evolved once on the plant's V̂ with explicit settings (affine features, 1/d
 weights, order-class fitness, the reproduction's SNGP settings with ``--iterations``; not
 ``ReproduceConfig.make``'s per-benchmark defaults), its scale a (``proxy_scale`` on its own training
@@ -62,11 +62,11 @@ SETTINGS = {"features": "affine", "weighting": "inverse", "proxy_fitness": "orde
 
 
 def _config(name: str, kind: str, iterations: int) -> tuple[ReproduceConfig, float]:
-    """A kind of ``parse_kind``, optionally suffixed ``@value``: value-regression proxies (least squares on
-    the RHS values, FITNESS_DEFAULTS' genes) instead of order-class ones."""
+    """A kind of ``parse_kind``, optionally suffixed ``@value`` or ``@advantage``: least-squares proxies
+    (on the RHS values, or on RHS minus each state's mean; FITNESS_DEFAULTS' genes) instead of order-class ones."""
     kind, _, fitness = kind.partition("@")
-    if fitness not in ("", "value"):
-        raise ValueError(f"a kind's suffix is '@value' or nothing; got {fitness!r}")
+    if fitness not in ("", "value", "advantage"):
+        raise ValueError(f"a kind's suffix is '@value', '@advantage' or nothing; got {fitness!r}")
     inputs, fit, lam = parse_kind(kind)
     proxy = "state-action" if inputs == "state_action" else "next-state"
     search = REPRODUCTION_SNGP.replace(max_iterations=iterations)

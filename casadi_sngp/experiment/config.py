@@ -12,7 +12,7 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import int_at_least, nonnegative_int, number, positive_int, setting, settings_to_dict
-from ..proxy.evolve import PROXY_FITNESSES, SEARCH_FEATURES
+from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
@@ -48,7 +48,7 @@ BENCHMARK_DEFAULTS: dict[str, dict[str, Any]] = {"pendulum": {"proxy_fitness": "
 #: the SNGP settings a proxy fitness comes with unless they are given: a value-regression proxy is a
 #: multi-gene least-squares model (single-gene ones swung the pendulum up in 2–3 of 6 runs against 6/6),
 #: and 5000 of its iterations (~5x the work of a single-gene one each) fit it in ~7 min per 10 proxies
-FITNESS_DEFAULTS: dict[str, dict[str, Any]] = {"value": {"genes": 8, "max_iterations": 5000}}
+FITNESS_DEFAULTS: dict[str, dict[str, Any]] = {name: {"genes": 8, "max_iterations": 5000} for name in ("value", "advantage")}
 #: other names accepted for SNGP settings in the Python API (the command line's names)
 SNGP_ALIASES = {"iterations": "max_iterations"}
 _SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
@@ -90,8 +90,9 @@ class ReproduceConfig:
     #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
     #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
-                                 "order-class fitness) or the RHS values by least squares (value; with --genes > 1 a "
-                                 "multi-gene model; default order, on the pendulum value)", choices=PROXY_FITNESSES)
+                                 "order-class fitness), the RHS values by least squares (value; with --genes > 1 a "
+                                 "multi-gene model) or, for state-action proxies, RHS minus each state's mean over "
+                                 "its actions (advantage); default order, on the pendulum value)", choices=PROXY_FITNESSES)
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
@@ -149,9 +150,12 @@ class ReproduceConfig:
             raise ValueError(f"sngp must be an SNGPConfig; got {type(self.sngp).__name__}")
         # a run needs at least one iteration per proxy; the time limit is what bounds a run in any case
         check_positive_int(self.sngp.max_iterations, "iterations")
-        if self.sngp.genes > 1 and self.proxy_fitness != "value":
+        if self.sngp.genes > 1 and self.proxy_fitness not in LEAST_SQUARES_FITNESSES:
             raise ValueError(f"genes = {self.sngp.genes} (a least-squares multi-gene model) needs "
-                             "proxy_fitness 'value' (--proxy-fitness value)")
+                             "proxy_fitness 'value' (--proxy-fitness value) or 'advantage'")
+        if self.proxy_fitness == "advantage" and self.proxy != "state-action":
+            raise ValueError("proxy_fitness 'advantage' is for state-action proxies (--proxy state-action): a "
+                             "next-state proxy cannot take a per-state offset apart from its value")
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
         self._check_fit()

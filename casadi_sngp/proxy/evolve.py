@@ -21,11 +21,15 @@ from .proxy import PROXY_INPUTS, Proxy
 from .training import ProxyTrainingSet
 
 __all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES",
-           "PROXY_FITNESSES", "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
+           "PROXY_FITNESSES", "LEAST_SQUARES_FITNESSES", "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
 
 #: what SNGP minimises: the order-class fitness (SPEC §4, the paper's), or the squared error against the
-#: training set's RHS values r + γ V̂(f(x, u)) (least squares; with ``genes`` > 1 a multi-gene model)
-PROXY_FITNESSES = ("order", "value")
+#: training set's RHS values r + γ V̂(f(x, u)) (least squares; with ``genes`` > 1 a multi-gene model), or
+#: (state-action proxies only) against RHS minus its mean over each state's candidate actions: an argmax
+#: needs only the differences between a state's actions, which the states' own spread of RHS dwarfs
+PROXY_FITNESSES = ("order", "value", "advantage")
+#: the fitnesses that fit values by least squares (``genes`` > 1 allowed)
+LEAST_SQUARES_FITNESSES = ("value", "advantage")
 #: why an SNGP run ended (:attr:`casadi_sngp.sngp.engine.SNGPResult.stopped_by`)
 STOPPED_BY = ("iterations", "time", "target", "callback")
 #: most iterations a stored history may span (it is expanded to one float per iteration on loading)
@@ -203,8 +207,11 @@ def evolve_proxy(
     if fitness == "order" and config.genes > 1:
         raise ValueError(f"genes = {config.genes} (a least-squares multi-gene model) needs the value fitness "
                          "(fitness='value', --proxy-fitness value); the order-class fitness takes genes = 1")
+    if fitness == "advantage" and training_set.proxy_inputs != "state_action":
+        raise ValueError("the advantage fitness is for state-action proxies (--proxy state-action): a next-state "
+                         "proxy P(f(x, u)) cannot take a per-state offset apart from its value")
     order = OrderClassFitness(training_set)
-    search = order if fitness == "order" else MSEFitness(training_set.rhs.T.reshape(-1), linear_scaling=config.genes == 1)
+    search = order if fitness == "order" else MSEFitness(_value_target(training_set, fitness), linear_scaling=config.genes == 1)
     engine = SNGP(config, random_state=seed, progress=progress)
     feats = search_features(training_set.plant, features, training_set.proxy_inputs)
     names = [name for name, _ in feats]
@@ -213,7 +220,7 @@ def evolve_proxy(
     t0 = time.perf_counter()
     result = engine.run(Z, search, variable_names=names)
     shape = result.best_expression
-    if fitness == "value" and config.genes == 1:
+    if fitness in LEAST_SQUARES_FITNESSES and config.genes == 1:
         # the search compared linearly scaled nodes: the proxy is the scaled one (b < 0 reverses the order);
         # the outputs of the expression itself, which may come from before a restart (restart_after)
         shape = linearly_scaled(shape, shape.evaluate(Z), search)[0]
@@ -237,6 +244,15 @@ def evolve_proxy(
         seconds=seconds,
         stopped_by=str(result.stopped_by),
     )
+
+
+def _value_target(training_set: ProxyTrainingSet, fitness: str) -> np.ndarray:
+    """The least-squares target in ``training_set.inputs()``'s row order (candidate-major): RHS, or for
+    ``advantage`` RHS minus each state's mean over its candidate actions."""
+    rhs = training_set.rhs
+    if fitness == "advantage":
+        rhs = rhs - rhs.mean(axis=1, keepdims=True)
+    return rhs.T.reshape(-1)
 
 
 def tune_proxy(proxy: Proxy, training_set: ProxyTrainingSet, fitness=None, *, rounds: int = 250, seed: int = 0):
