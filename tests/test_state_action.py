@@ -203,6 +203,32 @@ def test_evolved_state_action_proxy_is_stored_over_physical_state_and_action(mag
     assert ev.fitness == OrderClassFitness(ts)(ts.proxy_scores(ev.proxy).T.reshape(1, -1))[0]
 
 
+def test_advantage_target_is_rhs_centred_per_state_and_only_for_state_action_proxies(magman):
+    from casadi_sngp.proxy.evolve import _value_target
+
+    plant, vf = magman
+    ts = make_training_set(plant, vf, proxy_inputs="state_action")
+    A = _value_target(ts, "advantage").reshape(ts.n_candidates, ts.n_samples).T  # back to (state, action)
+    np.testing.assert_allclose(A, ts.rhs - ts.rhs.mean(axis=1, keepdims=True), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(A.mean(axis=1), 0.0, atol=1e-12)
+    np.testing.assert_array_equal(_value_target(ts, "value").reshape(ts.n_candidates, ts.n_samples).T, ts.rhs)
+    with pytest.raises(ValueError, match="advantage fitness is for state-action proxies"):
+        evolve_proxy(make_training_set(plant, vf), seed=0, fitness="advantage")
+
+
+def test_advantage_proxy_depends_on_the_action(magman):
+    """Least squares on RHS itself is dominated by how RHS varies between states; centred per state,
+    only the actions' differences are left to fit, so the evolved proxy must use u to fit anything."""
+    plant, vf = magman
+    ts = make_training_set(plant, vf, proxy_inputs="state_action")
+    ev = evolve_proxy(ts, seed=0, config=SNGPConfig(max_iterations=300), fitness="advantage")
+    X = ts.inputs()
+    n_x = plant.n_states
+    moved = X.copy()
+    moved[:, n_x:] = plant.action_lower + plant.action_upper - moved[:, n_x:]  # every action mirrored
+    assert not np.allclose(ev.proxy(X), ev.proxy(moved))
+
+
 def test_state_action_proxy_json_round_trip_and_exports(magman, tmp_path):
     plant, _ = magman
     proxy = tracking_proxy(plant, k=3.0, action=1)
@@ -264,7 +290,8 @@ def test_reproduce_with_state_action_proxies():
     [({"input_penalty": -1}, "input_penalty"), ({"input_penalty": float("nan")}, "input_penalty"),
      ({"input_penalty": float("inf")}, "input_penalty"), ({"proxy": "q-function"}, "proxy must be one of"),
      ({"fit_actions": "fine"}, "fit_actions must be one of"), ({"fit_top": -1}, "fit_top"), ({"fit_others": 2.5}, "fit_others"),
-     ({"fit_coarse": 3}, "with fit_actions='grid'"), ({"fit_actions": "grid", "fit_coarse": 12}, "between 2 and grid_points")],
+     ({"fit_coarse": 3}, "with fit_actions='grid'"), ({"fit_actions": "grid", "fit_coarse": 12}, "between 2 and grid_points"),
+     ({"proxy_fitness": "advantage"}, "'advantage' is for state-action proxies")],
 )
 def test_bad_proxy_settings_fail_before_any_work(monkeypatch, kwargs, match):
     monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
