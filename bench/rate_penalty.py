@@ -50,9 +50,10 @@ from casadi_sngp.experiment.reproduce import evaluation_states, training_starts 
 from casadi_sngp.experiment.simulate import simulate  # noqa: E402
 from casadi_sngp.plants import get_plant  # noqa: E402
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, RawPolicy, action_grid, rate_penalised  # noqa: E402
+from casadi_sngp.policy.rate_penalty import RATE_NORMS, rate_cost  # noqa: E402
 from casadi_sngp.proxy.calibration import proxy_scale  # noqa: E402
 from casadi_sngp.proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed  # noqa: E402
-from casadi_sngp.proxy.training import action_penalty, make_training_set  # noqa: E402
+from casadi_sngp.proxy.training import make_training_set  # noqa: E402
 from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration  # noqa: E402
 
 DEFAULT_KINDS = ("next-state", "sa:c3+3+0:0")
@@ -93,7 +94,7 @@ def _evolve(ts, seed: int, cfg: ReproduceConfig, cache: Path | None, tag: str) -
     return ev
 
 
-def _run(plant, vf, ts, seed: int, cfg, lambdas, fine, starts: dict, baselines: dict, cache, tag) -> dict:
+def _run(plant, vf, ts, seed: int, cfg, lambdas, fine, starts: dict, baselines: dict, cache, tag, norm="l2") -> dict:
     """One proxy of one kind: evolve (or load) it, then every λ's figures on every start set (a worker task)."""
     t0 = time.perf_counter()
     ev = _evolve(ts, seed, cfg, cache, tag)
@@ -102,16 +103,16 @@ def _run(plant, vf, ts, seed: int, cfg, lambdas, fine, starts: dict, baselines: 
             "HybridGrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted, actions=fine),
             "Hybrid": HybridPolicy(plant, ev.proxy, vf, ts.states, ev.fitted)}
     out = {"coverage": ev.coverage, "scale": scale, "evolve_seconds": time.perf_counter() - t0,
-           "regret": rhs_regret(plant, vf, ts.states, fine, ev.proxy, scale, lambdas)}
+           "regret": rhs_regret(plant, vf, ts.states, fine, ev.proxy, scale, lambdas, norm=norm)}
     for lam in lambdas:
         for m in METHODS:
-            policy = rate_penalised(base[m], lam, scale)
+            policy = rate_penalised(base[m], lam, scale, norm)
             for where, X in starts.items():
                 out[lam, where, m] = figures(simulate(plant, policy, X), baselines[where])
     return out
 
 
-def rhs_regret(plant, vf, X, grid, proxy, scale: float, lambdas, seed: int = 0) -> dict:
+def rhs_regret(plant, vf, X, grid, proxy, scale: float, lambdas, seed: int = 0, norm: str = "l2") -> dict:
     """λ -> (mean RHS_λ regret of argmax a·P − penalty, of argmax P) over states X, previous actions
     drawn uniformly from ``grid`` (module docstring)."""
     R, P = vf.rhs_unchecked(plant, X, grid), proxy.scores(plant, X, grid)
@@ -119,19 +120,19 @@ def rhs_regret(plant, vf, X, grid, proxy, scale: float, lambdas, seed: int = 0) 
     rows = np.arange(len(X))
     out = {}
     for lam in lambdas:
-        Rl = R - action_penalty(plant, grid[None] - prev[:, None], lam)
+        Rl = R - rate_cost(plant, grid[None] - prev[:, None], lam, norm)
         best = Rl.max(axis=1)
         out[lam] = (float(np.mean(best - Rl[rows, np.argmax(scale * P - (R - Rl), axis=1)])),
                     float(np.mean(best - Rl[rows, np.argmax(P, axis=1)])))
     return out
 
 
-def _baseline_rows(plant, vf, fine, lambdas, per_seed) -> dict:
+def _baseline_rows(plant, vf, fine, lambdas, per_seed, norm="l2") -> dict:
     """The Baseline over the grid with the rate penalty (no proxy), medians over the seeds."""
     grid = BaselinePolicy(plant, vf, fine)
     rows = {}
     for lam in lambdas:
-        policy = rate_penalised(grid, lam)
+        policy = rate_penalised(grid, lam, norm=norm)
         rows[lam] = {where: np.median([figures(simulate(plant, policy, starts[where]), bases[where])
                                        for starts, bases in per_seed.values()], axis=0)
                      for where in next(iter(per_seed.values()))[0]}
@@ -150,7 +151,7 @@ def _row(label: str, f) -> str:
 
 
 def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, training_sims: int, sims: int,
-                cache: Path | None) -> str:
+                cache: Path | None, norm: str = "l2") -> str:
     plant = get_plant(name)
     vf = fuzzy_v_iteration(plant)
     fine = action_grid(plant, SETTINGS["grid_points"])
@@ -166,7 +167,7 @@ def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, tr
         cfg, _ = _config(name, kind, iterations)
         ts = _training_set(plant, vf, cfg)
         tag = f"{name}_{kind.replace(':', '_').replace('+', 'p')}"
-        runs = run_tasks(_run, [(plant, vf, ts, s, cfg, lambdas, fine, *per_seed[s], cache, tag) for s in seeds],
+        runs = run_tasks(_run, [(plant, vf, ts, s, cfg, lambdas, fine, *per_seed[s], cache, tag, norm) for s in seeds],
                          jobs=jobs, progress=False)
         info[kind] = {"coverage": float(np.median([r["coverage"] for r in runs])),
                       "regret": {lam: np.median([r["regret"][lam] for r in runs], axis=0) for lam in lambdas},
@@ -180,7 +181,7 @@ def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, tr
                           f"{rows[kind, lam]['training', 'HybridGrid'][3]:.3g}" for lam in lambdas), flush=True)
     reference = rows["next-state", 0.0]["training", "HybridGrid"][0]
     chosen = {kind: choose(rows, kind, reference) for kind in kinds}
-    base_rows = _baseline_rows(plant, vf, fine, lambdas, per_seed)
+    base_rows = _baseline_rows(plant, vf, fine, lambdas, per_seed, norm)
     lines = [f"**{name}** (seeds {', '.join(map(str, seeds))}, one proxy per seed and kind, {iterations} iterations; "
              f"λ chosen on {training_sims} training starts per seed: "
              + ", ".join(f"{k}: {'none' if c is None else f'λ = {c:g}'}" for k, c in chosen.items()) + ")", ""]
@@ -230,6 +231,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--training-sims", type=int, default=100)
     ap.add_argument("--sims", type=int, default=50, help="per evaluation set (evaluation and held-out)")
+    ap.add_argument("--norm", choices=RATE_NORMS, default="l2", help="the penalty's norm: λ‖Δu/span‖² or λ‖Δu/span‖₁")
     ap.add_argument("--cache", type=Path, default=None, help="folder for the evolved proxies (reused when present)")
     args = ap.parse_args()
     if "next-state" not in args.kinds or 0.0 not in args.lambdas:
@@ -244,7 +246,7 @@ def main() -> None:
     for name in args.plants:
         t0 = time.perf_counter()
         table = bench_plant(name, args.kinds, args.lambdas, args.seeds, args.iterations, args.jobs, args.training_sims,
-                            args.sims, args.cache)
+                            args.sims, args.cache, args.norm)
         print(f"\n{table}\n\n({name}: {time.perf_counter() - t0:.0f} s)\n", flush=True)
 
 

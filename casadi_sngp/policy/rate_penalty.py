@@ -30,24 +30,42 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import check_number
+from .._checks import check_choice, check_number
 from ..proxy.training import action_penalty
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy
 from .proxy_policies import HybridPolicy
 
-__all__ = ["RatePenaltyPolicy", "rate_penalised"]
+__all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS"]
+
+#: how a change of the input is charged: λ‖Δu/span‖² (l2, smooth: many small steps are cheap) or
+#: λ‖Δu/span‖₁ (l1: exactly what input total variation adds up, so a step costs its size whether it is
+#: taken at once or in pieces)
+RATE_NORMS = ("l2", "l1")
+
+
+def rate_cost(plant, delta: np.ndarray, weight: float, norm: str = "l2") -> np.ndarray:
+    """The penalty of input changes ``delta`` (…, n_u): λ‖Δu/span‖² or λ‖Δu/span‖₁ (a zero span costs
+    nothing, as in :func:`~casadi_sngp.proxy.training.action_penalty`)."""
+    check_choice(norm, RATE_NORMS, "rate_norm")
+    if norm == "l2":
+        return action_penalty(plant, delta, weight)
+    span = plant.action_upper - plant.action_lower
+    span = np.where(span > 0, span, 1.0)
+    return float(weight) * np.sum(np.abs(np.asarray(delta, dtype=float) / span), axis=-1)
 
 
 class RatePenaltyPolicy(Policy):
     """``policy``'s choice with −``weight``·‖(u − u_prev)/span‖² added to its scores in RHS units
     (``scale`` · the proxy's score; a Baseline's or a Hybrid fallback's RHS as it is)."""
 
-    def __init__(self, policy: ArgmaxPolicy | HybridPolicy, weight: float, scale: float = 1.0):
+    def __init__(self, policy: ArgmaxPolicy | HybridPolicy, weight: float, scale: float = 1.0, norm: str = "l2"):
         if not isinstance(policy, (ArgmaxPolicy, HybridPolicy)):
             raise TypeError(f"a rate penalty needs an ArgmaxPolicy or a HybridPolicy (scores over candidate "
                             f"actions); got {type(policy).__name__}")
         self.weight = check_number(weight, "rate_penalty", minimum=0.0)
+        check_choice(norm, RATE_NORMS, "rate_norm")
+        self.norm = norm
         self.scale = check_number(scale, "scale", minimum=0.0, strict_minimum=True)
         if isinstance(policy, BaselinePolicy) and self.scale != 1.0:
             raise ValueError(f"a BaselinePolicy scores in RHS units already: scale must be 1; got {scale!r}")
@@ -78,15 +96,15 @@ class RatePenaltyPolicy(Policy):
         U_prev = np.asarray(U_prev, dtype=float)
         if U_prev.shape != (X.shape[0], self.plant.n_actions):
             raise ValueError(f"U_prev must have shape ({X.shape[0]}, {self.plant.n_actions}); got {U_prev.shape}")
-        cost = action_penalty(self.plant, self.actions[None, :, :] - U_prev[:, None, :], self.weight)
+        cost = rate_cost(self.plant, self.actions[None, :, :] - U_prev[:, None, :], self.weight, self.norm)
         return self.actions[np.argmax(self.scores(X) - cost, axis=1)]
 
     def __repr__(self) -> str:
         return f"RatePenaltyPolicy({self.policy!r}, rate_penalty={self.weight:g}, scale={self.scale:.4g})"
 
 
-def rate_penalised(policy, weight: float, scale: float = 1.0):
+def rate_penalised(policy, weight: float, scale: float = 1.0, norm: str = "l2"):
     """``policy`` with the rate penalty ``weight`` (:class:`RatePenaltyPolicy`); ``policy`` itself when
     ``weight`` is 0 (after validating both numbers)."""
-    wrapped = RatePenaltyPolicy(policy, weight, scale)
+    wrapped = RatePenaltyPolicy(policy, weight, scale, norm)
     return policy if wrapped.weight == 0.0 else wrapped
