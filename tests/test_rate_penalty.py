@@ -61,6 +61,27 @@ def test_penalty_flips_a_near_tie_to_the_held_action_and_not_at_the_first_step(p
     assert np.array_equal(RatePenaltyPolicy(policy, 0.5, scale=10.0).act_after(X, held), [[2.0], [2.0]])
 
 
+def test_l1_norm_charges_a_step_by_its_size_whether_taken_at_once_or_in_pieces(pendulum):
+    from casadi_sngp.policy.rate_penalty import rate_cost
+
+    plant, _ = pendulum  # one action in [-2, 2]: span 4
+    steps = np.array([[4.0], [2.0], [-1.0]])
+    np.testing.assert_allclose(rate_cost(plant, steps, 0.5, "l1"), [0.5, 0.25, 0.125])
+    np.testing.assert_allclose(rate_cost(plant, steps, 0.5, "l2"), [0.5, 0.125, 0.03125])
+    # two half steps cost one whole step in l1, half of it in l2
+    assert rate_cost(plant, steps[1:2], 1.0, "l1")[0] * 2 == rate_cost(plant, steps[:1], 1.0, "l1")[0]
+    actions = np.array([[-2.0], [0.0], [2.0]])
+    policy = FixedScores(plant, actions, [0.0, 0.9, 1.0])
+    X, held = np.zeros((1, 2)), np.array([[0.0]])
+    # moving 0 -> 2 costs λ/2 in l1 (λ/4 in l2): λ = 0.3 flips to the held action in l1 only
+    assert np.array_equal(RatePenaltyPolicy(policy, 0.3, norm="l1").act_after(X, held), [[0.0]])
+    assert np.array_equal(RatePenaltyPolicy(policy, 0.3).act_after(X, held), [[2.0]])
+    with pytest.raises(ValueError, match="rate_norm must be one of"):
+        RatePenaltyPolicy(policy, 0.3, norm="l3")
+    with pytest.raises(ValueError, match="rate_norm must be one of"):
+        rate_cost(plant, steps, 0.5, "L1")
+
+
 def test_ties_go_to_the_lowest_index(pendulum):
     plant, _ = pendulum
     actions = np.array([[-2.0], [0.0], [2.0]])
