@@ -241,6 +241,7 @@ def _controller(args) -> int:
     # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
     needs_training = args.policy.startswith("hybrid") or cfg.rate_penalty > 0
     source, header = controller_for(plant, proxy, args.policy, vf, grid_points=cfg.grid_points, rate_penalty=cfg.rate_penalty,
+                                    rate_norm=cfg.rate_norm,
                                     training_set=run_training_set(plant, vf, cfg) if needs_training else None)
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)

@@ -16,7 +16,7 @@ from casadi_sngp.policy import HybridPolicy, RatePenaltyPolicy, RawPolicy, actio
 from casadi_sngp.policy.c_controller import DECLARATION, DECLARATION_RATE, controller_for, fitted_training_flags
 from casadi_sngp.proxy import Proxy, make_training_set
 from casadi_sngp.proxy.calibration import proxy_scale
-from casadi_sngp.proxy.training import action_penalty
+from casadi_sngp.policy.rate_penalty import rate_cost
 from casadi_sngp.value import ValueFunction
 
 LAMBDA = 2.0
@@ -50,11 +50,11 @@ def _call(fn, x, u_prev, n_u):
 
 
 @needs_cc
-@pytest.mark.parametrize("kind", ["rawgrid", "hybridgrid"])
-def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, tmp_path):
+@pytest.mark.parametrize("kind, norm", [("rawgrid", "l2"), ("hybridgrid", "l2"), ("hybridgrid", "l1")])
+def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, norm, tmp_path):
     plant, proxy, vf, cfg, scale = shipped
     source, header = controller_for(plant, proxy, kind, vf, weighting=cfg.weighting, grid_points=cfg.grid_points,
-                                    rate_penalty=LAMBDA)
+                                    rate_penalty=LAMBDA, rate_norm=norm)
     assert DECLARATION_RATE in header and DECLARATION not in header
     fn, _ = _compile(source, header, tmp_path)
     grid = action_grid(plant, cfg.grid_points)
@@ -62,7 +62,7 @@ def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, tmp_path):
         inner = RawPolicy(plant, proxy, actions=grid)
     else:
         inner = HybridPolicy(plant, proxy, vf, *fitted_training_flags(plant, proxy, vf, weighting=cfg.weighting), actions=grid)
-    policy = RatePenaltyPolicy(inner, LAMBDA, scale)
+    policy = RatePenaltyPolicy(inner, LAMBDA, scale, norm)
     X0 = np.random.default_rng(21).uniform(plant.state_lower, plant.state_upper, (8, plant.n_states))
     traj = simulate(plant, policy, X0, steps=60)
     decisions = differ = ties = changed = 0
@@ -73,7 +73,7 @@ def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, tmp_path):
         if prev is None:
             S = S if S is not None else np.where(inner.use_proxy(X)[:, None], inner.raw.scores(X), inner.baseline.scores(X))
         else:
-            S = policy.scores(X) - action_penalty(plant, grid[None] - prev[:, None], LAMBDA)
+            S = policy.scores(X) - rate_cost(plant, grid[None] - prev[:, None], LAMBDA, norm)
         if prev is not None:
             changed += int(np.any(inner.act(X) != traj.actions[:, k], axis=1).sum())
         for i in range(X.shape[0]):
@@ -88,7 +88,7 @@ def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, tmp_path):
             assert top[0] - top[1] <= TIE_RTOL * abs(top[0]) and top[0] - S[i, chosen] <= TIE_RTOL * abs(top[0]), \
                 f"step {k}, run {i}: C {u} vs Python {traj.actions[i, k]} without a tie"
             ties += 1
-    print(f"\n{plant.name} {kind} λ={LAMBDA}: {decisions - differ}/{decisions} identical, {ties} tie-excused, "
+    print(f"\n{plant.name} {kind} {norm} λ={LAMBDA}: {decisions - differ}/{decisions} identical, {ties} tie-excused, "
           f"{changed} changed by the penalty")
     assert ties <= 0.01 * decisions
     # the comparison covers penalised choices: at some steps the penalty changed the action

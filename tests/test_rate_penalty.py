@@ -173,6 +173,15 @@ def test_bad_rate_penalty_fails_before_any_work(monkeypatch, pendulum, bad, matc
         RatePenaltyPolicy(BaselinePolicy(plant, vf), bad)
 
 
+@pytest.mark.parametrize("bad", ["l3", "L1", 1, "none"])
+def test_bad_rate_norm_fails_before_any_work(monkeypatch, bad):
+    monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match="rate_norm must be one of"):
+        ReproduceConfig.make("magman", rate_penalty=1.0, rate_norm=bad)
+    with pytest.raises(ValueError, match="rate_norm must be one of"):
+        reproduce("magman", rate_norm=bad, progress=False, write=False)
+
+
 def test_bad_wrapped_policy_or_scale(pendulum):
     plant, vf = pendulum
     base = BaselinePolicy(plant, vf)

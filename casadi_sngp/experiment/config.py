@@ -12,6 +12,7 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import int_at_least, nonnegative_int, number, positive_int, setting, settings_to_dict
+from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
@@ -87,6 +88,10 @@ class ReproduceConfig:
                                   "the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² (proxy "
                                   "scores scaled to RHS units; no penalty at the first step); never the Baseline; "
                                   "reported returns keep the plant's reward", parse=number)
+    #: l1 charges exactly what input TV adds up; l2 lets a step be taken in cheap small pieces (README,
+    #: "Input-rate penalty")
+    rate_norm: str = setting("l2", "the rate penalty's norm: ||Δu/span||² (l2) or ||Δu/span||₁ (l1)",
+                             choices=RATE_NORMS)
     #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
     #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
@@ -144,6 +149,7 @@ class ReproduceConfig:
         check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
         object.__setattr__(self, "rate_penalty", check_number(self.rate_penalty, "rate_penalty", minimum=0.0))
+        check_choice(self.rate_norm, RATE_NORMS, "rate_norm")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
         if not isinstance(self.sngp, SNGPConfig):

@@ -53,8 +53,9 @@ def format_table(results: ExperimentResults) -> str:
     ]
     rate = float((results.config or {}).get("rate_penalty", 0.0) or 0.0)
     if rate > 0:
+        norm = "‖(u − u_prev)/span‖₁" if (results.config or {}).get("rate_norm") == "l1" else "‖(u − u_prev)/span‖²"
         lines += [f"Input-rate penalty λ = {rate:g} at run time: every proxy policy (ablations too, not the "
-                  "Baseline) chooses argmax of its score in RHS units − λ‖(u − u_prev)/span‖²; returns use the "
+                  f"Baseline) chooses argmax of its score in RHS units − λ{norm}; returns use the "
                   "plant's own reward.", ""]
     for label, heldout in (("evaluation set", False), ("held-out set", True)):
         def pick(split) -> RunSummary:

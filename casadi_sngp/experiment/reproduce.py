@@ -157,10 +157,10 @@ def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: tup
     return policies if rate is None else {m: rate_penalised(p, *rate) for m, p in policies.items()}
 
 
-def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float] | None:
-    """(λ, a) of ``proxy`` for :func:`_policies`, None without a penalty (a is computed only when λ > 0;
-    None, not a shared tuple, so the Dask backend does not scatter it as a collection)."""
-    return (cfg.rate_penalty, proxy_scale(training, proxy)) if cfg.rate_penalty > 0 else None
+def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float, str] | None:
+    """(λ, a, norm) of ``proxy`` for :func:`_policies`, None without a penalty (a is computed only when
+    λ > 0; None, not a shared tuple, so the Dask backend does not scatter it as a collection)."""
+    return (cfg.rate_penalty, proxy_scale(training, proxy), cfg.rate_norm) if cfg.rate_penalty > 0 else None
 
 
 def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,

@@ -53,6 +53,7 @@ from ..export.c import c_literal, to_c
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
 from .proxy_policies import HybridPolicy, action_grid
+from .rate_penalty import RATE_NORMS
 
 __all__ = ["POLICY_KINDS", "DECLARATION", "DECLARATION_RATE", "generate_controller", "controller_for",
            "fitted_training_flags"]
@@ -338,6 +339,7 @@ def generate_controller(
     grid_points: int | tuple[int, ...] = 11,
     rate_penalty: float = 0.0,
     scale: float = 1.0,
+    rate_norm: str = "l2",
 ) -> tuple[str, str]:
     """(C source, header) of the policy ``kind`` (one of :data:`POLICY_KINDS`) as ``csngp_controller``.
 
@@ -345,9 +347,11 @@ def generate_controller(
     grid_points)`` for rawgrid/hybridgrid). The Hybrid kinds need ``value_function``,
     ``training_states`` (on a grid) and their boolean ``fitted`` flags, exactly as
     :class:`~casadi_sngp.policy.HybridPolicy` takes them. ``rate_penalty`` λ > 0 (with the proxy's
-    ``scale`` a) makes it the :class:`~casadi_sngp.policy.RatePenaltyPolicy` of that policy, declared
-    :data:`DECLARATION_RATE`; λ = 0 keeps :data:`DECLARATION`."""
+    ``scale`` a and the penalty's ``rate_norm``, "l2" or "l1") makes it the
+    :class:`~casadi_sngp.policy.RatePenaltyPolicy` of that policy, declared :data:`DECLARATION_RATE`;
+    λ = 0 keeps :data:`DECLARATION`."""
     check_choice(kind, POLICY_KINDS, "policy kind")
+    check_choice(rate_norm, RATE_NORMS, "rate_norm")
     rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
     scale = check_number(scale, "scale", minimum=0.0, strict_minimum=True)
     rated = rate_penalty > 0
@@ -372,7 +376,8 @@ def generate_controller(
     proxy_code = to_c(proxy.expression, name=_PREFIX + "proxy").replace(
         f"\ndouble {_PREFIX}proxy(const double *x)", f"\nstatic double {_PREFIX}proxy(const double *x)")
     declaration = DECLARATION_RATE if rated else DECLARATION
-    rate_note = (f" With the input-rate penalty {c_literal(rate_penalty)} * ||(u - u_prev)/span||^2 against"
+    norm_text = "||(u - u_prev)/span||_1" if rate_norm == "l1" else "||(u - u_prev)/span||^2"
+    rate_note = (f" With the input-rate penalty {c_literal(rate_penalty)} * {norm_text} against"
                  f" {c_literal(scale)} * P (or RHS);\n * u_prev = NULL at the first step (no penalty); a"
                  " non-finite u_prev also returns 1.")
     parts = [
@@ -453,13 +458,14 @@ def generate_controller(
         if rated:
             body.append(f"    if (u_prev) score[j] = {scaled}score[j];")
     if rated:
-        # RatePenaltyPolicy's arithmetic: λ · Σ_i ((u_j,i − u_prev,i) / span_i)², summed from 0 in order
+        # RatePenaltyPolicy's arithmetic: λ · Σ_i ((u_j,i − u_prev,i) / span_i)² (or |·|), summed from 0 in order
         span = plant.action_upper - plant.action_lower
         span = np.where(span > 0, span, 1.0)
+        term = "fabs(q)" if rate_norm == "l1" else "q * q"
         body += [
             "    if (u_prev) {",
             "      double cost = 0.0;",
-            *(f"      {{ double q = (uj[{i}] - u_prev[{i}]) / {c_literal(span[i])}; cost += q * q; }}"
+            *(f"      {{ double q = (uj[{i}] - u_prev[{i}]) / {c_literal(span[i])}; cost += {term}; }}"
               for i in range(nu)),
             f"      score[j] = score[j] - {c_literal(rate_penalty)} * cost;",
             "    }",
@@ -510,7 +516,8 @@ def _training(plant: Plant, value_function, weighting: str, training_set):
 
 def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
                    weighting: str = "inverse_square", grid_points: int | tuple[int, ...] = 11,
-                   rate_penalty: float = 0.0, scale: float | None = None, training_set=None) -> tuple[str, str]:
+                   rate_penalty: float = 0.0, scale: float | None = None, training_set=None,
+                   rate_norm: str = "l2") -> tuple[str, str]:
     """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run:
     ``weighting`` and ``grid_points`` as in its configuration. The flags and, with ``rate_penalty`` > 0,
     the proxy's ``scale`` (:func:`~casadi_sngp.proxy.calibration.proxy_scale`, unless given) come from
@@ -531,4 +538,4 @@ def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction
     if rate_penalty > 0 and scale is None:
         scale = proxy_scale(_training(plant, value_function, weighting, training_set), proxy)
     return generate_controller(plant, proxy, kind, None, value_function, states, fitted, grid_points=grid_points,
-                               rate_penalty=rate_penalty, scale=1.0 if scale is None else scale)
+                               rate_penalty=rate_penalty, scale=1.0 if scale is None else scale, rate_norm=rate_norm)
