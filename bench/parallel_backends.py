@@ -7,6 +7,10 @@ ablations. The three settings run interleaved (one of each per repeat) so that a
 them alike; the script also checks that they give identical results.
 
     python bench/parallel_backends.py [--benchmark pendulum] [--proxies 4] [--iterations 5000] [--repeats 3]
+                                      [--proxy-fitness order]
+
+(order-class proxies by default, as when the figures in bench/README were measured; the pendulum's
+own default is now ``value``).
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ def main() -> None:
     ap.add_argument("--proxies", type=int, default=4)
     ap.add_argument("--iterations", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--proxy-fitness", default="order", choices=("order", "value"),
+                    help="the proxies' fitness (explicit: the pendulum's default changed to value after these figures)")
     args = ap.parse_args()
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print(f"reproduce {args.benchmark}: {args.proxies} proxies x {args.iterations} iterations, defaults otherwise")
@@ -46,7 +52,7 @@ def main() -> None:
         for name, how in SETTINGS.items():
             t0 = time.perf_counter()
             run = reproduce(args.benchmark, proxies=args.proxies, iterations=args.iterations, progress=False,
-                            write=False, **how)
+                            write=False, proxy_fitness=args.proxy_fitness, **how)
             times[name].append(time.perf_counter() - t0)
             reference.setdefault(_comparable(run.results), []).append(name)
             print(f"  repeat {r + 1}: {name}: {times[name][-1]:.1f} s "
