@@ -62,7 +62,7 @@ DEFAULT_LAMBDAS = (0.0, 0.5, 1.0, 2.0, 4.0)
 SETTINGS = {"features": "affine", "weighting": "inverse", "proxy_fitness": "order", "grid_points": 11}
 
 
-def _config(name: str, kind: str, iterations: int) -> tuple[ReproduceConfig, float]:
+def _config(name: str, kind: str, iterations: int, gene_penalty: float | None = None) -> tuple[ReproduceConfig, float]:
     """A kind of ``parse_kind``, optionally suffixed ``@value`` or ``@advantage``: least-squares proxies
     (on the RHS values, or on RHS minus each state's mean; FITNESS_DEFAULTS' genes) instead of order-class ones."""
     kind, _, fitness = kind.partition("@")
@@ -75,6 +75,8 @@ def _config(name: str, kind: str, iterations: int) -> tuple[ReproduceConfig, flo
     if fitness:
         settings["proxy_fitness"] = fitness
         search = search.replace(genes=FITNESS_DEFAULTS[fitness]["genes"])
+        if gene_penalty is not None:
+            search = search.replace(gene_penalty=gene_penalty)
     cfg = ReproduceConfig(benchmark=name, proxy=proxy, input_penalty=lam, **settings, **fit, sngp=search)
     return cfg, lam
 
@@ -151,7 +153,7 @@ def _row(label: str, f) -> str:
 
 
 def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, training_sims: int, sims: int,
-                cache: Path | None, norm: str = "l2") -> str:
+                cache: Path | None, norm: str = "l2", gene_penalty: float | None = None) -> str:
     plant = get_plant(name)
     vf = fuzzy_v_iteration(plant)
     fine = action_grid(plant, SETTINGS["grid_points"])
@@ -164,9 +166,11 @@ def bench_plant(name: str, kinds, lambdas, seeds, iterations: int, jobs: int, tr
     rows, info = {}, {}
     for kind in kinds:
         t0 = time.perf_counter()
-        cfg, _ = _config(name, kind, iterations)
+        cfg, _ = _config(name, kind, iterations, gene_penalty)
         ts = _training_set(plant, vf, cfg)
         tag = f"{name}_{kind.replace(':', '_').replace('+', 'p')}"
+        if gene_penalty is not None and "@" in kind:
+            tag += f"_gp{gene_penalty:g}"
         runs = run_tasks(_run, [(plant, vf, ts, s, cfg, lambdas, fine, *per_seed[s], cache, tag, norm) for s in seeds],
                          jobs=jobs, progress=False)
         info[kind] = {"coverage": float(np.median([r["coverage"] for r in runs])),
@@ -231,13 +235,15 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--training-sims", type=int, default=100)
     ap.add_argument("--sims", type=int, default=50, help="per evaluation set (evaluation and held-out)")
+    ap.add_argument("--gene-penalty", type=float, default=None,
+                    help="for @value/@advantage kinds: the multi-gene model's penalty per gene (default SNGPConfig's)")
     ap.add_argument("--norm", choices=RATE_NORMS, default="l2", help="the penalty's norm: λ‖Δu/span‖² or λ‖Δu/span‖₁")
     ap.add_argument("--cache", type=Path, default=None, help="folder for the evolved proxies (reused when present)")
     args = ap.parse_args()
     if "next-state" not in args.kinds or 0.0 not in args.lambdas:
         ap.error("--kinds must include next-state and --lambdas 0 (the reference)")
     for kind in args.kinds:
-        _config(args.plants[0], kind, args.iterations)  # bad kinds fail before any work
+        _config(args.plants[0], kind, args.iterations, args.gene_penalty)  # bad kinds fail before any work
     if any(not np.isfinite(lam) or lam < 0 for lam in args.lambdas):
         ap.error("--lambdas must be finite and >= 0")
     if args.cache is not None:
@@ -246,7 +252,7 @@ def main() -> None:
     for name in args.plants:
         t0 = time.perf_counter()
         table = bench_plant(name, args.kinds, args.lambdas, args.seeds, args.iterations, args.jobs, args.training_sims,
-                            args.sims, args.cache, args.norm)
+                            args.sims, args.cache, args.norm, args.gene_penalty)
         print(f"\n{table}\n\n({name}: {time.perf_counter() - t0:.0f} s)\n", flush=True)
 
 
