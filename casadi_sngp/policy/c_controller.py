@@ -53,6 +53,7 @@ from ..export.c import c_literal, to_c
 from ..plants.plant import Plant
 from ..value.value_function import ValueFunction
 from .proxy_policies import HybridPolicy, action_grid
+from ..proxy.training import action_span
 from .rate_penalty import RATE_NORMS
 
 __all__ = ["POLICY_KINDS", "DECLARATION", "DECLARATION_RATE", "generate_controller", "controller_for",
@@ -459,8 +460,7 @@ def generate_controller(
             body.append(f"    if (u_prev) score[j] = {scaled}score[j];")
     if rated:
         # RatePenaltyPolicy's arithmetic: λ · Σ_i ((u_j,i − u_prev,i) / span_i)² (or |·|), summed from 0 in order
-        span = plant.action_upper - plant.action_lower
-        span = np.where(span > 0, span, 1.0)
+        span = action_span(plant)
         term = "fabs(q)" if rate_norm == "l1" else "q * q"
         body += [
             "    if (u_prev) {",

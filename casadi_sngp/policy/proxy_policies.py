@@ -92,6 +92,17 @@ class HybridPolicy(Policy):
         _, idx = self._tree.query(self._scale(X))
         return self.fitted[idx]
 
+    def scores(self, X: np.ndarray, proxy_scale: float = 1.0) -> np.ndarray:
+        """Each candidate's score, shape (n, M): ``proxy_scale`` · P where the proxy decides, the
+        Baseline's RHS elsewhere (one argmax over these rows is :meth:`act`'s choice for a scale > 0)."""
+        mask = self.use_proxy(X)
+        S = np.empty((X.shape[0], len(self.actions)))
+        if mask.any():
+            S[mask] = proxy_scale * self.raw.scores(X[mask])
+        if (~mask).any():
+            S[~mask] = self.baseline.scores(X[~mask])
+        return S
+
     def act(self, X: np.ndarray) -> np.ndarray:
         mask = self.use_proxy(X)
         U = np.empty((X.shape[0], self.plant.n_actions))

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._checks import check_choice, check_number
-from ..proxy.training import action_penalty
+from ..proxy.training import action_penalty, action_span
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy
 from .proxy_policies import HybridPolicy
@@ -50,9 +50,7 @@ def rate_cost(plant, delta: np.ndarray, weight: float, norm: str = "l2") -> np.n
     check_choice(norm, RATE_NORMS, "rate_norm")
     if norm == "l2":
         return action_penalty(plant, delta, weight)
-    span = plant.action_upper - plant.action_lower
-    span = np.where(span > 0, span, 1.0)
-    return float(weight) * np.sum(np.abs(np.asarray(delta, dtype=float) / span), axis=-1)
+    return float(weight) * np.sum(np.abs(np.asarray(delta, dtype=float) / action_span(plant)), axis=-1)
 
 
 class RatePenaltyPolicy(Policy):
@@ -77,13 +75,7 @@ class RatePenaltyPolicy(Policy):
         """The unpenalised scores in RHS units, shape (n, M)."""
         p = self.policy
         if isinstance(p, HybridPolicy):
-            mask = p.use_proxy(X)
-            S = np.empty((X.shape[0], len(self.actions)))
-            if mask.any():
-                S[mask] = self.scale * p.raw.scores(X[mask])
-            if (~mask).any():
-                S[~mask] = p.baseline.scores(X[~mask])
-            return S
+            return p.scores(X, proxy_scale=self.scale)
         return p.scores(X) if isinstance(p, BaselinePolicy) else self.scale * p.scores(X)
 
     def act(self, X: np.ndarray) -> np.ndarray:

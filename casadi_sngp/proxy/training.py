@@ -163,6 +163,13 @@ class ProxyTrainingSet:
         return np.hstack([np.tile(self.states, (self.n_candidates, 1)), U.transpose(1, 0, 2).reshape(-1, U.shape[-1])])
 
 
+def action_span(plant: Plant) -> np.ndarray:
+    """action_upper − action_lower per action dimension, 1 where it is 0: a fixed action dimension
+    costs nothing relative to itself in any penalty scaled by the span."""
+    span = plant.action_upper - plant.action_lower
+    return np.where(span > 0, span, 1.0)
+
+
 def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarray:
     """λ‖u/span‖² per candidate action (span = action_upper − action_lower), shape (M,).
 
@@ -170,9 +177,7 @@ def action_penalty(plant: Plant, actions: np.ndarray, weight: float) -> np.ndarr
     action, so only a function of (x, u) can enter RHS(x, u); being strictly convex in u it moves RHS's
     argmax off near-ties between large actions toward the smallest one that does nearly as well.
     """
-    span = plant.action_upper - plant.action_lower
-    span = np.where(span > 0, span, 1.0)  # a fixed action dimension costs nothing relative to itself
-    return float(weight) * np.sum((np.asarray(actions, dtype=float) / span) ** 2, axis=-1)
+    return float(weight) * np.sum((np.asarray(actions, dtype=float) / action_span(plant)) ** 2, axis=-1)
 
 
 def _check_sample(sample, n_actions: int, n_always: int = 0) -> tuple[int, int]:
