@@ -155,6 +155,11 @@ def number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+def rate_value(text: str) -> float | str:
+    """``--rate-penalty``: a number, or ``auto`` (chosen on the training stream)."""
+    return "auto" if text.strip().lower() == "auto" else number(text)
+
+
 def names(text: str) -> tuple[str, ...]:
     """A comma-separated list of names (``add,sub,mul``)."""
     return tuple(part.strip() for part in text.split(",") if part.strip())

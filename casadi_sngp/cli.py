@@ -203,6 +203,10 @@ def _write(path, text: str) -> None:
         raise ValueError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
 
 
+#: the controller's policy kinds as the methods of results.json
+_POLICY_METHODS = {"raw": "Raw", "rawgrid": "RawGrid", "hybrid": "Hybrid", "hybridgrid": "HybridGrid"}
+
+
 def _controller(args) -> int:
     """``casadi-sngp controller RUN_DIR --policy KIND``: the run's best proxy as csngp_controller.c/.h."""
     import json
@@ -239,8 +243,10 @@ def _controller(args) -> int:
     if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
         raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
     # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
-    needs_training = args.policy.startswith("hybrid") or cfg.rate_penalty > 0
-    source, header = controller_for(plant, proxy, args.policy, vf, grid_points=cfg.grid_points, rate_penalty=cfg.rate_penalty,
+    # the λ the run evaluated this policy of its best proxy with (chosen on the training stream by auto)
+    rate_penalty = results.best_proxy.rate_penalty(_POLICY_METHODS[args.policy], results.config)
+    needs_training = args.policy.startswith("hybrid") or rate_penalty > 0
+    source, header = controller_for(plant, proxy, args.policy, vf, grid_points=cfg.grid_points, rate_penalty=rate_penalty,
                                     rate_norm=cfg.rate_norm,
                                     training_set=run_training_set(plant, vf, cfg) if needs_training else None)
     _write(out / "csngp_controller.c", source)

@@ -100,4 +100,6 @@ def test_checkpoints_match_the_run_so_rerunning_skips_the_evolution(shipped):
     for k, p in enumerate(results["proxies"]):
         ev = load_checkpoint(checkpoint_path(folder, k), checkpoint_key(cfg, plant, p["seed"]), ts)
         assert ev is not None, f"checkpoint {k} does not belong to the shipped run"
-        assert ev.coverage == p["coverage"] and ev.fitness == p["fitness"]
+        # the loader recomputes the fitness with the installed NumPy, whose sums may differ from the
+        # writer's in the last bit; it accepts 1e-12 relative, and so does this test
+        assert ev.coverage == p["coverage"] and ev.fitness == pytest.approx(p["fitness"], rel=1e-12, abs=0)

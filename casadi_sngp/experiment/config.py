@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
-from .._settings import int_at_least, nonnegative_int, number, positive_int, setting, settings_to_dict
-from ..policy.rate_penalty import RATE_NORMS
+from .._settings import int_at_least, nonnegative_int, number, positive_int, rate_value, setting, settings_to_dict
+from ..policy.rate_penalty import RATE_AUTO, RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
@@ -83,11 +83,20 @@ class ReproduceConfig:
     input_penalty: float = setting(0.0, "λ >= 0: fit the proxies to RHS with the reward minus λ·||u/span||² "
                                    "(reported returns keep the plant's reward)", parse=number)
     #: applied when the policies choose, never in the fitting (proxies and checkpoints do not change with it):
-    #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README, "Input-rate penalty")
-    rate_penalty: float = setting(0.0, "λ >= 0: at run time, Raw, RawGrid, Hybrid and HybridGrid of the evolved and "
-                                  "the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² (proxy "
-                                  "scores scaled to RHS units; no penalty at the first step); never the Baseline; "
-                                  "reported returns keep the plant's reward", parse=number)
+    #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README,
+    #: "Input-rate penalty"); "auto" chooses λ per proxy and policy on the training stream
+    #: (casadi_sngp.policy.rate_penalty.choose_rate), since a λ does not carry over between proxies
+    rate_penalty: float | str = setting(0.0, "λ >= 0 or auto: at run time, Raw, RawGrid, Hybrid and HybridGrid of the "
+                                        "evolved and the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² "
+                                        "(proxy scores scaled to RHS units; no penalty at the first step); never the "
+                                        "Baseline; reported returns keep the plant's reward. auto: per proxy and policy, "
+                                        "the λ (of 0 and 1/64 … 1/2 of the run's median RHS range over a state's actions) "
+                                        "with the least input TV on the training stream whose average return there is "
+                                        "within --rate-tolerance of the best of them", parse=rate_value, metavar="λ|auto")
+    #: 5 %: what the issue that asked for the penalty accepts for a smoother input
+    rate_tolerance: float = setting(0.05, "with --rate-penalty auto: the largest relative loss of average return on "
+                                    "the training stream accepted for a smoother input (0: the best-returning λ)",
+                                    parse=number)
     #: l1 charges exactly what input TV adds up; l2 lets a step be taken in cheap small pieces (README,
     #: "Input-rate penalty")
     rate_norm: str = setting("l2", "the rate penalty's norm: ||Δu/span||² (l2) or ||Δu/span||₁ (l1)",
@@ -148,7 +157,16 @@ class ReproduceConfig:
         check_choice(self.proxy, PROXY_KINDS, "proxy")
         check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
-        object.__setattr__(self, "rate_penalty", check_number(self.rate_penalty, "rate_penalty", minimum=0.0))
+        if self.rate_penalty != RATE_AUTO:
+            try:
+                if isinstance(self.rate_penalty, str):
+                    raise ValueError(self.rate_penalty)
+                object.__setattr__(self, "rate_penalty", check_number(self.rate_penalty, "rate_penalty", minimum=0.0))
+            except ValueError:
+                raise ValueError(f"rate_penalty must be a finite number >= 0 or {RATE_AUTO!r}; "
+                                 f"got {self.rate_penalty!r}") from None
+        object.__setattr__(self, "rate_tolerance", check_number(self.rate_tolerance, "rate_tolerance",
+                                                                minimum=0.0, maximum=1.0))
         check_choice(self.rate_norm, RATE_NORMS, "rate_norm")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
@@ -184,6 +202,16 @@ class ReproduceConfig:
         search = {k: merged.pop(k) for k in list(merged) if k in _SNGP_FIELDS}
         base = REPRODUCTION_SNGP if sngp is None else sngp
         return cls(benchmark=benchmark, quick=quick, sngp=base.replace(**search) if search else base, **merged)
+
+    @property
+    def rate_auto(self) -> bool:
+        """Whether λ is chosen on the training stream (``rate_penalty="auto"``)."""
+        return self.rate_penalty == RATE_AUTO
+
+    @property
+    def rated(self) -> bool:
+        """Whether the policies carry a rate penalty (a λ > 0, or ``auto``)."""
+        return self.rate_auto or self.rate_penalty > 0
 
     @property
     def proxy_inputs(self) -> str:

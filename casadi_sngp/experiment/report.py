@@ -51,10 +51,15 @@ def format_table(results: ExperimentResults) -> str:
         "better than the Baseline. RawGrid and Raw use the proxy alone (no V̂ at run time).",
         "",
     ]
-    rate = float((results.config or {}).get("rate_penalty", 0.0) or 0.0)
-    if rate > 0:
-        norm = "‖(u − u_prev)/span‖₁" if (results.config or {}).get("rate_norm") == "l1" else "‖(u − u_prev)/span‖²"
-        lines += [f"Input-rate penalty λ = {rate:g} at run time: every proxy policy (ablations too, not the "
+    config = results.config or {}
+    rate = config.get("rate_penalty", 0.0) or 0.0
+    auto = rate == "auto"
+    if auto or float(rate) > 0:
+        norm = "‖(u − u_prev)/span‖₁" if config.get("rate_norm") == "l1" else "‖(u − u_prev)/span‖²"
+        how = (f"at run time, λ chosen per proxy and method on the training stream (the least input TV "
+               f"within {100 * float(config.get('rate_tolerance', 0.05)):g} % of the best candidate's average "
+               "return there)" if auto else f"λ = {float(rate):g} at run time")
+        lines += [f"Input-rate penalty {how}: every proxy policy (ablations too, not the "
                   f"Baseline) chooses argmax of its score in RHS units − λ{norm}; returns use the "
                   "plant's own reward.", ""]
     for label, heldout in (("evaluation set", False), ("held-out set", True)):
@@ -75,6 +80,8 @@ def format_table(results: ExperimentResults) -> str:
         row("average P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).average_pr) for m in methods])
         row("median P_r, best proxy", ["100 %"] + [_pct(pick(best.methods[m]).median_pr) for m in methods])
         row("coverage, best proxy", ["—"] + [_pct(best.coverage)] * len(methods))
+        if auto:
+            row("rate penalty λ, best proxy", ["—"] + [f"{best.rate_penalty(m, config):.4g}" for m in methods])
         if base.input_tv is not None:
             row("input TV per second, best proxy", [_tv(base)] + [_tv(pick(best.methods[m])) for m in methods])
             row("input switches per run, best proxy", [f"{base.average_switches:.1f}"]
@@ -89,6 +96,8 @@ def format_table(results: ExperimentResults) -> str:
             title = {"reward": "reward as proxy", "goal_distance": "goal distance as proxy"}.get(name, name)
             row(f"{title}: return ratio", ["100 %"] + [_ratio(base, pick(ablation.methods[m])) for m in methods])
             row(f"{title}: coverage", ["—"] + [_pct(ablation.coverage)] * len(methods))
+            if auto:
+                row(f"{title}: rate penalty λ", ["—"] + [f"{ablation.rate_penalty(m, config):.4g}" for m in methods])
         if paper is not None:
             row("paper: average return", [f"{paper[c]['average_return']:.2f}" if c in paper else "—" for c in cols])
             row("paper: average P_r", [_pct(paper[c]["average_pr"]) if c in paper else "—" for c in cols])

@@ -25,11 +25,11 @@ from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from ..policy.rate_penalty import rate_penalised
-from ..proxy.calibration import proxy_scale
+from ..policy.rate_penalty import RateChoice, choose_rate, rate_candidates, rate_penalised
+from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
-from ..proxy.training import make_training_set
+from ..proxy.training import action_span, make_training_set
 from ..proxy.trivial import trivial_proxies
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from ._parallel import Workers, run_tasks, sigterm_raises
@@ -144,34 +144,77 @@ def _remove_checkpoints(out: Path, keep: set[int]) -> None:
         print(f"removed {removed} checkpoint file(s) of other settings from {folder}", file=sys.stderr)
 
 
-def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: tuple[float, float] | None = None) -> dict:
-    """The four policies of one proxy, by method (:data:`METHODS`); ``rate`` = (λ, a): the run-time
-    input-rate penalty λ against the proxy's scores scaled by a (:mod:`casadi_sngp.policy.rate_penalty`);
-    None: none."""
+def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: "_Rate | None" = None,
+              weights: dict[str, float] | None = None) -> dict:
+    """The four policies of one proxy, by method (:data:`METHODS`), with the run-time input-rate penalty
+    of ``rate`` (:mod:`casadi_sngp.policy.rate_penalty`; None: none) — λ = ``weights[method]`` where
+    given (chosen by ``auto``), else ``rate.weight``."""
     policies = {
         "Raw": RawPolicy(plant, proxy),
         "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
         "Hybrid": HybridPolicy(plant, proxy, vf, training_states, fitted),
         "HybridGrid": HybridPolicy(plant, proxy, vf, training_states, fitted, actions=fine_actions),
     }
-    return policies if rate is None else {m: rate_penalised(p, *rate) for m, p in policies.items()}
+    if rate is None:
+        return policies
+    return {m: rate_penalised(p, rate.weight if weights is None else weights[m], rate.scale, rate.norm)
+            for m, p in policies.items()}
 
 
-def _rate(cfg: ReproduceConfig, training, proxy) -> tuple[float, float, str] | None:
-    """(λ, a, norm) of ``proxy`` for :func:`_policies`, None without a penalty (a is computed only when
-    λ > 0; None, not a shared tuple, so the Dask backend does not scatter it as a collection)."""
-    return (cfg.rate_penalty, proxy_scale(training, proxy), cfg.rate_norm) if cfg.rate_penalty > 0 else None
+@dataclass(frozen=True)
+class _Rate:
+    """The rate penalty of one proxy's policies: λ (None: ``auto``, chosen among ``candidates`` on the
+    training stream with ``tolerance``), the proxy's scale a and the norm."""
+
+    weight: float | None
+    scale: float
+    norm: str
+    candidates: tuple[float, ...] = ()
+    tolerance: float = 0.0
+
+
+def _rate(cfg: ReproduceConfig, training, proxy) -> _Rate | None:
+    """The rate penalty of ``proxy``'s policies, None without one (a is computed only then)."""
+    if not cfg.rated:
+        return None
+    a = proxy_scale(training, proxy)
+    if cfg.rate_auto:
+        return _Rate(None, a, cfg.rate_norm, rate_candidates(rate_scale(training)), cfg.rate_tolerance)
+    return _Rate(cfg.rate_penalty, a, cfg.rate_norm)
+
+
+def _choose_rates(plant, policies: dict, X_train: np.ndarray, rate: _Rate) -> tuple[dict[str, RateChoice], dict]:
+    """``auto``: every method's λ chosen on the training starts (:func:`choose_rate`), and the chosen
+    λ's returns there, by method."""
+    span = action_span(plant)
+    choices, returns = {}, {}
+    for m, policy in policies.items():
+        runs = [simulate(plant, rate_penalised(policy, lam, rate.scale, rate.norm), X_train) for lam in rate.candidates]
+        choice = choose_rate(rate.candidates, [float(np.mean(r.returns)) for r in runs],
+                             [float(np.mean(np.sum(r.input_total_variation / span, axis=1))) for r in runs],
+                             rate.tolerance)
+        choices[m], returns[m] = choice, runs[choice.chosen].returns
+    return choices, returns
 
 
 def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,
-                    keep_grid_runs: bool, X_train=None, rate: tuple[float, float] | None = None):
-    """Every method of one proxy on every initial state, and (with ``X_train``) the selection method's
-    returns on the training starts. A pure function: runs on a worker."""
-    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate)
+                    keep_grid_runs: bool, X_train=None, rate: _Rate | None = None, select: bool = True):
+    """Every method of one proxy on every initial state; (with ``X_train`` and ``select``) the selection
+    method's returns on the training starts; (with ``rate`` ``auto``, which needs ``X_train``) how each
+    method's λ was chosen there, else None. A pure function: runs on a worker."""
+    choices = weights = None
+    if rate is not None and rate.weight is None:
+        choices, train_returns = _choose_rates(plant, _policies(plant, vf, training_states, proxy, fitted, fine_actions),
+                                               X_train, rate)
+        weights = {m: c.weight for m, c in choices.items()}
+    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate, weights)
     evals = {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
              for m, p in policies.items()}
-    train = None if X_train is None else simulate(plant, policies[SELECTION_METHOD], X_train).returns
-    return evals, train
+    train = None
+    if X_train is not None and select:
+        train = (train_returns[SELECTION_METHOD] if choices is not None
+                 else simulate(plant, policies[SELECTION_METHOD], X_train).returns)
+    return evals, train, choices
 
 
 @dataclass
@@ -270,20 +313,22 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     t0 = time.perf_counter()
     base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all, keep=cfg.ceiling)
     fine = action_grid(plant, cfg.grid_points)
-    X_train = training_starts(plant, cfg.training_sims, cfg.seed) if cfg.select == "training" else None
+    # the training stream: where --select training compares the proxies and --rate-penalty auto chooses λ
+    needs_train = cfg.select == "training" or cfg.rate_auto
+    X_train = training_starts(plant, cfg.training_sims, cfg.seed) if needs_train else None
     # the ceiling starts from the best proxy's HybridGrid runs: keep them rather than simulate again
     evaluated = run_tasks(
         _evaluate_proxy,
         [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train,
-          _rate(cfg, training, ev.proxy)) for ev in evolved],
+          _rate(cfg, training, ev.proxy), cfg.select == "training") for ev in evolved],
         workers=workers, progress=cfg.progress, desc="evaluating")
-    evaluations = [e for e, _ in evaluated]
-    records = [_proxy_record(ev, evals, split) for ev, evals in zip(evolved, evaluations)]
-    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers, cfg)
+    evaluations = [e for e, _, _ in evaluated]
+    records = [_proxy_record(ev, evals, split, choices) for ev, (evals, _, choices) in zip(evolved, evaluated)]
+    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers, cfg, X_train)
     timings["evaluation"] = time.perf_counter() - t0
 
     if cfg.select == "training":
-        scores = [float(np.mean(train)) for _, train in evaluated]
+        scores = [float(np.mean(train)) for _, train, _ in evaluated]
         best = int(np.argmax(scores))
         selection = {"rule": "training", "method": SELECTION_METHOD, "score": "average return",
                      "initial_states": X_train.tolist(), "scores": scores}
@@ -325,31 +370,33 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
 
 
 def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, workers: Workers,
-               cfg: ReproduceConfig) -> dict:
+               cfg: ReproduceConfig, X_train=None) -> dict:
     """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies (and rate penalty)."""
     from ..export.sympy import to_sympy
 
     proxies = trivial_proxies(plant)
     flags = {name: fitted_flags(training.proxy_scores(p), training.best) for name, p in proxies.items()}
     evaluated = run_tasks(
-        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False, None,
-                           _rate(cfg, training, p)) for name, p in proxies.items()],
+        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False, X_train,
+                           _rate(cfg, training, p), False) for name, p in proxies.items()],
         workers=workers, progress=False)
     out = {}
-    for (name, p), (evals, _) in zip(proxies.items(), evaluated):
+    for (name, p), (evals, _, choices) in zip(proxies.items(), evaluated):
         expression = str(to_sympy(p.expression)) if hasattr(p, "expression") else None
         out[name] = AblationRecord(name=name, expression=expression, coverage=float(flags[name].mean()),
-                                   methods={m: SplitSummary.of(e, split) for m, e in evals.items()})
+                                   methods={m: SplitSummary.of(e, split) for m, e in evals.items()},
+                                   rate_choices=choices)
     return out
 
 
 def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,
-              rate: tuple[float, float] | None = None) -> dict[str, Trajectories]:
-    """Baseline, RawGrid and HybridGrid from the evaluation state where the Baseline does worst relative
-    to HybridGrid: where the difference shows."""
+              rate: _Rate | None = None) -> dict[str, Trajectories]:
+    """Baseline, RawGrid and HybridGrid (with the λ they were evaluated with) from the evaluation state
+    where the Baseline does worst relative to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
     x0 = X_eval[k : k + 1]
-    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate)
+    weights = None if record.rate_choices is None else {m: c.weight for m, c in record.rate_choices.items()}
+    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate, weights)
     return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0),
             **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 
@@ -364,7 +411,7 @@ def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceCon
                           method="direct multiple shooting (IPOPT), continuous actions, from the Baseline and best HybridGrid runs")
 
 
-def _proxy_record(ev: EvolvedProxy, evals: dict, split: int) -> ProxyRecord:
+def _proxy_record(ev: EvolvedProxy, evals: dict, split: int, rate_choices: dict | None = None) -> ProxyRecord:
     from ..export.sympy import to_sympy
 
     return ProxyRecord(
@@ -377,4 +424,5 @@ def _proxy_record(ev: EvolvedProxy, evals: dict, split: int) -> ProxyRecord:
         stopped_by=ev.stopped_by,
         seconds=ev.seconds,
         methods={m: SplitSummary.of(e, split) for m, e in evals.items()},
+        rate_choices=rate_choices,
     )

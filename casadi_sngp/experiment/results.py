@@ -9,7 +9,9 @@ Schema history: version 1 had a flat ``config`` (the SNGP settings beside the ru
 Raw, Hybrid, HybridGrid; version 2 nests the SNGP settings under ``config.sngp`` and adds the method
 RawGrid, the trivial-proxy ``ablations`` and the proxy ``selection`` record. Both load. Settings added
 to ``config`` later (e.g. ``rate_penalty``, issue #11) need no new version: a file without one reads
-as its default (:meth:`~casadi_sngp.experiment.config.ReproduceConfig.from_dict`).
+as its default (:meth:`~casadi_sngp.experiment.config.ReproduceConfig.from_dict`); nor does the optional
+``rate_choices`` of every proxy and ablation, which a run with ``rate_penalty`` "auto" (and only such a
+run) writes: how each method's λ was chosen on the training stream.
 
 Strict JSON: ``results.json`` holds no NaN/Infinity tokens; a non-finite number (a P_r of a run whose
 method return is 0, an infinite fitness) is written as one of the strings ``"inf"``, ``"-inf"``,
@@ -31,6 +33,7 @@ import numpy as np
 
 from .. import _json
 from .._names import check_names
+from ..policy.rate_penalty import RateChoice
 
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
@@ -162,12 +165,14 @@ class ProxyRecord:
     stopped_by: str
     seconds: float
     methods: dict[str, SplitSummary]
+    #: with ``--rate-penalty auto``: how each method's λ was chosen on the training stream, else None
+    rate_choices: dict[str, RateChoice] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"seed": self.seed, "expression": self.expression, "expression_graph": self.expression_graph,
                 "coverage": self.coverage, "fitness": self.fitness, "iterations": self.iterations,
                 "stopped_by": self.stopped_by, "seconds": self.seconds,
-                "methods": {m: s.to_dict() for m, s in self.methods.items()}}
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
 
     @classmethod
     def from_dict(cls, data: dict) -> "ProxyRecord":
@@ -175,7 +180,31 @@ class ProxyRecord:
                    expression_graph=data["expression_graph"], coverage=float(data["coverage"]),
                    fitness=float(data["fitness"]), iterations=int(data["iterations"]),
                    stopped_by=str(data["stopped_by"]), seconds=float(data["seconds"]),
-                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()})
+                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()},
+                   rate_choices=_rate_choices(data))
+
+    def rate_penalty(self, method: str, config: dict | None) -> float:
+        """The λ ``method`` ran with: chosen by ``auto`` (:attr:`rate_choices`), else the run's ``config``'s."""
+        return _rate_penalty(self.rate_choices, method, config)
+
+
+def _rate_choices_dict(choices) -> dict[str, Any]:
+    # optional key (results.json keeps version 2: files without it read as a run without auto)
+    return {} if choices is None else {"rate_choices": {m: c.to_dict() for m, c in choices.items()}}
+
+
+def _rate_choices(data: dict) -> dict[str, RateChoice] | None:
+    raw = data.get("rate_choices")
+    return None if raw is None else {str(m): RateChoice.from_dict(c) for m, c in raw.items()}
+
+
+def _rate_penalty(choices, method: str, config: dict | None) -> float:
+    if choices is not None:
+        return choices[method].weight
+    value = (config or {}).get("rate_penalty", 0.0) or 0.0
+    if value == "auto":
+        raise ValueError(f"a run with rate_penalty 'auto' must record how {method}'s λ was chosen (rate_choices)")
+    return float(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,15 +216,22 @@ class AblationRecord:
     expression: str | None
     coverage: float
     methods: dict[str, SplitSummary]
+    #: as :attr:`ProxyRecord.rate_choices`
+    rate_choices: dict[str, RateChoice] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "expression": self.expression, "coverage": self.coverage,
-                "methods": {m: s.to_dict() for m, s in self.methods.items()}}
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
 
     @classmethod
     def from_dict(cls, data: dict) -> "AblationRecord":
         return cls(name=str(data["name"]), expression=data.get("expression"), coverage=float(data["coverage"]),
-                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()})
+                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()},
+                   rate_choices=_rate_choices(data))
+
+    def rate_penalty(self, method: str, config: dict | None) -> float:
+        """As :meth:`ProxyRecord.rate_penalty`."""
+        return _rate_penalty(self.rate_choices, method, config)
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,6 +389,23 @@ def _need_methods(rec: dict, where: str, methods: tuple[str, ...], runs: int) ->
         _need_summary(_need(summary, "heldout", dict, f"{where}methods.{m}."), f"{where}methods.{m}.heldout.")
 
 
+def _need_rate_choices(record: dict, where: str, methods, data: dict) -> None:
+    """A run with ``rate_penalty`` "auto" records, for every method, how its λ was chosen (and the stored
+    index must be the one the rule gives for the stored figures); other runs record none."""
+    auto = (data.get("config") or {}).get("rate_penalty") == "auto"
+    if not auto:
+        if record.get("rate_choices") is not None:
+            raise ValueError(f"results.json: {where}rate_choices is recorded by a run with rate_penalty 'auto' only")
+        return
+    choices = _need(record, "rate_choices", dict, where)
+    for m in methods:
+        entry = _need(choices, m, dict, f"{where}rate_choices.")
+        try:
+            RateChoice.from_dict(entry)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"results.json: {where}rate_choices.{m}: {exc}") from None
+
+
 def validate_results(data: dict) -> dict:
     """Raise ``ValueError`` naming the first field that is missing or of the wrong type; return ``data``."""
     if not isinstance(data, dict):
@@ -394,6 +447,7 @@ def validate_results(data: dict) -> dict:
         _need(p, "stopped_by", str, where)
         _need(p, "seconds", numbers.Real, where)
         _need_methods(p, where, methods_needed, n)
+        _need_rate_choices(p, where, methods_needed, data)
     best = _need(data, "best", int, "")
     if not 0 <= best < len(proxies):
         raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
@@ -407,6 +461,7 @@ def validate_results(data: dict) -> dict:
                 except ValueError as exc:
                     raise ValueError(f"results.json: ablations.{name}.expression: {exc}") from None
             _need_methods(a, f"ablations.{name}.", methods_needed, n)
+            _need_rate_choices(a, f"ablations.{name}.", methods_needed, data)
         if data.get("selection") is not None:
             selection = _need(data, "selection", dict, "")
             _need(selection, "rule", str, "selection.")

@@ -24,9 +24,18 @@ to RHS, gets a ≈ 1 from the same formula. Only the reward used to CHOOSE actio
 V̂ and every reported return keep the plant's own reward.
 
 :class:`~casadi_sngp.policy.ContinuousProxyPolicy` (the continuous climb) takes no rate penalty.
+
+Choosing λ (``--rate-penalty auto``). λ acts on a·P, and a differs between proxies by orders of
+magnitude, so a λ chosen on one run does not carry over to another. :func:`choose_rate` picks one per
+policy from the closed loop itself: among :func:`rate_candidates` (multiples of the run's RHS scale,
+:func:`casadi_sngp.proxy.calibration.rate_scale`, so the grid follows the plant's reward units), the λ
+with the least input total variation whose average return on a training stream of initial states is
+within ``tolerance`` of the best candidate's (tolerance 0: the best-returning λ).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,12 +45,19 @@ from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy
 from .proxy_policies import HybridPolicy
 
-__all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS"]
+__all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS", "RATE_AUTO", "AUTO_RATE_FACTORS",
+           "RateChoice", "rate_candidates", "choose_rate"]
 
 #: how a change of the input is charged: λ‖Δu/span‖² (l2, smooth: many small steps are cheap) or
 #: λ‖Δu/span‖₁ (l1: exactly what input total variation adds up, so a step costs its size whether it is
 #: taken at once or in pieces)
 RATE_NORMS = ("l2", "l1")
+#: ``rate_penalty="auto"``: choose λ per policy on training starts (:func:`choose_rate`)
+RATE_AUTO = "auto"
+#: the λ that ``auto`` tries, as multiples of the run's RHS scale (the median over training states of
+#: the range of RHS over a state's actions): at 1/2 a full-span step costs half of what separates a
+#: typical state's best and worst action, beyond which the input only sticks
+AUTO_RATE_FACTORS = (0.0, 1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2)
 
 
 def rate_cost(plant, delta: np.ndarray, weight: float, norm: str = "l2") -> np.ndarray:
@@ -100,3 +116,62 @@ def rate_penalised(policy, weight: float, scale: float = 1.0, norm: str = "l2"):
     ``weight`` is 0 (after validating both numbers)."""
     wrapped = RatePenaltyPolicy(policy, weight, scale, norm)
     return policy if wrapped.weight == 0.0 else wrapped
+
+
+def rate_candidates(scale: float, factors=AUTO_RATE_FACTORS) -> tuple[float, ...]:
+    """The λ that ``--rate-penalty auto`` tries: ``factors`` × ``scale`` (the run's RHS scale, > 0)."""
+    scale = check_number(scale, "RHS scale", minimum=0.0, strict_minimum=True)
+    return tuple(float(f) * scale for f in factors)
+
+
+@dataclass(frozen=True)
+class RateChoice:
+    """How one policy's λ was chosen (``--rate-penalty auto``): every candidate's average return and
+    input total variation on the training starts, and the index of the chosen one."""
+
+    lambdas: tuple[float, ...]
+    #: average return on the training starts, per candidate
+    returns: tuple[float, ...]
+    #: input total variation per second on the training starts (mean over runs, Σ over action dimensions
+    #: of TV / span, so that dimensions of other units add up), per candidate
+    input_tv: tuple[float, ...]
+    tolerance: float
+    chosen: int
+
+    @property
+    def weight(self) -> float:
+        """The chosen λ."""
+        return self.lambdas[self.chosen]
+
+    def to_dict(self) -> dict:
+        return {"lambdas": list(self.lambdas), "returns": list(self.returns), "input_tv": list(self.input_tv),
+                "tolerance": self.tolerance, "chosen": self.chosen}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "RateChoice":
+        if not isinstance(data, dict):
+            raise ValueError(f"a rate choice must be a JSON object; got {type(data).__name__}")
+        return choose_rate(data["lambdas"], data["returns"], data["input_tv"], data["tolerance"], chosen=data["chosen"])
+
+
+def choose_rate(lambdas, returns, input_tv, tolerance: float, *, chosen: int | None = None) -> RateChoice:
+    """The candidate (of ``lambdas``, with average returns ``returns`` and input TV ``input_tv`` on
+    training starts) with the least input TV among those whose return is at least
+    R* − ``tolerance``·|R*|, R* the best return; ties go to the smaller λ. ``chosen`` (when reading a
+    stored choice) must be the index this rule gives."""
+    lam = tuple(check_number(v, "rate penalty candidate", minimum=0.0) for v in lambdas)
+    ret = tuple(float(v) for v in returns)
+    tv = tuple(float(v) for v in input_tv)
+    tolerance = check_number(tolerance, "rate_tolerance", minimum=0.0, maximum=1.0)
+    if not lam or len(ret) != len(lam) or len(tv) != len(lam):
+        raise ValueError(f"a rate choice needs one return and one TV per candidate λ; got {len(lam)} candidates, "
+                         f"{len(ret)} returns, {len(tv)} TVs")
+    finite = [i for i in range(len(lam)) if np.isfinite(ret[i]) and np.isfinite(tv[i])]
+    if not finite:
+        raise ValueError("no candidate λ has a finite return and TV")
+    best = max(ret[i] for i in finite)
+    bound = best - tolerance * abs(best)
+    pick = min((i for i in finite if ret[i] >= bound), key=lambda i: (tv[i], lam[i]))
+    if chosen is not None and chosen != pick:
+        raise ValueError(f"the stored rate choice {chosen} is not the rule's ({pick}) for its own figures")
+    return RateChoice(lam, ret, tv, tolerance, pick)

@@ -24,7 +24,7 @@ import numpy as np
 
 from .training import ProxyTrainingSet
 
-__all__ = ["proxy_scale", "centred_slope"]
+__all__ = ["proxy_scale", "centred_slope", "rate_scale"]
 
 
 def centred_slope(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
@@ -55,3 +55,15 @@ def proxy_scale(training_set: ProxyTrainingSet, proxy) -> float:
     warnings.warn("the proxy's scores are constant within every training state: scale 1", RuntimeWarning,
                   stacklevel=2)
     return 1.0
+
+
+def rate_scale(training_set: ProxyTrainingSet) -> float:
+    """The RHS scale that ``--rate-penalty auto``'s candidates are multiples of: the median over training
+    states of the range of RHS over the state's actions (> 0; a plant whose actions never differ gets 1)."""
+    R = np.asarray(training_set.rhs, dtype=float)
+    with warnings.catch_warnings():  # a state without one finite RHS gives NaN, left out below
+        warnings.simplefilter("ignore", RuntimeWarning)
+        spread = np.nanmax(R, axis=1) - np.nanmin(R, axis=1)
+    spread = spread[np.isfinite(spread)]
+    scale = float(np.median(spread)) if spread.size else 0.0
+    return scale if scale > 0 else 1.0
