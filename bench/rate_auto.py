@@ -6,14 +6,15 @@ Run:  python bench/rate_auto.py --out DIR [--plants magman] [--seeds 0 1 2 3] [-
 
 For every plant, kind and seed: ``reproduce(plant, seed=s, **KINDS[kind])`` — the reproduction's own
 defaults plus the kind's settings (``KINDS``) — once with λ = 0 into ``DIR/<plant>-<kind>-s<seed>``, and
-once with ``rate_penalty="auto"`` into ``DIR/<plant>-<kind>-auto-s<seed>``, which starts from a copy of
+once with ``rate_penalty="auto"`` into ``DIR/<plant>-<kind>-auto-s<seed>`` (``-auto-tol<T>-`` for a
+``--tolerance`` T other than 0.05), which starts from a copy of
 the first run's checkpoints (λ is not in the checkpoint key: the same proxies, other policies). A run
 already in DIR is resumed from its checkpoints. Nothing is chosen on the evaluation sets: the best
 proxy by RawGrid on the training stream (``--select training``, the default), λ by auto on that stream.
 
 Prints markdown, medians over the seeds of the best proxy's figures on the evaluation and the held-out
 set (50 + 50 starts per seed): return ratio (Baseline's average return over the method's; > 100 % is
-better), median P_r, input TV per second summed over action dimensions, switches per run, coverage and
+better), average and median P_r, input TV per second summed over action dimensions, switches per run, coverage and
 the λ auto chose; then the #11 target, per set: the state-action HybridGrid with auto against the
 next-state HybridGrid at λ = 0 (TV cut ≥ 50 % at a return ratio at most 5 % lower).
 """
@@ -28,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.reproduce import reproduce
 from casadi_sngp.experiment.results import load_results
 
@@ -43,16 +45,21 @@ METHODS = ("RawGrid", "HybridGrid")
 
 
 def _run(plant: str, kind: str, seed: int, auto: bool, args) -> Path:
-    name = f"{plant}-{kind}{'-auto' if auto else ''}-s{seed}"
+    tag = "" if not auto else "-auto" if args.tolerance == 0.05 else f"-auto-tol{args.tolerance:g}"
+    name = f"{plant}-{kind}{tag}-s{seed}"
     out = Path(args.out) / name
     if auto and not (out / "checkpoints").exists():
         plain = Path(args.out) / f"{plant}-{kind}-s{seed}" / "checkpoints"
         if plain.is_dir():
             shutil.copytree(plain, out / "checkpoints")
     extra = {"rate_penalty": "auto", "rate_norm": args.norm, "rate_tolerance": args.tolerance} if auto else {}
+    settings = {"seed": seed, "proxies": args.proxies, **KINDS[kind], **extra}
+    cfg = ReproduceConfig.make(plant, **settings)
+    if (out / "results.json").is_file() and not cfg.differences(
+            ReproduceConfig.from_dict(load_results(out / "results.json").config)):
+        return out  # finished before: its figures are read, not computed again
     t0 = time.perf_counter()
-    reproduce(plant, seed=seed, proxies=args.proxies, jobs=args.jobs, out=str(out), progress=False,
-              **KINDS[kind], **extra)
+    reproduce(plant, jobs=args.jobs, out=str(out), progress=False, **settings)
     print(f"<!-- {name}: {time.perf_counter() - t0:.0f} s -->", file=sys.stderr, flush=True)
     return out
 
@@ -62,7 +69,7 @@ def _figures(path: Path, method: str, heldout: bool) -> dict:
     base = r.baseline.heldout if heldout else r.baseline.evaluation
     best = r.best_proxy
     s = best.methods[method].heldout if heldout else best.methods[method].evaluation
-    return {"ratio": base.average_return / s.average_return, "median_pr": s.median_pr,
+    return {"ratio": base.average_return / s.average_return, "average_pr": s.average_pr, "median_pr": s.median_pr,
             "tv": float(np.sum(s.average_input_tv)), "switches": s.average_switches, "coverage": best.coverage,
             "lambda": best.rate_penalty(method, r.config)}
 
@@ -83,8 +90,8 @@ def main(argv=None) -> int:
         for heldout in (False, True):
             label = "held-out" if heldout else "evaluation"
             print(f"\n**{plant}**, {label} set, best proxy, medians over seeds {args.seeds}:\n")
-            print("| kind | method | λ | return ratio | median P_r | TV [1/s] | switches | coverage |")
-            print("|---|---|---|---|---|---|---|---|")
+            print("| kind | method | λ per seed | return ratio | average P_r | median P_r | TV [1/s] | switches | coverage |")
+            print("|---|---|---|---|---|---|---|---|---|")
             med = {}
             for (k, a) in [(k, a) for k in args.kinds for a in (False, True)]:
                 for m in METHODS:
@@ -93,7 +100,7 @@ def main(argv=None) -> int:
                     med[(k, a, m)] = f
                     lams = "0" if not a else ", ".join(f"{row['lambda']:.3g}" for row in rows)
                     print(f"| {k}{' auto' if a else ''} | {m} | {lams} | {100 * f['ratio']:.1f} % | "
-                          f"{100 * f['median_pr']:.1f} % | {f['tv']:.3g} | {f['switches']:.1f} | "
+                          f"{100 * f['average_pr']:.1f} % | {100 * f['median_pr']:.1f} % | {f['tv']:.3g} | {f['switches']:.1f} | "
                           f"{100 * f['coverage']:.1f} % |")
             ref = med.get(("next-state", False, "HybridGrid"))
             for k, a in [(k, a) for k in args.kinds for a in (False, True)]:

@@ -17,7 +17,8 @@ from casadi_sngp.experiment.reproduce import _policies, reproduce, run_training_
 from casadi_sngp.experiment.results import METHODS, ExperimentResults, validate_results
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.policy import BaselinePolicy, action_grid, rate_penalised
-from casadi_sngp.policy.rate_penalty import AUTO_RATE_FACTORS, RateChoice, choose_rate, rate_candidates
+from casadi_sngp.policy.rate_penalty import (AUTO_RATE_FACTORS, RateChoice, choose_rate, rate_candidates,
+                                             smoothest_within)
 from casadi_sngp.proxy.calibration import proxy_scale, rate_scale
 
 
@@ -68,6 +69,27 @@ def test_a_stored_choice_must_be_the_rules():
         RateChoice.from_dict(data)
 
 
+def _choice(returns, tv):
+    return choose_rate([0.0, 0.5, 1.0][: len(returns)], returns, tv, 0.05)
+
+
+def test_smoothest_proxy_within_the_tolerance_of_the_best_controller_tried():
+    choices = [
+        _choice([-100.0, -104.0], [10.0, 6.0]),   # chosen λ 0.5: −104, TV 6
+        _choice([-101.0, -103.0], [9.0, 2.0]),    # chosen λ 0.5: −103, TV 2  ← least TV within −105
+        _choice([-106.0, -110.0], [1.0, 0.5]),    # chosen −110: out of the bound (R* = −100 → −105)
+    ]
+    assert [c.chosen for c in choices] == [1, 1, 1]
+    assert smoothest_within(choices, 0.05) == 1
+    # tolerance 0: only the proxy that reached R* at its chosen λ (here none but a tie at R*)
+    assert smoothest_within([_choice([-100.0, -100.0], [5.0, 4.0]), _choice([-100.0], [1.0])], 0.0) == 1
+    assert smoothest_within([_choice([-90.0], [5.0]), _choice([-100.0], [1.0])], 0.0) == 0
+    # equal TV: the lower index
+    assert smoothest_within([_choice([-100.0], [3.0]), _choice([-100.0], [3.0])], 0.05) == 0
+    with pytest.raises(ValueError, match="no proxies"):
+        smoothest_within([], 0.05)
+
+
 def test_candidates_are_multiples_of_the_scale():
     assert rate_candidates(64.0) == tuple(64.0 * f for f in AUTO_RATE_FACTORS)
     assert rate_candidates(2.0)[0] == 0.0 and rate_candidates(2.0)[-1] == 1.0
@@ -109,7 +131,7 @@ def test_cli_takes_auto_and_the_tolerance():
 
 
 # ----------------------------------------------------------------------------- in a run
-SMALL = {"proxies": 1, "iterations": 60, "sims": 3, "training_sims": 5, "progress": False, "rate_penalty": "auto",
+SMALL = {"proxies": 2, "iterations": 60, "sims": 3, "training_sims": 5, "progress": False, "rate_penalty": "auto",
          "rate_norm": "l1"}
 
 
@@ -144,6 +166,11 @@ def test_every_method_of_every_proxy_and_ablation_records_its_choice(auto_run):
             assert record.methods[m].evaluation.returns.tolist() == ev_m.returns[:3].tolist()
             chosen.add(choice.chosen)
     assert all(set(a.rate_choices) == set(METHODS) for a in run.results.ablations.values())
+    # the best proxy: the smoothest RawGrid within the tolerance, from the recorded choices
+    rated = [r.rate_choices["RawGrid"] for r in run.results.proxies]
+    assert run.results.best == smoothest_within(rated, 0.05)
+    assert run.results.selection["input_tv"] == [c.input_tv[c.chosen] for c in rated]
+    assert run.results.selection["scores"] == [c.returns[c.chosen] for c in rated]
     table = (out / "table.md").read_text()
     assert "λ chosen per proxy and method on the training stream" in table and "rate penalty λ, best proxy" in table
 

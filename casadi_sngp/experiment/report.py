@@ -42,6 +42,9 @@ def format_table(results: ExperimentResults) -> str:
     rule = (results.selection or {}).get("rule", "paper")
     chosen = ("RawGrid's average return on a training stream of initial states" if rule == "training"
               else "HybridGrid average P_r on the evaluation set, as in the paper")
+    if rule == "training" and "input_tv" in (results.selection or {}):
+        chosen = ("RawGrid's least input TV on a training stream of initial states among the proxies within "
+                  "the rate tolerance of the best average return there")
     lines = [
         f"# {b}: {len(results.proxies)} proxies, {results.n_sims} simulations per evaluation set",
         "",

@@ -25,7 +25,7 @@ from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from ..policy.rate_penalty import RateChoice, choose_rate, rate_candidates, rate_penalised
+from ..policy.rate_penalty import RateChoice, choose_rate, rate_candidates, rate_penalised, smoothest_within
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
@@ -329,9 +329,17 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
 
     if cfg.select == "training":
         scores = [float(np.mean(train)) for _, train, _ in evaluated]
-        best = int(np.argmax(scores))
         selection = {"rule": "training", "method": SELECTION_METHOD, "score": "average return",
                      "initial_states": X_train.tolist(), "scores": scores}
+        if cfg.rate_auto:
+            # who asked for a smoother input gets the smoothest proxy within the same tolerance
+            rated = [choices[SELECTION_METHOD] for _, _, choices in evaluated]
+            best = smoothest_within(rated, cfg.rate_tolerance)
+            selection.update(score=f"least input TV at the chosen λ within {cfg.rate_tolerance:g} of the best "
+                                   "average return of any proxy at any candidate λ",
+                             input_tv=[c.input_tv[c.chosen] for c in rated])
+        else:
+            best = int(np.argmax(scores))
     else:
         scores = [r.methods["HybridGrid"].evaluation.average_pr for r in records]
         best = int(np.argmax(scores))

@@ -30,7 +30,10 @@ magnitude, so a λ chosen on one run does not carry over to another. :func:`choo
 policy from the closed loop itself: among :func:`rate_candidates` (multiples of the run's RHS scale,
 :func:`casadi_sngp.proxy.calibration.rate_scale`, so the grid follows the plant's reward units), the λ
 with the least input total variation whose average return on a training stream of initial states is
-within ``tolerance`` of the best candidate's (tolerance 0: the best-returning λ).
+within ``tolerance`` of the best candidate's (tolerance 0: the best-returning λ). The same rule
+one level up (:func:`smoothest_within`) then chooses the run's best proxy: the least input TV at its
+chosen λ among the proxies whose return there is within ``tolerance`` of the best return any proxy
+reached at any candidate λ.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ from .baseline import BaselinePolicy
 from .proxy_policies import HybridPolicy
 
 __all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS", "RATE_AUTO", "AUTO_RATE_FACTORS",
-           "RateChoice", "rate_candidates", "choose_rate"]
+           "RateChoice", "rate_candidates", "choose_rate", "smoothest_within"]
 
 #: how a change of the input is charged: λ‖Δu/span‖² (l2, smooth: many small steps are cheap) or
 #: λ‖Δu/span‖₁ (l1: exactly what input total variation adds up, so a step costs its size whether it is
@@ -175,3 +178,18 @@ def choose_rate(lambdas, returns, input_tv, tolerance: float, *, chosen: int | N
     if chosen is not None and chosen != pick:
         raise ValueError(f"the stored rate choice {chosen} is not the rule's ({pick}) for its own figures")
     return RateChoice(lam, ret, tv, tolerance, pick)
+
+
+def smoothest_within(choices: list[RateChoice], tolerance: float) -> int:
+    """The index of the proxy (each with its :class:`RateChoice` of one method) with the least input TV
+    at its chosen λ among those whose return there is at least R* − ``tolerance``·|R*|, R* the best
+    return of any proxy at any candidate λ (so the pick loses at most ``tolerance`` against the best
+    controller tried); ties go to the lower index. One exists: the proxy that reached R* has a chosen
+    λ within its own bound, which is R*'s."""
+    tolerance = check_number(tolerance, "rate_tolerance", minimum=0.0, maximum=1.0)
+    if not choices:
+        raise ValueError("no proxies to choose from")
+    best = max(max(r for r in c.returns if np.isfinite(r)) for c in choices)
+    bound = best - tolerance * abs(best)
+    eligible = [k for k, c in enumerate(choices) if c.returns[c.chosen] >= bound]
+    return min(eligible, key=lambda k: (choices[k].input_tv[choices[k].chosen], k))
