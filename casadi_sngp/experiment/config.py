@@ -110,8 +110,9 @@ class ReproduceConfig:
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
                                parse=int_at_least(2))
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
-                          "stream of initial states (training), or by HybridGrid's average P_r on the evaluation "
-                          "set, as the paper does (paper)", choices=SELECTION_RULES)
+                          "stream of initial states (training; with --rate-penalty auto, the least RawGrid input TV "
+                          "among the proxies within --rate-tolerance of the best return there), or by HybridGrid's "
+                          "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES)
     #: 200, not 50: on the shipped runs' training stream, 50 starts picked another proxy than 400 starts
     #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (bench/README,
     #: "Selection on the training stream")
