@@ -157,7 +157,12 @@ def number(text: str) -> float:
 
 def rate_value(text: str) -> float | str:
     """``--rate-penalty``: a number, or ``auto`` (chosen on the training stream)."""
-    return "auto" if text.strip().lower() == "auto" else number(text)
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or auto, got {text!r}") from None
 
 
 def names(text: str) -> tuple[str, ...]:

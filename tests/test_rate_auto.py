@@ -120,11 +120,14 @@ def test_bad_rate_tolerance_fails_before_any_work(monkeypatch, bad):
         reproduce("magman", rate_penalty="auto", rate_tolerance=bad, progress=False, write=False)
 
 
-def test_cli_takes_auto_and_the_tolerance():
+def test_cli_takes_auto_and_the_tolerance(capsys):
     from casadi_sngp.cli import _parser
 
     args = _parser().parse_args(["reproduce", "magman", "--rate-penalty", "AUTO", "--rate-tolerance", "0.1"])
     assert args.rate_penalty == "auto" and args.rate_tolerance == 0.1
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["reproduce", "magman", "--rate-penalty", "often"])
+    assert "expected a number or auto, got 'often'" in capsys.readouterr().err
     cfg = ReproduceConfig.make("magman", rate_penalty="auto")
     assert cfg.rate_auto and cfg.rated and ReproduceConfig.from_dict(cfg.to_dict()) == cfg
     assert not ReproduceConfig.make("magman").rated and ReproduceConfig.make("magman", rate_penalty=0.5).rated
