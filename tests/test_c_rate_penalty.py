@@ -49,21 +49,11 @@ def _call(fn, x, u_prev, n_u):
     return rc, u
 
 
-@needs_cc
-@pytest.mark.parametrize("kind, norm", [("rawgrid", "l2"), ("hybridgrid", "l2"), ("hybridgrid", "l1")])
-def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, norm, tmp_path):
-    plant, proxy, vf, cfg, scale = shipped
-    source, header = controller_for(plant, proxy, kind, vf, weighting=cfg.weighting, grid_points=cfg.grid_points,
-                                    rate_penalty=LAMBDA, rate_norm=norm)
-    assert DECLARATION_RATE in header and DECLARATION not in header
-    fn, _ = _compile(source, header, tmp_path)
-    grid = action_grid(plant, cfg.grid_points)
-    if kind == "rawgrid":
-        inner = RawPolicy(plant, proxy, actions=grid)
-    else:
-        inner = HybridPolicy(plant, proxy, vf, *fitted_training_flags(plant, proxy, vf, weighting=cfg.weighting), actions=grid)
-    policy = RatePenaltyPolicy(inner, LAMBDA, scale, norm)
-    X0 = np.random.default_rng(21).uniform(plant.state_lower, plant.state_upper, (8, plant.n_states))
+def _agreement(plant, fn, inner, lam, scale, norm, grid, seed=21):
+    """C against RatePenaltyPolicy(inner, λ) over closed-loop runs from 8 random states (60 steps):
+    decisions, ties excused, and decisions the penalty changed."""
+    policy = RatePenaltyPolicy(inner, lam, scale, norm)
+    X0 = np.random.default_rng(seed).uniform(plant.state_lower, plant.state_upper, (8, plant.n_states))
     traj = simulate(plant, policy, X0, steps=60)
     decisions = differ = ties = changed = 0
     for k in range(traj.actions.shape[1]):
@@ -73,7 +63,7 @@ def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, norm, tmp_p
         if prev is None:
             S = S if S is not None else np.where(inner.use_proxy(X)[:, None], inner.raw.scores(X), inner.baseline.scores(X))
         else:
-            S = policy.scores(X) - rate_cost(plant, grid[None] - prev[:, None], LAMBDA, norm)
+            S = policy.scores(X) - rate_cost(plant, grid[None] - prev[:, None], lam, norm)
         if prev is not None:
             changed += int(np.any(inner.act(X) != traj.actions[:, k], axis=1).sum())
         for i in range(X.shape[0]):
@@ -88,11 +78,55 @@ def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, norm, tmp_p
             assert top[0] - top[1] <= TIE_RTOL * abs(top[0]) and top[0] - S[i, chosen] <= TIE_RTOL * abs(top[0]), \
                 f"step {k}, run {i}: C {u} vs Python {traj.actions[i, k]} without a tie"
             ties += 1
-    print(f"\n{plant.name} {kind} {norm} λ={LAMBDA}: {decisions - differ}/{decisions} identical, {ties} tie-excused, "
+    print(f"\n{plant.name} λ={lam:g} {norm}: {decisions - differ}/{decisions} identical, {ties} tie-excused, "
           f"{changed} changed by the penalty")
+    return decisions, ties, changed
+
+
+@needs_cc
+@pytest.mark.parametrize("kind, norm", [("rawgrid", "l2"), ("hybridgrid", "l2"), ("hybridgrid", "l1")])
+def test_c_matches_python_over_a_closed_loop_sequence(shipped, kind, norm, tmp_path):
+    plant, proxy, vf, cfg, scale = shipped
+    source, header = controller_for(plant, proxy, kind, vf, weighting=cfg.weighting, grid_points=cfg.grid_points,
+                                    rate_penalty=LAMBDA, rate_norm=norm)
+    assert DECLARATION_RATE in header and DECLARATION not in header
+    fn, _ = _compile(source, header, tmp_path)
+    grid = action_grid(plant, cfg.grid_points)
+    if kind == "rawgrid":
+        inner = RawPolicy(plant, proxy, actions=grid)
+    else:
+        inner = HybridPolicy(plant, proxy, vf, *fitted_training_flags(plant, proxy, vf, weighting=cfg.weighting), actions=grid)
+    decisions, ties, changed = _agreement(plant, fn, inner, LAMBDA, scale, norm, grid)
     assert ties <= 0.01 * decisions
     # the comparison covers penalised choices: at some steps the penalty changed the action
     assert changed > 0
+
+
+@needs_cc
+def test_the_shipped_smooth_controller_is_its_runs_rawgrid(tmp_path):
+    """models/magman-smooth (--rate-penalty auto --rate-norm l1): ``casadi-sngp controller`` embeds the λ its
+    RawGrid was chosen and evaluated with, and the C code takes the Python policy's decisions."""
+    from casadi_sngp.cli import main
+    from casadi_sngp.policy.rate_penalty import RateChoice
+
+    folder = MODELS / "magman-smooth"
+    results = load_results(folder / "results.json")
+    cfg = ReproduceConfig.from_dict(results.config)
+    assert cfg.rate_auto and cfg.rate_norm == "l1"
+    lam = results.best_proxy.rate_choices["RawGrid"].weight
+    assert lam > 0 and isinstance(results.best_proxy.rate_choices["RawGrid"], RateChoice)
+    assert main(["controller", str(folder), "--policy", "rawgrid", "-o", str(tmp_path / "c")]) == 0
+    source = (tmp_path / "c" / "csngp_controller.c").read_text()
+    header = (tmp_path / "c" / "csngp_controller.h").read_text()
+    assert DECLARATION_RATE in header
+    fn, _ = _compile(source, header, tmp_path)
+    plant = get_plant("magman")
+    proxy = Proxy.load(folder / "best_proxy.json")
+    vf = ValueFunction.load(folder / "value_function.npz")
+    scale = proxy_scale(make_training_set(plant, vf, weighting=cfg.weighting), proxy)
+    grid = action_grid(plant, cfg.grid_points)
+    decisions, ties, changed = _agreement(plant, fn, RawPolicy(plant, proxy, actions=grid), lam, scale, "l1", grid)
+    assert ties <= 0.01 * decisions and changed > 0
 
 
 @needs_cc

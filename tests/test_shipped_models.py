@@ -18,7 +18,9 @@ from casadi_sngp.experiment.evaluate import evaluate_policy
 from casadi_sngp.experiment.reproduce import ReproduceConfig
 from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.plants import get_plant
-from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid
+from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid, rate_penalised
+from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_within
+from casadi_sngp.proxy.calibration import proxy_scale
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy
@@ -26,8 +28,9 @@ from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
-#: every shipped folder and its plant: the default runs, and the pendulum with the paper's order-class fitness
-FOLDERS = {**{name: name for name in BENCHMARKS}, "pendulum-order": "pendulum"}
+#: every shipped folder and its plant: the default runs, the pendulum with the paper's order-class fitness,
+#: magman with the rate penalty chosen on the training stream (--rate-penalty auto --rate-norm l1)
+FOLDERS = {**{name: name for name in BENCHMARKS}, "pendulum-order": "pendulum", "magman-smooth": "magman"}
 
 
 def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
@@ -69,6 +72,9 @@ def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipp
     assert Proxy.load(folder / "best_proxy.json").to_dict() == best["expression_graph"]
     if cfg.select == "paper":
         assert results["best"] == int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in results["proxies"]]))
+    elif cfg.rate_auto:
+        rated = [RateChoice.from_dict(p["rate_choices"]["RawGrid"]) for p in results["proxies"]]
+        assert results["best"] == smoothest_within(rated, cfg.rate_tolerance)
     else:
         assert results["best"] == int(np.argmax(results["selection"]["scores"]))
     # the printed expression alone (SymPy) scores the same coverage
@@ -88,6 +94,9 @@ def test_closed_loop_returns_are_reproduced(shipped):
     proxy = Proxy.from_dict(best["expression_graph"])
     fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
     hg = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=action_grid(plant, cfg.grid_points))
+    if cfg.rated:  # with the λ HybridGrid ran with, against the proxy's scale on the run's training set
+        lam = RateChoice.from_dict(best["rate_choices"]["HybridGrid"]).weight if cfg.rate_auto else cfg.rate_penalty
+        hg = rate_penalised(hg, lam, proxy_scale(ts, proxy), cfg.rate_norm)
     _close(evaluate_policy(plant, hg, X).returns, best["methods"]["HybridGrid"]["returns"][:6], "HybridGrid returns")
     # the ceiling started from these two runs, so it is never below either
     for ceiling, b, h in ((results["ceiling"], results["baseline"], best["methods"]["HybridGrid"]),
