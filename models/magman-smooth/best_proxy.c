@@ -1,0 +1,32 @@
+/* magman_proxy: SNGP expression exported by casadi_sngp.export.to_c (C99). */
+/* Inputs: x[i] is the value of variable i: x[0] = y, x[1] = v */
+#include <math.h>
+
+double magman_proxy(const double *x)
+{
+    const double t0 = x[0];
+    const double t1 = 0.025000000000000001;
+    const double t2 = t0 - t1;
+    const double t3 = 40.0;
+    const double t4 = t2 * t3;
+    const double t5 = x[1];
+    const double t6 = 0.0;
+    const double t7 = t5 - t6;
+    const double t8 = 2.5;
+    const double t9 = t7 * t8;
+    const double t10 = 2.0;
+    const double t11 = 3.0;
+    const double t12 = sin(t4);
+    const double t13 = sqrt(fabs(t12));
+    const double t14 = sin(t9);
+    const double t15 = t9 * t9 * t9;
+    const double t16 = t4 * t11;
+    const double t17 = t10 + t15;
+    const double t18 = t13 * t13 * t13;
+    const double t19 = t14 + t16;
+    const double t20 = t17 + t19;
+    const double t21 = t18 * t18;
+    const double t22 = t21 - t20;
+    const double t23 = t9 * t22;
+    return t23;
+}
