@@ -16,7 +16,7 @@ import sympy
 from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path, load_checkpoint
 from casadi_sngp.experiment.evaluate import evaluate_policy
 from casadi_sngp.experiment.reproduce import ReproduceConfig
-from casadi_sngp.experiment.results import validate_results
+from casadi_sngp.experiment.results import ProxyRecord, validate_results
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid, rate_penalised
 from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_within
@@ -95,7 +95,7 @@ def test_closed_loop_returns_are_reproduced(shipped):
     fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
     hg = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=action_grid(plant, cfg.grid_points))
     if cfg.rated:  # with the λ HybridGrid ran with, against the proxy's scale on the run's training set
-        lam = RateChoice.from_dict(best["rate_choices"]["HybridGrid"]).weight if cfg.rate_auto else cfg.rate_penalty
+        lam = ProxyRecord.from_dict(best).rate_penalty("HybridGrid", results["config"])
         hg = rate_penalised(hg, lam, proxy_scale(ts, proxy), cfg.rate_norm)
     _close(evaluate_policy(plant, hg, X).returns, best["methods"]["HybridGrid"]["returns"][:6], "HybridGrid returns")
     # the ceiling started from these two runs, so it is never below either

@@ -159,13 +159,13 @@ class ReproduceConfig:
         check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
         if self.rate_penalty != RATE_AUTO:
+            bad = ValueError(f"rate_penalty must be a finite number >= 0 or {RATE_AUTO!r}; got {self.rate_penalty!r}")
+            if isinstance(self.rate_penalty, str):
+                raise bad
             try:
-                if isinstance(self.rate_penalty, str):
-                    raise ValueError(self.rate_penalty)
                 object.__setattr__(self, "rate_penalty", check_number(self.rate_penalty, "rate_penalty", minimum=0.0))
             except ValueError:
-                raise ValueError(f"rate_penalty must be a finite number >= 0 or {RATE_AUTO!r}; "
-                                 f"got {self.rate_penalty!r}") from None
+                raise bad from None
         object.__setattr__(self, "rate_tolerance", check_number(self.rate_tolerance, "rate_tolerance",
                                                                 minimum=0.0, maximum=1.0))
         check_choice(self.rate_norm, RATE_NORMS, "rate_norm")

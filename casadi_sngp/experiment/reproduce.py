@@ -145,10 +145,10 @@ def _remove_checkpoints(out: Path, keep: set[int]) -> None:
 
 
 def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: "_Rate | None" = None,
-              weights: dict[str, float] | None = None) -> dict:
+              choices: dict[str, RateChoice] | None = None) -> dict:
     """The four policies of one proxy, by method (:data:`METHODS`), with the run-time input-rate penalty
-    of ``rate`` (:mod:`casadi_sngp.policy.rate_penalty`; None: none) — λ = ``weights[method]`` where
-    given (chosen by ``auto``), else ``rate.weight``."""
+    of ``rate`` (:mod:`casadi_sngp.policy.rate_penalty`; None: none) — λ = ``choices[method].weight``
+    where given (chosen by ``auto``), else ``rate.weight``."""
     policies = {
         "Raw": RawPolicy(plant, proxy),
         "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
@@ -157,7 +157,7 @@ def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: "_R
     }
     if rate is None:
         return policies
-    return {m: rate_penalised(p, rate.weight if weights is None else weights[m], rate.scale, rate.norm)
+    return {m: rate_penalised(p, rate.weight if choices is None else choices[m].weight, rate.scale, rate.norm)
             for m, p in policies.items()}
 
 
@@ -202,12 +202,11 @@ def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_r
     """Every method of one proxy on every initial state; (with ``X_train`` and ``select``) the selection
     method's returns on the training starts; (with ``rate`` ``auto``, which needs ``X_train``) how each
     method's λ was chosen there, else None. A pure function: runs on a worker."""
-    choices = weights = None
+    choices = None
     if rate is not None and rate.weight is None:
         choices, train_returns = _choose_rates(plant, _policies(plant, vf, training_states, proxy, fitted, fine_actions),
                                                X_train, rate)
-        weights = {m: c.weight for m, c in choices.items()}
-    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate, weights)
+    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate, choices)
     evals = {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
              for m, p in policies.items()}
     train = None
@@ -403,8 +402,7 @@ def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_ev
     where the Baseline does worst relative to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
     x0 = X_eval[k : k + 1]
-    weights = None if record.rate_choices is None else {m: c.weight for m, c in record.rate_choices.items()}
-    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate, weights)
+    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate, record.rate_choices)
     return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0),
             **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 
