@@ -2,12 +2,12 @@
 against λ chosen per proxy and policy on each run's own training stream.
 
 Run:  python bench/rate_auto.py --out DIR [--plants magman] [--seeds 0 1 2 3] [--kinds next-state sa-advantage]
-                                [--proxies 10] [--norm l1] [--tolerance 0.05] [--jobs 2]
+                                [--proxies 10] [--norm l1] [--tolerance 0.05] [--rate-max 0.5] [--jobs 2]
 
 For every plant, kind and seed: ``reproduce(plant, seed=s, **KINDS[kind])`` — the reproduction's own
 defaults plus the kind's settings (``KINDS``) — once with λ = 0 into ``DIR/<plant>-<kind>-s<seed>``, and
 once with ``rate_penalty="auto"`` into ``DIR/<plant>-<kind>-auto-s<seed>`` (``-auto-tol<T>-`` for a
-``--tolerance`` T other than 0.05), which starts from a copy of
+``--tolerance`` T other than 0.05, ``-max<M>`` appended for a ``--rate-max`` M other than 1/2), which starts from a copy of
 the first run's checkpoints (λ is not in the checkpoint key: the same proxies, other policies). A run
 already in DIR is resumed from its checkpoints. Nothing is chosen on the evaluation sets: the best
 proxy by RawGrid on the training stream (``--select training``, the default), λ by auto on that stream.
@@ -40,19 +40,25 @@ KINDS = {
     # penalty"): advantage regression on the corners and the 3 best other grid actions of each state
     "sa-advantage": {"proxy": "state-action", "proxy_fitness": "advantage", "fit_actions": "grid",
                      "fit_coarse": 3, "fit_top": 3},
+    # the paper's order-class fitness on the same (x, u) sample: it covers far more training states than
+    # the advantage fit (bench/README, "Fitted on HybridGrid's grid") but its scale is arbitrary
+    "sa-order": {"proxy": "state-action", "fit_actions": "grid", "fit_coarse": 3, "fit_top": 3},
 }
 METHODS = ("RawGrid", "HybridGrid")
 
 
 def _run(plant: str, kind: str, seed: int, auto: bool, args) -> Path:
     tag = "" if not auto else "-auto" if args.tolerance == 0.05 else f"-auto-tol{args.tolerance:g}"
+    if auto and args.rate_max != 0.5:
+        tag += f"-max{args.rate_max:g}"
     name = f"{plant}-{kind}{tag}-s{seed}"
     out = Path(args.out) / name
     if auto and not (out / "checkpoints").exists():
         plain = Path(args.out) / f"{plant}-{kind}-s{seed}" / "checkpoints"
         if plain.is_dir():
             shutil.copytree(plain, out / "checkpoints")
-    extra = {"rate_penalty": "auto", "rate_norm": args.norm, "rate_tolerance": args.tolerance} if auto else {}
+    extra = ({"rate_penalty": "auto", "rate_norm": args.norm, "rate_tolerance": args.tolerance, "rate_max": args.rate_max}
+             if auto else {})
     settings = {"seed": seed, "proxies": args.proxies, **KINDS[kind], **extra}
     cfg = ReproduceConfig.make(plant, **settings)
     if (out / "results.json").is_file() and not cfg.differences(
@@ -83,6 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--proxies", type=int, default=10)
     ap.add_argument("--norm", default="l1")
     ap.add_argument("--tolerance", type=float, default=0.05)
+    ap.add_argument("--rate-max", type=float, default=0.5)
     ap.add_argument("--jobs", type=int, default=None)
     args = ap.parse_args(argv)
     for plant in args.plants:

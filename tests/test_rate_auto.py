@@ -17,8 +17,8 @@ from casadi_sngp.experiment.reproduce import _policies, reproduce, run_training_
 from casadi_sngp.experiment.results import METHODS, ExperimentResults, validate_results
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.policy import BaselinePolicy, action_grid, rate_penalised
-from casadi_sngp.policy.rate_penalty import (AUTO_RATE_FACTORS, RateChoice, choose_rate, rate_candidates,
-                                             smoothest_within)
+from casadi_sngp.policy.rate_penalty import (AUTO_RATE_FACTORS, RateChoice, auto_rate_factors, choose_rate,
+                                             rate_candidates, smoothest_within)
 from casadi_sngp.proxy.calibration import proxy_scale, rate_scale
 
 
@@ -96,6 +96,24 @@ def test_candidates_are_multiples_of_the_scale():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="RHS scale"):
             rate_candidates(bad)
+
+
+def test_the_candidate_factors_halve_from_the_largest_down_to_1_64():
+    assert AUTO_RATE_FACTORS == (0.0, 1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2) == auto_rate_factors(0.5)
+    assert auto_rate_factors(2.0) == (0.0, 1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0, 2.0)
+    assert auto_rate_factors(0.3) == (0.0, 0.3 / 16, 0.3 / 8, 0.3 / 4, 0.3 / 2, 0.3)
+    # below the smallest: 0 and the largest only
+    assert auto_rate_factors(0.01) == (0.0, 0.01)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="rate_max"):
+            auto_rate_factors(bad)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, float("nan"), float("inf"), "big"])
+def test_bad_rate_max_fails_before_any_work(monkeypatch, bad):
+    monkeypatch.setattr(reproduce_module, "fuzzy_v_iteration", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match="rate_max"):
+        reproduce("magman", rate_penalty="auto", rate_max=bad, progress=False, write=False)
 
 
 def test_rate_scale_is_the_median_range_over_a_states_actions():
@@ -225,3 +243,16 @@ def test_the_controller_takes_the_chosen_lambda_of_its_policy(auto_run, tmp_path
         assert (DECLARATION_RATE if lam > 0 else DECLARATION) in header
         if lam > 0:
             assert f"{lam:.17g}"[:8] in (tmp_path / kind / "csngp_controller.c").read_text()
+
+
+def test_rate_max_sets_the_candidates_a_run_tries(auto_run):
+    run, _ = auto_run
+    training, proxy = run.training_set, run.evolved[0].proxy
+    scale = rate_scale(training)
+    for largest, count in ((0.5, 7), (2.0, 9), (0.01, 2)):
+        cfg = ReproduceConfig.make("magman", **{**SMALL, "rate_max": largest})
+        rate = reproduce_module._rate(cfg, training, proxy)
+        assert rate.candidates == rate_candidates(scale, auto_rate_factors(largest))
+        assert len(rate.candidates) == count and rate.candidates[-1] == pytest.approx(largest * scale, rel=1e-15)
+    # the default run tried the default candidates
+    assert run.results.proxies[0].rate_choices["RawGrid"].lambdas == rate_candidates(scale)

@@ -12,7 +12,7 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import int_at_least, nonnegative_int, number, positive_int, rate_value, setting, settings_to_dict
-from ..policy.rate_penalty import RATE_AUTO, RATE_NORMS
+from ..policy.rate_penalty import AUTO_RATE_LARGEST, RATE_AUTO, RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
@@ -90,13 +90,18 @@ class ReproduceConfig:
                                         "evolved and the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² "
                                         "(proxy scores scaled to RHS units; no penalty at the first step); never the "
                                         "Baseline; reported returns keep the plant's reward. auto: per proxy and policy, "
-                                        "the λ (of 0 and 1/64 … 1/2 of the run's median RHS range over a state's actions) "
+                                        "the λ (of 0 and 1/64 … --rate-max, default 1/2, of the run's median RHS range over a state's actions) "
                                         "with the least input TV on the training stream whose average return there is "
                                         "within --rate-tolerance of the best of them", parse=rate_value, metavar="λ|auto")
     #: 5 %: what the issue that asked for the penalty accepts for a smoother input
     rate_tolerance: float = setting(0.05, "with --rate-penalty auto: the largest relative loss of average return on "
                                     "the training stream accepted for a smoother input (0: the best-returning λ)",
                                     parse=number)
+    #: 1/2: beyond it a full-span step costs more than half of what separates a typical state's best and
+    #: worst action; on the pendulum auto still took it on 3 of 4 seeds (bench/README, "--rate-penalty auto")
+    rate_max: float = setting(AUTO_RATE_LARGEST, "with --rate-penalty auto: the largest candidate λ, as a multiple "
+                              "of the run's median RHS range over a state's actions (the candidates are 0 and it, "
+                              "halved down to 1/64)", parse=number)
     #: l1 charges exactly what input TV adds up; l2 lets a step be taken in cheap small pieces (README,
     #: "Input-rate penalty")
     rate_norm: str = setting("l2", "the rate penalty's norm: ||Δu/span||² (l2) or ||Δu/span||₁ (l1)",
@@ -168,6 +173,7 @@ class ReproduceConfig:
                 raise bad from None
         object.__setattr__(self, "rate_tolerance", check_number(self.rate_tolerance, "rate_tolerance",
                                                                 minimum=0.0, maximum=1.0))
+        object.__setattr__(self, "rate_max", check_number(self.rate_max, "rate_max", minimum=0.0, strict_minimum=True))
         check_choice(self.rate_norm, RATE_NORMS, "rate_norm")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))

@@ -25,7 +25,7 @@ from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from ..policy.rate_penalty import RateChoice, choose_rate, rate_candidates, rate_penalised, smoothest_within
+from ..policy.rate_penalty import RateChoice, auto_rate_factors, choose_rate, rate_candidates, rate_penalised, smoothest_within
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
@@ -179,7 +179,8 @@ def _rate(cfg: ReproduceConfig, training, proxy) -> _Rate | None:
         return None
     a = proxy_scale(training, proxy)
     if cfg.rate_auto:
-        return _Rate(None, a, cfg.rate_norm, rate_candidates(rate_scale(training)), cfg.rate_tolerance)
+        return _Rate(None, a, cfg.rate_norm, rate_candidates(rate_scale(training), auto_rate_factors(cfg.rate_max)),
+                     cfg.rate_tolerance)
     return _Rate(cfg.rate_penalty, a, cfg.rate_norm)
 
 

@@ -49,6 +49,7 @@ from .baseline import BaselinePolicy
 from .proxy_policies import HybridPolicy
 
 __all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS", "RATE_AUTO", "AUTO_RATE_FACTORS",
+           "AUTO_RATE_SMALLEST", "AUTO_RATE_LARGEST", "auto_rate_factors",
            "RateChoice", "rate_candidates", "choose_rate", "smoothest_within"]
 
 #: how a change of the input is charged: λ‖Δu/span‖² (l2, smooth: many small steps are cheap) or
@@ -57,10 +58,26 @@ __all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS", "RA
 RATE_NORMS = ("l2", "l1")
 #: ``rate_penalty="auto"``: choose λ per policy on training starts (:func:`choose_rate`)
 RATE_AUTO = "auto"
-#: the λ that ``auto`` tries, as multiples of the run's RHS scale (the median over training states of
-#: the range of RHS over a state's actions): at 1/2 a full-span step costs half of what separates a
-#: typical state's best and worst action, beyond which the input only sticks
-AUTO_RATE_FACTORS = (0.0, 1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2)
+#: the smallest nonzero λ that ``auto`` tries, as a multiple of the run's RHS scale
+AUTO_RATE_SMALLEST = 1 / 64
+#: the largest one by default: at 1/2 a full-span step costs half of what separates a typical state's
+#: best and worst action (``--rate-max`` moves it)
+AUTO_RATE_LARGEST = 1 / 2
+
+
+def auto_rate_factors(largest: float = AUTO_RATE_LARGEST) -> tuple[float, ...]:
+    """The λ that ``auto`` tries, as multiples of the run's RHS scale (the median over training states of
+    the range of RHS over a state's actions): 0, then ``largest`` halved down to the last value not below
+    :data:`AUTO_RATE_SMALLEST`, in increasing order (``largest`` < that smallest: 0 and ``largest``)."""
+    largest = check_number(largest, "rate_max", minimum=0.0, strict_minimum=True)
+    factors = [largest]
+    while factors[-1] / 2 >= AUTO_RATE_SMALLEST:
+        factors.append(factors[-1] / 2)
+    return (0.0, *reversed(factors))
+
+
+#: the default candidates: 0, 1/64, 1/32, …, 1/2
+AUTO_RATE_FACTORS = auto_rate_factors()
 
 
 def rate_cost(plant, delta: np.ndarray, weight: float, norm: str = "l2") -> np.ndarray:
