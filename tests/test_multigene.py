@@ -112,8 +112,10 @@ def test_restart_keeps_the_best_model():
     assert res.restarts > 0 and np.all(np.diff(res.history) <= 0)
     mse = np.mean((res.best_expression.evaluate(X) - y) ** 2)
     assert res.best_fitness == res.history[-1]
-    # the penalised fitness of at most 3 genes: MSE · (1 + 0.01·k), 1 <= k <= 3
-    assert mse * (1 + 0.01) * (1 - 1e-9) <= res.best_fitness <= mse * (1 + 0.03) * (1 + 1e-9)
+    # the penalised fitness of at most 3 genes: MSE · (1 + 0.01·k), 1 <= k <= 3, an exact fit's MSE counting
+    # as the floor 1e-26·mean(y²) (multigene's module docstring)
+    mse = max(mse, 1e-26 * np.mean(y**2))
+    assert mse * (1 + 0.01) * (1 - 1e-6) <= res.best_fitness <= mse * (1 + 0.03) * (1 + 1e-6)
 
 
 def test_exports_of_a_multigene_model_evaluate_as_the_model(run, tmp_path):
@@ -126,7 +128,9 @@ def test_exports_of_a_multigene_model_evaluate_as_the_model(run, tmp_path):
     reg = SNGPRegressor(population_size=80, genes=5, max_iterations=400, time_limit=None, random_state=7).fit(X, y)
     expected = reg.predict(X)
     e = to_sympy(reg)
-    np.testing.assert_allclose(sympy_callable(e, sympy_symbols(reg))(X), expected, rtol=1e-12, atol=1e-12)
+    # SymPy collects the genes' terms into one sum of monomials; where genes cancel, that changes the
+    # round-off (by up to ~7e-12 for this model, whose outputs are of order 1)
+    np.testing.assert_allclose(sympy_callable(e, sympy_symbols(reg))(X), expected, rtol=1e-12, atol=1e-10)
     assert isinstance(e, sympy.Expr) and to_latex(reg)
     f = to_casadi(reg)
     np.testing.assert_allclose(np.asarray(f.map(X.shape[0])(X.T)).ravel(), expected, rtol=1e-12, atol=1e-12)

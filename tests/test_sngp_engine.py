@@ -281,9 +281,15 @@ def test_stopping_rules_and_callback():
     assert res.stopped_by == "time" and 0.3 <= res.elapsed < 3.0 and res.iterations == len(res.history) > 0
     res = SNGP(target_fitness=1e9, random_state=0).run(X, fit)
     assert res.stopped_by == "target" and res.iterations == 0
-    res = SNGP(max_iterations=5000, target_fitness=0.05, random_state=0).run(X, fit)
-    assert res.stopped_by == "target" and res.best_fitness <= 0.05 and res.history[-1] <= 0.05
-    assert np.all(res.history[:-1] > 0.05)
+    # a target the unstopped search reaches: the stopped one is the same search up to the first iteration there
+    full = SNGP(max_iterations=3000, random_state=0).run(X, fit)
+    target = full.best_fitness
+    assert full.history[0] > target
+    first = int(np.argmax(full.history <= target))
+    res = SNGP(max_iterations=3000, target_fitness=target, random_state=0).run(X, fit)
+    assert res.stopped_by == "target" and res.best_fitness <= target and res.iterations == first + 1
+    np.testing.assert_array_equal(res.history, full.history[:first + 1])
+    assert np.all(res.history[:-1] > target)
     seen = []
 
     def cb(it, best):

@@ -162,12 +162,18 @@ def test_the_regressor_runs_the_engine_on_its_config(data):
 def test_constant_tuning_fits_better_and_stays_seeded(linear_scaling):
     X = np.linspace(-2.0, 2.0, 60)[:, None]
     y = 1.7 * np.sin(0.8 * X[:, 0]) + 0.3
-    kw = dict(max_iterations=300, random_state=4, linear_scaling=linear_scaling, genes=1)
+    # the first seed from 4 on whose search ends on an expression with constants to tune (sin(x) alone,
+    # linearly scaled, has none)
+    for seed in range(4, 12):
+        kw = dict(max_iterations=300, random_state=seed, linear_scaling=linear_scaling, genes=1)
+        tuned = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
+        if tuned.constant_tuning_.rounds:
+            break
     plain = SNGPRegressor(**kw).fit(X, y)
-    tuned = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
     again = SNGPRegressor(tune_constants=200, **kw).fit(X, y)
     assert plain.constant_tuning_ is None
     t = tuned.constant_tuning_
+    assert t.rounds == 200
     assert t.fitness_before == pytest.approx(plain.fitness_, rel=1e-9)
     # same search, then a strictly better fit, reported as the model's own training MSE
     assert tuned.result_.best_fitness == plain.result_.best_fitness

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..sngp.reductions import rowdot
 from .training import TIE_RTOL, ProxyTrainingSet
 
 __all__ = ["OrderClassFitness", "proxy_best", "fitted_flags", "coverage", "sample_penalties", "DIST_WEIGHT"]
@@ -50,7 +51,8 @@ class OrderClassFitness:
 
     Called by the SNGP engine with ``outputs`` of shape (k, M·N): row r holds one candidate proxy at the
     training set's next states in the action-major order of ``ProxyTrainingSet.inputs()``.
-    With ``normalise`` the weights are divided by Σw (ordering of candidates unchanged).
+    With ``normalise`` the weights are divided by Σw (ordering of candidates unchanged). The sums are
+    :mod:`~casadi_sngp.sngp.reductions`' (the same bits on every machine), not BLAS's.
     """
 
     def __init__(self, training_set: ProxyTrainingSet, *, normalise: bool = True):
@@ -76,7 +78,7 @@ class OrderClassFitness:
             # Σ (fn + fp) = Σ [best ≠ pbest] + 0.1 Σ [best ∧ ¬pbest] · min(1, pmax − P)
             missed = self._best_flat & ~pbest
             gap = np.minimum(1.0, (pmax[:, None, :] - P).reshape(k, -1))
-            fit = (pbest != self._best_flat) @ self._w + DIST_WEIGHT * (np.where(missed, gap, 0.0) @ self._w)
+            fit = rowdot(pbest != self._best_flat, self._w) + DIST_WEIGHT * rowdot(np.where(missed, gap, 0.0), self._w)
         fit[~np.isfinite(P.reshape(k, -1)).all(axis=1)] = np.inf
         return fit
 

@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._checks import check_finite
+from .reductions import dot, rowdot, rownorms
 
 __all__ = ["Fitness", "MSEFitness"]
 
@@ -55,6 +56,7 @@ class MSEFitness:
     Speed: the fitness is first computed in closed form from three row reductions (``Σo``, ``Σo²``,
     ``Σo·(y−ȳ)``); rows where that is ill-conditioned (near-constant rows, near-perfect fits) are
     recomputed from explicit residuals (:meth:`explicit`), so small fitness values keep their digits.
+    Every sum is :mod:`.reductions`' (the same bits on every machine), not BLAS's.
     A row whose sum of squares overflows gets ``inf`` (it overflowed for any practical purpose).
     """
 
@@ -68,9 +70,8 @@ class MSEFitness:
         self._n = y.shape[0]
         self._ymean = float(y.mean())
         self._yc = y - self._ymean
-        self._yy = float(y @ y)
-        self._vary = float(self._yc @ self._yc) / self._n
-        self._W = np.ascontiguousarray(np.column_stack([np.ones_like(y), self._yc]))
+        self._yy = dot(y, y)
+        self._vary = dot(self._yc, self._yc) / self._n
 
     #: the result is non-finite for every row containing NaN/inf (the engine then skips its own scan)
     nonfinite_safe = True
@@ -94,9 +95,9 @@ class MSEFitness:
     def _slope(self, o):
         omean = o.mean(axis=1)
         oc = o - omean[:, None]
-        var = np.einsum("ij,ij->i", oc, oc) / self._n
-        cov = oc @ self._yc / self._n
-        meansq = np.einsum("ij,ij->i", o, o) / self._n
+        var = rownorms(oc) / self._n
+        cov = rowdot(oc, self._yc) / self._n
+        meansq = rownorms(o) / self._n
         const = ~(var > _CONST_REL_VAR * meansq)
         return np.where(const, 0.0, cov / np.where(const, 1.0, var)), oc
 
@@ -104,10 +105,8 @@ class MSEFitness:
         o = self._rows(outputs)
         n = self._n
         with np.errstate(all="ignore"):
-            # fast path: three reductions (two in one BLAS call), then closed-form MSE
-            P = o @ self._W  # (k, 2): sum(o), sum(o*(y - ymean))
-            s1, sy = P[:, 0], P[:, 1]
-            s2 = np.einsum("ij,ij->i", o, o)
+            # fast path: three reductions (sum(o), sum(o*(y - ymean)), sum(o²)), then closed-form MSE
+            s1, sy, s2 = np.add.reduce(o, axis=1), rowdot(o, self._yc), rownorms(o)
             if not self.linear_scaling:
                 # mean((o - y)^2) = (s2 - 2 o.y + y.y)/n with o.y = sy + ymean*s1
                 f = (s2 - 2.0 * (sy + self._ymean * s1) + self._yy) / n
@@ -143,10 +142,10 @@ class MSEFitness:
         with np.errstate(all="ignore"):
             if not self.linear_scaling:
                 d = o - self.y
-                return np.einsum("ij,ij->i", d, d) / self._n
+                return rownorms(d) / self._n
             b, oc = self._slope(o)
             r = self._yc - b[:, None] * oc
-            return np.einsum("ij,ij->i", r, r) / self._n
+            return rownorms(r) / self._n
 
     def __repr__(self) -> str:
         return f"MSEFitness(n_samples={self._n}, linear_scaling={self.linear_scaling})"

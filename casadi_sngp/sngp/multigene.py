@@ -20,7 +20,8 @@ Evaluation is incremental, as the engine's: a change re-evaluates only the chang
 dependents (``Population.smut``); if none of them is a gene and none is a non-constant finite candidate,
 the model cannot change and the change is kept without a selection; otherwise the model is the better of
 the greedy selection over the changed population and the previous genes refitted, and the change is
-kept iff that model is not worse (a new gene set is then pruned by backward elimination) (else ``Population.undo`` restores the population exactly). The model's
+kept iff that model is not worse (a new gene set is then pruned by backward elimination) (else ``Population.undo`` restores the population exactly).
+Every sum and the least-squares solve are :mod:`.reductions`' (the same bits on every machine). The model's
 :class:`~.expression.Expression` (:meth:`MultiGene.expression`) is a plain graph — every export takes it.
 """
 
@@ -33,6 +34,7 @@ import numpy as np
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
 from .population import Population
+from .reductions import dot, lstsq_rows, rowdot, rownorms
 
 __all__ = ["MultiGene", "GeneModel"]
 
@@ -70,7 +72,7 @@ class MultiGene:
         self._yc = self.y - self.y.mean()
         self.max_genes = int(genes)
         self.penalty = float(gene_penalty)
-        self._floor = _EXACT_REL * float(self.y @ self.y) / self.n
+        self._floor = _EXACT_REL * dot(self.y, self.y) / self.n
         #: the current model (set by :meth:`reset`)
         self.model: GeneModel | None = None
 
@@ -92,19 +94,22 @@ class MultiGene:
         an exact fit); the norms of the candidates' parts orthogonal to the chosen ones are updated
         from one product per step."""
         r = self._yc
-        sse = float(r @ r)
+        sse = dot(r, r)
         chosen: list[int] = []
         best = self._penalised(sse / self.n, 0)
         if not nodes:
             return GeneModel((), sse / self.n, best)
         with np.errstate(all="ignore"):
             A = population.outputs[nodes]
-            Ac = A - A.mean(axis=1, keepdims=True)
-            norms0 = np.einsum("ij,ij->i", Ac, Ac)
-            valid = (norms0 > _CONSTANT_REL * np.einsum("ij,ij->i", A, A)) & np.isfinite(norms0)
+            mean = A.mean(axis=1)
+            Ac = A - mean[:, None]
+            norms0 = rownorms(Ac)
+            # Σ A² = Σ Ac² + n·mean² (up to round-off): one pass over the rows fewer
+            valid = (norms0 > _CONSTANT_REL * (norms0 + self.n * mean * mean)) & np.isfinite(norms0)
             norms = norms0.copy()
             basis: list[np.ndarray] = []
             limit = len(nodes) if forced else self.max_genes
+            c = None if forced else rowdot(Ac, r)
             for k in range(1, limit + 1):
                 if forced:
                     j = k - 1
@@ -113,21 +118,24 @@ class MultiGene:
                 else:
                     if not valid.any():
                         break
-                    c = Ac @ r
                     gain = np.where(valid, c * c / np.where(valid, norms, 1.0), -1.0)
                     j = int(np.argmax(gain))
                     if not gain[j] > 0 or not self._penalised(max(sse - gain[j], 0.0) / self.n, k) < best:
                         break
                 q = Ac[j]
                 for b in basis:  # re-orthogonalised explicitly: the basis stays orthonormal to round-off
-                    q = q - (b @ q) * b
-                q = q / np.sqrt(q @ q)
+                    q = q - dot(b, q) * b
+                q = q / np.sqrt(dot(q, q))
                 basis.append(q)
-                r = r - (q @ r) * q
-                sse = float(r @ r)
+                r = r - dot(q, r) * q
+                sse = dot(r, r)
                 best = self._penalised(sse / self.n, k)
                 chosen.append(nodes[j])
-                norms = norms - (Ac @ q) ** 2
+                if forced:
+                    norms = norms - rowdot(Ac, q) ** 2
+                else:  # Ac·q and the next step's Ac·r in one pass over the rows
+                    both = np.einsum("ij,kj->ik", Ac, np.stack([q, r]))
+                    norms, c = norms - both[:, 0] ** 2, both[:, 1]
                 valid &= norms > _COLLINEAR_REL * norms0
                 valid[j] = False
         mse = sse / self.n
@@ -153,9 +161,9 @@ class MultiGene:
         A = population.outputs[list(model.genes)]
         mean = A.mean(axis=1)
         Ac = A - mean[:, None]
-        scale = np.sqrt(np.einsum("ij,ij->i", Ac, Ac))
-        beta = np.linalg.lstsq((Ac / scale[:, None]).T, self._yc, rcond=None)[0] / scale
-        return float(self.y.mean() - beta @ mean), tuple(float(b) for b in beta)
+        scale = np.sqrt(rownorms(Ac))
+        beta = lstsq_rows(Ac / scale[:, None], self._yc) / scale
+        return float(self.y.mean() - dot(beta, mean)), tuple(float(b) for b in beta)
 
     def prune(self, population: Population, model: GeneModel) -> GeneModel:
         """Backward elimination: drop the gene whose removal lowers the penalised fitness most, while one

@@ -1,0 +1,85 @@
+"""Seeded searches give the same bits whatever BLAS kernels the machine picks (:mod:`casadi_sngp.sngp.reductions`).
+
+OpenBLAS chooses its kernels by CPU, and with them the order of a dot product's sums; ``OPENBLAS_CORETYPE``
+forces another machine's kernels on this one. A child process evolves a value-fitness (multi-gene) and an
+order-class proxy and scores random rows with both fitnesses under the default kernels and two older
+cores'; everything must agree to the last bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from casadi_sngp.sngp.reductions import dot, lstsq_rows, rowdot, rownorms
+
+CHILD = r"""
+import json
+import numpy as np
+from casadi_sngp.plants import get_plant
+from casadi_sngp.proxy import make_training_set
+from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
+from casadi_sngp.proxy.fitness import OrderClassFitness
+from casadi_sngp.sngp.config import SNGPConfig
+from casadi_sngp.sngp.fitness import MSEFitness
+from casadi_sngp.value import fuzzy_v_iteration
+
+out = {}
+for name, fitness, config in (("pendulum", "value", SNGPConfig(max_iterations=200, head_fraction=0.0, genes=8)),
+                              ("magman", "order", SNGPConfig(max_iterations=300, head_fraction=0.0))):
+    plant = get_plant(name)
+    ts = make_training_set(plant, fuzzy_v_iteration(plant), weighting="inverse")
+    ev = evolve_proxy(ts, seed=proxy_seed(0, 0), config=config, fitness=fitness)
+    rows = np.random.default_rng(1).normal(size=(7, ts.n_samples * ts.n_candidates))
+    out[name] = {"proxy": ev.proxy.to_dict(), "fitness": repr(ev.fitness), "history": [repr(h) for h in ev.history[::25]],
+                 "order": [repr(v) for v in OrderClassFitness(ts)(rows)],
+                 "mse": [repr(v) for v in MSEFitness(ts.rhs.T.ravel(), linear_scaling=True)(rows)]}
+print(json.dumps(out))
+"""
+
+
+def _openblas() -> bool:
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    except Exception:  # noqa: BLE001 - any NumPy without the dict form: not known to be OpenBLAS
+        return False
+    return "openblas" in str(blas.get("name", "")).lower()
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64") or not _openblas(),
+                    reason="OPENBLAS_CORETYPE's x86 core names need NumPy's OpenBLAS on x86-64")
+def test_a_seeded_evolution_is_the_same_with_other_blas_kernels():
+    results = {}
+    for core in (None, "Nehalem", "Sandybridge"):
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        if core:
+            env["OPENBLAS_CORETYPE"] = core
+        done = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        results[core or "default"] = json.loads(done.stdout.strip().splitlines()[-1])
+    reference = results.pop("default")
+    for core, got in results.items():
+        for plant in reference:
+            for key in reference[plant]:
+                assert got[plant][key] == reference[plant][key], f"{plant} {key} differs with OPENBLAS_CORETYPE={core}"
+
+
+def test_reductions_are_the_sums_they_stand_for():
+    rng = np.random.default_rng(0)
+    A, v = rng.normal(size=(5, 300)), rng.normal(size=300)
+    np.testing.assert_allclose(rowdot(A, v), A @ v, rtol=1e-12)
+    np.testing.assert_allclose(rownorms(A), np.sum(A * A, axis=1), rtol=1e-12)
+    assert dot(v, v) == pytest.approx(float(v @ v), rel=1e-12)
+    # least squares of rows: the LAPACK solution, also for rows of very different scales
+    A[2] *= 1e6
+    y = rng.normal(size=300)
+    np.testing.assert_allclose(lstsq_rows(A, y), np.linalg.lstsq(A.T, y, rcond=None)[0], rtol=1e-9)
+    # an exact fit is found exactly (to round-off)
+    beta = np.array([1.5, -2.0, 3e-6, 0.25, 4.0])
+    np.testing.assert_allclose(lstsq_rows(A, beta @ A), beta, rtol=1e-9)
