@@ -256,3 +256,23 @@ def test_rate_max_sets_the_candidates_a_run_tries(auto_run):
         assert len(rate.candidates) == count and rate.candidates[-1] == pytest.approx(largest * scale, rel=1e-15)
     # the default run tried the default candidates
     assert run.results.proxies[0].rate_choices["RawGrid"].lambdas == rate_candidates(scale)
+
+
+def test_the_ablations_scales_fall_back_without_a_warning_in_every_run():
+    import warnings
+
+    from casadi_sngp.plants import get_plant
+    from casadi_sngp.proxy.trivial import trivial_proxies
+    from casadi_sngp.value import fuzzy_v_iteration
+
+    plant = get_plant("pendulum")
+    cfg = ReproduceConfig.make("pendulum", rate_penalty="auto", progress=False)
+    training = run_training_set(plant, fuzzy_v_iteration(plant), cfg)
+    proxies = trivial_proxies(plant)
+    # the goal distance orders the pendulum's actions against RHS: proxy_scale falls back, and says so ...
+    with pytest.warns(RuntimeWarning, match="do not rise with RHS"):
+        expected = {name: reproduce_module._rate(cfg, training, p) for name, p in proxies.items()}
+    # ... once, not in every run's ablations, which take the same scales
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert reproduce_module._ablation_rates(cfg, training, proxies) == expected

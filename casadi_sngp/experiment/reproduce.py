@@ -14,6 +14,7 @@ import json
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -384,9 +385,10 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, w
 
     proxies = trivial_proxies(plant)
     flags = {name: fitted_flags(training.proxy_scores(p), training.best) for name, p in proxies.items()}
+    rates = _ablation_rates(cfg, training, proxies)
     evaluated = run_tasks(
         _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False, X_train,
-                           _rate(cfg, training, p), False) for name, p in proxies.items()],
+                           rates[name], False) for name, p in proxies.items()],
         workers=workers, progress=False)
     out = {}
     for (name, p), (evals, _, choices) in zip(proxies.items(), evaluated):
@@ -395,6 +397,15 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, w
                                    methods={m: SplitSummary.of(e, split) for m, e in evals.items()},
                                    rate_choices=choices)
     return out
+
+
+def _ablation_rates(cfg: ReproduceConfig, training, proxies: dict) -> dict:
+    """The rate penalty of every trivial proxy's policies (:func:`_rate`), without ``proxy_scale``'s
+    warning: a trivial proxy need not rise with RHS within a state (the pendulum's goal distance does not),
+    and the documented fallback scale is all it needs — the warning would only repeat in every run."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return {name: _rate(cfg, training, p) for name, p in proxies.items()}
 
 
 def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,
