@@ -276,3 +276,11 @@ def test_the_ablations_scales_fall_back_without_a_warning_in_every_run():
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         assert reproduce_module._ablation_rates(cfg, training, proxies) == expected
+
+
+def test_a_run_records_what_computed_it(auto_run):
+    from casadi_sngp.experiment.results import load_results, run_environment
+
+    run, out = auto_run
+    assert run.results.environment == run_environment()
+    assert load_results(out / "results.json").environment == run_environment()

@@ -13,7 +13,8 @@ from casadi_sngp.cli import _parser
 from casadi_sngp.experiment.config import REPRODUCTION_SNGP, ReproduceConfig
 from casadi_sngp.experiment.report import format_table
 from casadi_sngp.experiment.results import (
-    METHODS, RESULTS_VERSION, ExperimentResults, RunSummary, SplitSummary, load_results, validate_results,
+    METHODS, RESULTS_VERSION, ExperimentResults, RunSummary, SplitSummary, load_results, run_environment,
+    validate_results,
 )
 from casadi_sngp.sngp.config import SNGPConfig
 
@@ -58,6 +59,17 @@ def test_results_round_trip_through_json():
         np.median([p["methods"]["HybridGrid"]["average_pr"] for p in data["proxies"]]))
 
 
+def test_the_environment_is_recorded_and_optional():
+    env = run_environment()
+    import casadi
+    assert env["numpy"] == np.__version__ and env["casadi"] == casadi.__version__ and env["python"]
+    res = dataclasses.replace(_small_results(), environment=env)
+    data = json.loads(json.dumps(res.to_dict()))
+    assert data["environment"] == env and ExperimentResults.from_dict(data).environment == env
+    # files without it (every run before it existed) load as runs of an unknown environment
+    assert "environment" not in _small_results().to_dict() and ExperimentResults.from_dict(_small_results().to_dict()).environment is None
+
+
 def test_version_1_file_still_loads_with_its_flat_config():
     res = load_results(V1)
     assert res.version == 1 and res.benchmark == "magman" and len(res.proxies) == 2
@@ -88,6 +100,8 @@ def test_table_shows_the_paper_only_for_the_papers_benchmarks():
         (lambda d: d.update(version=99), "unsupported version 99"),
         (lambda d: d.update(best=True), "best must be int"),
         (lambda d: d.update(best=5), "not an index"),
+        (lambda d: d.update(environment=["numpy"]), "environment must be dict"),
+        (lambda d: d.update(environment={"numpy": 2}), "environment must map names to strings; not 'numpy'"),
     ],
 )
 def test_schema_names_the_bad_field(edit, match):

@@ -40,7 +40,7 @@ from .config import ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
-from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary
+from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary, run_environment
 from .simulate import Trajectories, sample_initial_states, simulate
 
 __all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experiment", "run_training_set", "evaluation_states",
@@ -374,6 +374,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
         ceiling=ceiling,
         ablations=ablations,
         selection=selection,
+        environment=run_environment(),
     )
     return ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
 

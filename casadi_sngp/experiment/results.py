@@ -38,7 +38,7 @@ from ..policy.rate_penalty import RateChoice
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
     "CeilingSummary", "ProxyRecord", "AblationRecord", "ExperimentResults", "validate_results", "load_results",
-    "VERSION_1_METHODS", "MAX_RESULTS_BYTES",
+    "VERSION_1_METHODS", "MAX_RESULTS_BYTES", "run_environment",
 ]
 
 #: most bytes a results.json may hold
@@ -263,6 +263,9 @@ class ExperimentResults:
     ablations: dict[str, AblationRecord] = field(default_factory=dict)
     #: how the best proxy was chosen: rule, method, the score of every proxy (version 2)
     selection: dict | None = None
+    #: what computed the run (:func:`run_environment`): package versions and the machine, so that a rerun
+    #: elsewhere can tell library drift from a change of code (optional; older files lack it)
+    environment: dict | None = None
     version: int = field(default=RESULTS_VERSION)
 
     @property
@@ -309,6 +312,8 @@ class ExperimentResults:
         if self.version >= 2:
             out["ablations"] = {name: a.to_dict() for name, a in self.ablations.items()}
             out["selection"] = self.selection
+        if self.environment is not None:
+            out["environment"] = dict(self.environment)
         return out
 
     @classmethod
@@ -333,6 +338,7 @@ class ExperimentResults:
             ceiling=CeilingSummary.from_dict(data["ceiling"]) if "ceiling" in data else None,
             ablations={k: AblationRecord.from_dict(a) for k, a in data.get("ablations", {}).items()},
             selection=data.get("selection"),
+            environment=data.get("environment"),
             version=int(data["version"]),
         )
 
@@ -406,6 +412,29 @@ def _need_rate_choices(record: dict, where: str, methods, data: dict) -> None:
             raise ValueError(f"results.json: {where}rate_choices.{m}: {exc}") from None
 
 
+def run_environment() -> dict[str, str]:
+    """The versions of Python and of the packages that compute a run, the machine and NumPy's BLAS: a seeded
+    run gives the same bits for the same versions on any machine (the search's sums avoid BLAS,
+    :mod:`casadi_sngp.sngp.reductions`), but not across versions of them."""
+    import platform
+
+    import casadi
+    import scipy
+    import sympy
+
+    from .. import __version__
+
+    env = {"casadi_sngp": __version__, "python": platform.python_version(), "numpy": np.__version__,
+           "scipy": scipy.__version__, "casadi": casadi.__version__, "sympy": sympy.__version__,
+           "machine": platform.machine(), "system": platform.system()}
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        env["blas"] = f"{blas.get('name', '?')} {blas.get('version', '?')}"
+    except (KeyError, TypeError, ValueError):  # a NumPy without the dict form of its build configuration
+        pass
+    return env
+
+
 def validate_results(data: dict) -> dict:
     """Raise ``ValueError`` naming the first field that is missing or of the wrong type; return ``data``."""
     if not isinstance(data, dict):
@@ -467,6 +496,11 @@ def validate_results(data: dict) -> dict:
             _need(selection, "rule", str, "selection.")
     if data.get("paper") is not None:
         _need(data, "paper", dict, "")
+    if "environment" in data:  # optional: what computed the run
+        env = _need(data, "environment", dict, "")
+        bad = [k for k, v in env.items() if not isinstance(k, str) or not isinstance(v, str)]
+        if bad:
+            raise ValueError(f"results.json: environment must map names to strings; not {bad[0]!r}")
     if "ceiling" in data:  # optional: the optimal-control ceiling of `--ceiling`
         ceiling = _need(data, "ceiling", dict, "")
         _need_summary(ceiling, "ceiling.")
