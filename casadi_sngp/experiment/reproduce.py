@@ -14,7 +14,6 @@ import json
 import re
 import sys
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,11 +173,12 @@ class _Rate:
     tolerance: float = 0.0
 
 
-def _rate(cfg: ReproduceConfig, training, proxy) -> _Rate | None:
-    """The rate penalty of ``proxy``'s policies, None without one (a is computed only then)."""
+def _rate(cfg: ReproduceConfig, training, proxy, warn: bool = True) -> _Rate | None:
+    """The rate penalty of ``proxy``'s policies, None without one (a is computed only then; ``warn``:
+    whether :func:`proxy_scale` warns when it falls back)."""
     if not cfg.rated:
         return None
-    a = proxy_scale(training, proxy)
+    a = proxy_scale(training, proxy, warn=warn)
     if cfg.rate_auto:
         return _Rate(None, a, cfg.rate_norm, rate_candidates(rate_scale(training), auto_rate_factors(cfg.rate_max)),
                      cfg.rate_tolerance)
@@ -404,9 +404,7 @@ def _ablation_rates(cfg: ReproduceConfig, training, proxies: dict) -> dict:
     """The rate penalty of every trivial proxy's policies (:func:`_rate`), without ``proxy_scale``'s
     warning: a trivial proxy need not rise with RHS within a state (the pendulum's goal distance does not),
     and the documented fallback scale is all it needs — the warning would only repeat in every run."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return {name: _rate(cfg, training, p) for name, p in proxies.items()}
+    return {name: _rate(cfg, training, p, warn=False) for name, p in proxies.items()}
 
 
 def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,

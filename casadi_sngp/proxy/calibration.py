@@ -42,11 +42,14 @@ def centred_slope(P: np.ndarray, R: np.ndarray) -> tuple[float, float]:
         return (pr / pp if pp > 0 else float("nan")), (float(np.sqrt(rr / pp)) if pp > 0 else float("nan"))
 
 
-def proxy_scale(training_set: ProxyTrainingSet, proxy) -> float:
-    """a > 0 such that a·P is ``proxy``'s score in the RHS units of ``training_set`` (module docstring)."""
+def proxy_scale(training_set: ProxyTrainingSet, proxy, *, warn: bool = True) -> float:
+    """a > 0 such that a·P is ``proxy``'s score in the RHS units of ``training_set`` (module docstring);
+    ``warn=False`` takes the fallbacks silently (for proxies expected to need them)."""
     slope, ratio = centred_slope(training_set.proxy_scores(proxy), training_set.rhs)
     if np.isfinite(slope) and slope > 0:
         return slope
+    if not warn:
+        return ratio if np.isfinite(ratio) and ratio > 0 else 1.0
     if np.isfinite(ratio) and ratio > 0:
         warnings.warn(f"the proxy's scores do not rise with RHS within the training states (slope {slope:g}): "
                       f"scaled by the ratio of within-state standard deviations, {ratio:g}", RuntimeWarning,

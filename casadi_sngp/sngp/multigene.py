@@ -34,7 +34,7 @@ import numpy as np
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
 from .population import Population
-from .reductions import dot, lstsq_rows, rowdot, rownorms
+from .reductions import dot, lstsq_rows, rowdot, rowdots, rownorms
 
 __all__ = ["MultiGene", "GeneModel"]
 
@@ -134,7 +134,7 @@ class MultiGene:
                 if forced:
                     norms = norms - rowdot(Ac, q) ** 2
                 else:  # Ac·q and the next step's Ac·r in one pass over the rows
-                    both = np.einsum("ij,kj->ik", Ac, np.stack([q, r]))
+                    both = rowdots(Ac, np.stack([q, r]))
                     norms, c = norms - both[:, 0] ** 2, both[:, 1]
                 valid &= norms > _COLLINEAR_REL * norms0
                 valid[j] = False

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["dot", "rowdot", "rownorms", "lstsq_rows"]
+__all__ = ["dot", "rowdot", "rowdots", "rownorms", "lstsq_rows"]
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> float:
@@ -27,6 +27,12 @@ def dot(a: np.ndarray, b: np.ndarray) -> float:
 def rowdot(A: np.ndarray, v: np.ndarray) -> np.ndarray:
     """A @ v for A of shape (k, n) and v of shape (n,), shape (k,)."""
     return np.einsum("ij,j->i", A, v)
+
+
+def rowdots(A: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """A @ V.T for A of shape (k, n) and several vectors V of shape (m, n), shape (k, m): one pass over A's
+    rows (each row is read once, from cache for the m products), the same bits as m :func:`rowdot` calls."""
+    return np.einsum("ij,kj->ik", A, V)
 
 
 def rownorms(A: np.ndarray) -> np.ndarray:
