@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from casadi_sngp.sngp import SNGP, Expression, ExprNode, MSEFitness, SNGPRegressor
 from casadi_sngp.sngp.constants import expression_constants, optimize_constants
+from casadi_sngp.sngp.reductions import dot
 
 
 def _c(v):
@@ -29,7 +30,7 @@ X = np.linspace(-2, 2, 41)[:, None]
 
 def _mse(expr, y):
     d = expr.evaluate(X) - y
-    return float(d @ d) / y.shape[0]
+    return dot(d, d) / y.shape[0]  # the library's own (machine-independent) sum
 
 
 def test_recovers_the_constants_of_a_smooth_model():

@@ -2,8 +2,9 @@
 
 OpenBLAS chooses its kernels by CPU, and with them the order of a dot product's sums; ``OPENBLAS_CORETYPE``
 forces another machine's kernels on this one. A child process evolves a value-fitness (multi-gene) and an
-order-class proxy and scores random rows with both fitnesses under the default kernels and two older
-cores'; everything must agree to the last bit.
+order-class proxy, scores random rows with both fitnesses and fits an expression's constants by
+Levenberg–Marquardt, under the default kernels and two older cores'; everything must agree to the last
+bit.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
 from casadi_sngp.proxy.fitness import OrderClassFitness
 from casadi_sngp.sngp.config import SNGPConfig
+from casadi_sngp.sngp.constants import expression_constants, optimize_constants
+from casadi_sngp.sngp.expression import Expression, ExprNode
 from casadi_sngp.sngp.fitness import MSEFitness
 from casadi_sngp.value import fuzzy_v_iteration
 
@@ -40,6 +43,15 @@ for name, fitness, config in (("pendulum", "value", SNGPConfig(max_iterations=20
     out[name] = {"proxy": ev.proxy.to_dict(), "fitness": repr(ev.fitness), "history": [repr(h) for h in ev.history[::25]],
                  "order": [repr(v) for v in OrderClassFitness(ts)(rows)],
                  "mse": [repr(v) for v in MSEFitness(ts.rhs.T.ravel(), linear_scaling=True)(rows)]}
+# Levenberg-Marquardt on the constants of a * sin(w x + b), from a poor start, against noisy data
+c = lambda v: ExprNode("const", value=v)
+wave = Expression((c(1.6), ExprNode("var", var=0), c(1.1), ExprNode("mul", (2, 1)), c(0.1), ExprNode("add", (3, 4)),
+                   ExprNode("sin", (5,)), ExprNode("mul", (0, 6))), ("x",))
+x = np.random.default_rng(2).uniform(-3, 3, size=(4000, 1))
+y = 2.0 * np.sin(1.3 * x[:, 0] + 0.4) + 0.1 * np.random.default_rng(3).normal(size=4000)
+lm = optimize_constants(wave, x, y, iterations=15)
+out["levenberg_marquardt"] = {"constants": [repr(v) for v in expression_constants(lm.expression)[1]],
+                              "mse": repr(lm.fitness_after), "accepted": lm.accepted}
 print(json.dumps(out))
 """
 

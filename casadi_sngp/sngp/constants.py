@@ -25,6 +25,7 @@ import numpy as np
 
 from .._checks import check_positive_int
 from .expression import Evaluator, Expression, build_graph, expression_constants, reachable_nodes, with_constants
+from .reductions import coldot, dot, gram, lstsq_rows
 
 __all__ = ["ConstantTuning", "tune_constants", "optimize_constants", "tuning_seed", "expression_constants",
            "with_constants"]
@@ -104,7 +105,7 @@ _LM_DAMPING, _LM_UP, _LM_DOWN, _LM_GIVE_UP = 1e-3, 4.0, 1.0 / 3.0, 1e10
 def _mse(expression: Expression, X, y) -> float:
     with np.errstate(all="ignore"):
         d = expression.evaluate(X) - y
-        value = float(d @ d) / y.shape[0]
+        value = dot(d, d) / y.shape[0]
     return value if np.isfinite(value) else np.inf
 
 
@@ -147,14 +148,14 @@ def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) ->
 
     c = c0.copy()
     r, J = evaluate(c)
-    sse = float(r @ r)
+    sse = dot(r, r)
     if not (np.isfinite(sse) and np.all(np.isfinite(J))):
         return ConstantTuning(expression, start, start, 0, 0)
     mu = None
     accepted = rounds = 0
     for rounds in range(1, iterations + 1):
         with np.errstate(all="ignore"):
-            g, H = J.T @ r, J.T @ J
+            g, H = coldot(J, r), gram(J)
         if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H))):
             break  # overflowing normal equations: no reliable step
         d = np.diag(H).copy()
@@ -162,13 +163,12 @@ def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) ->
         d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))
         while mu < _LM_GIVE_UP * max(float(d.max()), 1e-300):
             with np.errstate(all="ignore"):
-                try:
-                    step = np.linalg.lstsq(H + mu * np.diag(d), -g, rcond=None)[0]
-                except np.linalg.LinAlgError:
-                    step = np.full_like(c, np.nan)
+                # the damped normal equations are symmetric: their solution is lstsq_rows' (a near-
+                # singular system gives a non-finite step, which the check below rejects)
+                step = lstsq_rows(H + mu * np.diag(d), -g)
                 trial = c + step
-                r_new, J_new = evaluate(trial)
-                sse_new = float(r_new @ r_new)
+                r_new, J_new = evaluate(trial) if np.all(np.isfinite(trial)) else (np.full_like(r, np.nan), J)
+                sse_new = dot(r_new, r_new)
             if np.isfinite(sse_new) and sse_new < sse and np.all(np.isfinite(J_new)):
                 break
             mu *= _LM_UP

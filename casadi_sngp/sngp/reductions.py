@@ -7,8 +7,8 @@ comparison flips: a seeded magman proxy evolved to coverage 81.8 % with OpenBLAS
 to 79.5 % with its Nehalem ones (``OPENBLAS_CORETYPE``; same machine, same code). NumPy's own loops —
 ``np.einsum`` without ``optimize`` and ``np.add.reduce`` — fix the order in their source: their bits were
 the same with NumPy's AVX2 loops switched off (``NPY_DISABLE_CPU_FEATURES=X86_V3``) as with them on,
-where ``A @ v`` changed with the OpenBLAS core. So every sum here is one of those; the fitness plug-ins
-and the multi-gene fit use them (``tests/test_determinism.py`` checks a seeded evolution under other
+where ``A @ v`` changed with the OpenBLAS core. So every sum here is one of those; the fitness plug-ins,
+the multi-gene fit and the Levenberg–Marquardt constant fit use them (``tests/test_determinism.py`` checks a seeded evolution under other
 OpenBLAS cores).
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["dot", "rowdot", "rowdots", "rownorms", "lstsq_rows"]
+__all__ = ["dot", "rowdot", "rowdots", "rownorms", "coldot", "gram", "lstsq_rows"]
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> float:
@@ -38,6 +38,16 @@ def rowdots(A: np.ndarray, V: np.ndarray) -> np.ndarray:
 def rownorms(A: np.ndarray) -> np.ndarray:
     """Σ_j A_ij² per row, shape (k,)."""
     return np.einsum("ij,ij->i", A, A)
+
+
+def coldot(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Aᵀ @ v for A of shape (n, k) and v of shape (n,), shape (k,)."""
+    return np.einsum("ij,i->j", A, v)
+
+
+def gram(A: np.ndarray) -> np.ndarray:
+    """Aᵀ @ A for A of shape (n, k), shape (k, k)."""
+    return np.einsum("ij,ik->jk", A, A)
 
 
 def lstsq_rows(A: np.ndarray, y: np.ndarray) -> np.ndarray:
