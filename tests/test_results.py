@@ -90,6 +90,25 @@ def test_table_shows_the_paper_only_for_the_papers_benchmarks():
     assert "| paper: average P_r | 150.00 % | 150.00 % | — | 150.00 % | 150.00 % |" in with_paper
 
 
+def test_table_gives_hybridgrid_and_rawgrid_their_share_of_the_ceilings_gain():
+    from casadi_sngp.experiment.report import ceiling_share
+    from casadi_sngp.experiment.results import CeilingSummary
+
+    res = _small_results()
+    base = np.concatenate([res.baseline.evaluation.returns, res.baseline.heldout.returns])
+
+    def with_ceiling(factor):
+        s = SplitSummary.split(base * factor, 1 / factor * np.ones(6), 3)
+        return dataclasses.replace(res, ceiling=CeilingSummary(s.evaluation, s.heldout, improved=1.0, method="test"))
+
+    # best proxy (k = 1): HybridGrid returns 0.8·base, RawGrid 0.9·base; ceiling 0.5·base: shares 40 % and 20 %
+    table = format_table(with_ceiling(0.5))
+    assert table.count("the best proxy's HybridGrid gets 40 % and its RawGrid (the proxy alone) 20 %.") == 2
+    # a ceiling no better than the Baseline leaves no gain to share
+    assert "HybridGrid gets n/a and its RawGrid (the proxy alone) n/a." in format_table(with_ceiling(1.0))
+    assert ceiling_share(res.baseline.evaluation, res.baseline.evaluation, res.baseline.evaluation) == "n/a"
+
+
 @pytest.mark.parametrize(
     "edit, match",
     [

@@ -112,3 +112,19 @@ def test_checkpoints_match_the_run_so_rerunning_skips_the_evolution(shipped):
         # the loader recomputes the fitness with the installed NumPy, whose sums may differ from the
         # writer's in the last bit; it accepts 1e-12 relative, and so does this test
         assert ev.coverage == p["coverage"] and ev.fitness == pytest.approx(p["fitness"], rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("folder", [*FOLDERS, "gym-pendulum"])
+def test_shipped_table_is_the_report_of_its_results(folder):
+    """table.md is what the report code makes of results.json (nothing in it is edited by hand, and a
+    change of the report is carried into models/: rewrite with ``format_table(load_results(...))``)."""
+    from casadi_sngp.experiment.report import format_table
+    from casadi_sngp.experiment.results import load_results
+
+    path = MODELS / folder
+    expected = format_table(load_results(path / "results.json")).splitlines()
+    shipped = (path / "table.md").read_text().splitlines()
+    differing = [i for i, (a, b) in enumerate(zip(shipped, expected)) if a != b]
+    assert len(shipped) == len(expected) and not differing, (
+        f"{folder}/table.md: {len(shipped)} lines against {len(expected)}; first differing line "
+        f"{differing[0] + 1 if differing else '—'}: {shipped[differing[0]] if differing else ''!r}")

@@ -13,7 +13,7 @@ import numpy as np
 
 from .results import ExperimentResults, RunSummary, validate_results
 
-__all__ = ["write_report", "format_table"]
+__all__ = ["write_report", "format_table", "ceiling_share"]
 
 
 def _pct(x: float) -> str:
@@ -28,6 +28,13 @@ def _ratio(baseline: RunSummary, method: RunSummary) -> str:
 def _tv(summary: RunSummary) -> str:
     # one figure per action dimension
     return " / ".join(f"{v:.3g}" for v in summary.average_input_tv)
+
+
+def ceiling_share(baseline: RunSummary, ceiling: RunSummary, method: RunSummary) -> str:
+    """The method's share of the ceiling's gain in average return over the Baseline, e.g. "73 %"
+    ("n/a" when the ceiling is no better than the Baseline)."""
+    room = ceiling.average_return - baseline.average_return
+    return f"{100 * (method.average_return - baseline.average_return) / room:.0f} %" if room > 0 else "n/a"
 
 
 def format_table(results: ExperimentResults) -> str:
@@ -107,14 +114,14 @@ def format_table(results: ExperimentResults) -> str:
             row("paper: coverage", ["—"] + [_pct(paper["coverage"]) if m in paper else "—" for m in methods])
         lines.append("")
         if results.ceiling is not None:
-            ceil, hg = pick(results.ceiling), pick(best.methods["HybridGrid"])
-            room = ceil.average_return - base.average_return
-            share = f"{100 * (hg.average_return - base.average_return) / room:.0f} %" if room > 0 else "n/a"
+            ceil = pick(results.ceiling)
+            gains = f"the best proxy's HybridGrid gets {ceiling_share(base, ceil, pick(best.methods['HybridGrid']))}"
+            if "RawGrid" in best.methods:  # format version 1 runs have no RawGrid
+                gains += f" and its RawGrid (the proxy alone) {ceiling_share(base, ceil, pick(best.methods['RawGrid']))}"
             lines += [
                 f"Optimal-control ceiling ({results.ceiling.method}): average return "
                 f"{ceil.average_return:.2f}, average P_r {_pct(ceil.average_pr)}, median P_r "
-                f"{_pct(ceil.median_pr)}; the best proxy's HybridGrid gains {share} of the "
-                "ceiling's gain in average return over the Baseline.",
+                f"{_pct(ceil.median_pr)}; of the ceiling's gain in average return over the Baseline, {gains}.",
                 "",
             ]
     if paper is not None:
