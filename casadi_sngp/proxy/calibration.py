@@ -48,16 +48,14 @@ def proxy_scale(training_set: ProxyTrainingSet, proxy, *, warn: bool = True) -> 
     slope, ratio = centred_slope(training_set.proxy_scores(proxy), training_set.rhs)
     if np.isfinite(slope) and slope > 0:
         return slope
-    if not warn:
-        return ratio if np.isfinite(ratio) and ratio > 0 else 1.0
     if np.isfinite(ratio) and ratio > 0:
-        warnings.warn(f"the proxy's scores do not rise with RHS within the training states (slope {slope:g}): "
-                      f"scaled by the ratio of within-state standard deviations, {ratio:g}", RuntimeWarning,
-                      stacklevel=2)
-        return ratio
-    warnings.warn("the proxy's scores are constant within every training state: scale 1", RuntimeWarning,
-                  stacklevel=2)
-    return 1.0
+        scale, why = ratio, (f"the proxy's scores do not rise with RHS within the training states (slope {slope:g}): "
+                             f"scaled by the ratio of within-state standard deviations, {ratio:g}")
+    else:
+        scale, why = 1.0, "the proxy's scores are constant within every training state: scale 1"
+    if warn:
+        warnings.warn(why, RuntimeWarning, stacklevel=2)
+    return scale
 
 
 def rate_scale(training_set: ProxyTrainingSet) -> float:

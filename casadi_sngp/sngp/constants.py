@@ -164,13 +164,13 @@ def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) ->
         while mu < _LM_GIVE_UP * max(float(d.max()), 1e-300):
             with np.errstate(all="ignore"):
                 # the damped normal equations are symmetric: their solution is lstsq_rows' (a near-
-                # singular system gives a non-finite step, which the check below rejects)
-                step = lstsq_rows(H + mu * np.diag(d), -g)
-                trial = c + step
-                r_new, J_new = evaluate(trial) if np.all(np.isfinite(trial)) else (np.full_like(r, np.nan), J)
-                sse_new = dot(r_new, r_new)
-            if np.isfinite(sse_new) and sse_new < sse and np.all(np.isfinite(J_new)):
-                break
+                # singular system gives a non-finite step: more damping)
+                trial = c + lstsq_rows(H + mu * np.diag(d), -g)
+                if np.all(np.isfinite(trial)):
+                    r_new, J_new = evaluate(trial)
+                    sse_new = dot(r_new, r_new)
+                    if np.isfinite(sse_new) and sse_new < sse and np.all(np.isfinite(J_new)):
+                        break
             mu *= _LM_UP
         else:
             break  # no step lowers the error: a (local) minimum
