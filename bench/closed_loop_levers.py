@@ -48,6 +48,7 @@ from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_gr
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed
 from casadi_sngp.proxy.fitness import fitted_flags
+from casadi_sngp.proxy.trivial import goal_distance_proxy, reward_proxy
 from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.value import fuzzy_v_iteration
 
@@ -58,28 +59,6 @@ WEIGHTING = "inverse"
 GRID_POINTS = 11
 POLICIES = ("Raw", "RawGrid", "HybridGrid")
 DEFAULT_LEVERS = ("reward-P", "distance-P", "base", "target-51", "target-101", "states-51", "dagger", "dagger-target-101")
-
-
-# ----------------------------------------------------------------------------- trivial proxies
-class RewardProxy:
-    """P = r(x, u, x') — the reward of the next state (both benchmarks' rewards depend on x' only)."""
-
-    def check_plant(self, plant) -> None:
-        pass
-
-    def scores(self, plant, X, actions, next_states=None):
-        return plant.reward_all(X, actions, next_states)
-
-
-class DistanceProxy:
-    """P = −‖(x' − x*)/span‖² (angles are already wrapped to [-π, π), the goal is at 0)."""
-
-    def check_plant(self, plant) -> None:
-        pass
-
-    def scores(self, plant, X, actions, next_states=None):
-        Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
-        return -np.sum(((Xn - plant.goal) / plant.span) ** 2, axis=-1)
 
 
 # ----------------------------------------------------------------------------- levers
@@ -266,7 +245,7 @@ def run_plant(name, seed, levers, args, results):
         spec = parse_lever(lname)
         t0 = time.perf_counter()
         if spec["trivial"]:
-            proxy = RewardProxy() if spec["trivial"] == "reward-P" else DistanceProxy()
+            proxy = reward_proxy(plant) if spec["trivial"] == "reward-P" else goal_distance_proxy(plant)
             record(lname, [(proxy, {"seconds": 0.0, "n_samples": 0})])
         elif not spec["dagger"]:
             evs = evolve_lever(lname, spec)
