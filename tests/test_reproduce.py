@@ -13,6 +13,7 @@ from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.plants import get_plant
+from casadi_sngp.policy.rate_penalty import smoothest_of
 from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.value import ValueFunction
 
@@ -43,7 +44,9 @@ def test_quick_run_writes_valid_results(quick_run):
         assert hg["average_pr"] == pytest.approx(np.mean(np.array(data["baseline"]["returns"]) / np.array(hg["returns"])))
     # the default rule chooses on the training stream, by the standalone controller's average return
     assert data["selection"]["rule"] == "training" and data["selection"]["method"] == "RawGrid"
-    assert data["best"] == int(np.argmax(data["selection"]["scores"]))
+    sel = data["selection"]
+    assert sel["tolerance"] == 0.02 and data["config"]["select_tolerance"] == 0.02
+    assert data["best"] == smoothest_of(sel["scores"], sel["input_tv"], 0.02)
     assert set(data["ablations"]) == {"reward", "goal_distance"}
     for name in ("table.md", "fig_pr.png", "fig_coverage.png", "fig_value_trajectory.png", "fig_time_response.png",
                  "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz"):
@@ -99,6 +102,10 @@ def test_same_seed_same_results_any_number_of_workers():
         ({"benchmark": "magman", "iteratoins": 5}, "did you mean 'iterations'"),
         ({"benchmark": "magman", "select": "best"}, "select must be one of"),
         ({"benchmark": "magman", "training_sims": 0}, "training_sims must be an integer >= 1"),
+        ({"benchmark": "magman", "select_tolerance": -0.01}, "select_tolerance must be"),
+        ({"benchmark": "magman", "select_tolerance": 1.5}, "select_tolerance must be"),
+        ({"benchmark": "magman", "select_tolerance": float("nan")}, "select_tolerance must be"),
+        ({"benchmark": "magman", "select_tolerence": 0.1}, "did you mean 'select_tolerance'"),
         ({"benchmark": "magman", "tail_functions": ("add", "sinh")}, "did you mean 'sin'"),
     ],
 )
@@ -123,10 +130,17 @@ def test_training_selection_scores_are_the_standalone_controllers_returns_on_the
     # a training start is never an evaluation or held-out state
     X_eval, X_held = evaluation_states(run.plant, 4, 0)
     assert not (X_train[:, None, :] == np.vstack([X_eval, X_held])[None]).all(-1).any()
-    for ev, score in zip(run.evolved, res.selection["scores"]):
+    span = run.plant.action_upper - run.plant.action_lower
+    for ev, score, tv in zip(run.evolved, res.selection["scores"], res.selection["input_tv"]):
         raw_grid = RawPolicy(run.plant, ev.proxy, actions=action_grid(run.plant, 11))
-        assert score == float(np.mean(simulate(run.plant, raw_grid, X_train).returns))
-    assert res.best == int(np.argmax(res.selection["scores"]))
+        runs = simulate(run.plant, raw_grid, X_train)
+        assert score == float(np.mean(runs.returns))
+        # input TV per second over the action span, summed over the action dimensions, mean over the runs
+        assert tv == pytest.approx(float(np.mean(np.sum(runs.input_total_variation / span, axis=1))), rel=1e-12)
+    assert res.best == smoothest_of(res.selection["scores"], res.selection["input_tv"], 0.02)
+    best_alone = reproduce("pendulum", proxies=2, iterations=80, sims=4, training_sims=5, select_tolerance=0, jobs=1,
+                           progress=False, write=False).results
+    assert best_alone.best == int(np.argmax(best_alone.selection["scores"]))
     paper = reproduce("pendulum", proxies=2, iterations=80, sims=4, select="paper", jobs=1, progress=False, write=False).results
     assert paper.selection["rule"] == "paper"
     assert paper.best == int(np.argmax([p.methods["HybridGrid"].evaluation.average_pr for p in paper.proxies]))
@@ -208,3 +222,30 @@ def test_tuned_run_records_the_untuned_fit_and_never_fits_worse():
         assert before == {"fitness": p["fitness"], "coverage": p["coverage"], "rounds": 30}
         assert t["fitness"] <= p["fitness"]
         assert (t["fitness"] < p["fitness"]) == (t["expression"] != p["expression"])
+
+
+def test_smoothest_of_the_proxies_within_the_tolerance_of_the_best_return():
+    returns, tv = [-100.0, -101.5, -103.0, -99.0], [7.0, 2.0, 1.0, 8.0]
+    # best -99: the bound at 2 % is -100.98, so proxies 0 and 3 are eligible and 0 is smoother
+    assert smoothest_of(returns, tv, 0.02) == 0
+    # at 5 % (bound -103.95) every proxy is eligible: the least TV wins
+    assert smoothest_of(returns, tv, 0.05) == 2
+    # tolerance 0: the best return alone; ties in return go to the smoother, then to the lower index
+    assert smoothest_of(returns, tv, 0.0) == 3
+    assert smoothest_of([-5.0, -5.0, -5.0], [3.0, 1.0, 1.0], 0.0) == 1
+    # a non-finite return is never chosen, and does not set the bound
+    assert smoothest_of([float("nan"), -10.0, float("-inf")], [0.0, 5.0, 0.0], 0.5) == 1
+    for bad, match in [(([], [], 0.02), "at least one"), (([-1.0], [1.0, 2.0], 0.02), "one return and one input TV"),
+                       (([float("nan")], [1.0], 0.02), "no entry has a finite return"),
+                       (([-1.0], [1.0], -0.1), "tolerance must be")]:
+        with pytest.raises(ValueError, match=match):
+            smoothest_of(*bad)
+
+
+def test_runs_from_before_the_select_tolerance_read_as_the_best_return_alone():
+    cfg = ReproduceConfig.make("magman")
+    assert cfg.select_tolerance == 0.02
+    old = cfg.to_dict()
+    del old["select_tolerance"]
+    assert ReproduceConfig.from_dict(old).select_tolerance == 0.0
+    assert ReproduceConfig.from_dict(cfg.to_dict()).select_tolerance == 0.02

@@ -19,7 +19,7 @@ from casadi_sngp.experiment.reproduce import ReproduceConfig
 from casadi_sngp.experiment.results import ProxyRecord, validate_results
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid, rate_penalised
-from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_within
+from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_of, smoothest_within
 from casadi_sngp.proxy.calibration import proxy_scale
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
@@ -76,7 +76,12 @@ def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipp
         rated = [RateChoice.from_dict(p["rate_choices"]["RawGrid"]) for p in results["proxies"]]
         assert results["best"] == smoothest_within(rated, cfg.rate_tolerance)
     else:
-        assert results["best"] == int(np.argmax(results["selection"]["scores"]))
+        sel = results["selection"]
+        assert sel.get("tolerance", 0.0) == cfg.select_tolerance
+        if cfg.select_tolerance:
+            assert results["best"] == smoothest_of(sel["scores"], sel["input_tv"], cfg.select_tolerance)
+        else:  # a run from before the tolerance: the best training return alone
+            assert results["best"] == int(np.argmax(sel["scores"]))
     # the printed expression alone (SymPy) scores the same coverage
     symbols = sympy.symbols(results["state_names"])
     f = sympy.lambdify(symbols, sympy.sympify(best["expression"], locals=dict(zip(results["state_names"], symbols))), "numpy")

@@ -118,6 +118,13 @@ class ReproduceConfig:
                           "stream of initial states (training; with --rate-penalty auto, the least RawGrid input TV "
                           "among the proxies within --rate-tolerance of the best return there), or by HybridGrid's "
                           "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES)
+    #: 2 %: among the proxies a training stream cannot tell apart by much, the smoother controller is the one
+    #: to deploy; on a second training stream the pick stayed within 3 % of the best-returning proxy while its
+    #: input TV fell by up to 75 % (bench/README, "The smoothest of the best"); 0 gives the best return alone
+    select_tolerance: float = setting(0.02, "with --select training: of the proxies whose RawGrid average return on the "
+                                      "training stream is within this fraction of the best one's, the one with the least "
+                                      "RawGrid input TV there (0: the best return alone; with --rate-penalty auto, "
+                                      "--rate-tolerance takes its place)", parse=number)
     #: 200, not 50: on the shipped runs' training stream, 50 starts picked another proxy than 400 starts
     #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (bench/README,
     #: "Selection on the training stream")
@@ -173,6 +180,8 @@ class ReproduceConfig:
                 raise bad from None
         object.__setattr__(self, "rate_tolerance", check_number(self.rate_tolerance, "rate_tolerance",
                                                                 minimum=0.0, maximum=1.0))
+        object.__setattr__(self, "select_tolerance", check_number(self.select_tolerance, "select_tolerance",
+                                                                  minimum=0.0, maximum=1.0))
         object.__setattr__(self, "rate_max", check_number(self.rate_max, "rate_max", minimum=0.0, strict_minimum=True))
         check_choice(self.rate_norm, RATE_NORMS, "rate_norm")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
@@ -251,6 +260,8 @@ class ReproduceConfig:
             data.setdefault("select", "paper")  # the only rule before the setting existed
         else:
             search = SNGPConfig.from_dict(sngp)
+        # runs from before the setting chose the best training return alone
+        data.setdefault("select_tolerance", 0.0)
         check_kwargs(data, own, "ReproduceConfig")
         return cls(sngp=search, **data)
 

@@ -46,10 +46,15 @@ def format_table(results: ExperimentResults) -> str:
     paper = results.paper
     methods = results.methods
     cols = ["Baseline", *methods]
-    rule = (results.selection or {}).get("rule", "paper")
+    selection = results.selection or {}
+    rule = selection.get("rule", "paper")
     chosen = ("RawGrid's average return on a training stream of initial states" if rule == "training"
               else "HybridGrid average P_r on the evaluation set, as in the paper")
-    if rule == "training" and "input_tv" in (results.selection or {}):
+    tolerance = selection.get("tolerance", 0.0)
+    if rule == "training" and tolerance:
+        chosen = (f"RawGrid's least input TV on a training stream of initial states among the proxies within "
+                  f"{100 * tolerance:g} % of the best RawGrid average return there")
+    elif rule == "training" and "input_tv" in selection and "tolerance" not in selection:
         chosen = ("RawGrid's least input TV on a training stream of initial states among the proxies within "
                   "the rate tolerance of the best average return there")
     lines = [

@@ -25,7 +25,7 @@ from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
 from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
-from ..policy.rate_penalty import RateChoice, auto_rate_factors, choose_rate, rate_candidates, rate_penalised, smoothest_within
+from ..policy.rate_penalty import RateChoice, auto_rate_factors, choose_rate, rate_candidates, rate_penalised, smoothest_of, smoothest_within
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
@@ -213,8 +213,11 @@ def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_r
              for m, p in policies.items()}
     train = None
     if X_train is not None and select:
-        train = (train_returns[SELECTION_METHOD] if choices is not None
-                 else simulate(plant, policies[SELECTION_METHOD], X_train).returns)
+        if choices is not None:
+            train = (train_returns[SELECTION_METHOD], None)
+        else:
+            runs = simulate(plant, policies[SELECTION_METHOD], X_train)
+            train = (runs.returns, float(np.mean(np.sum(runs.input_total_variation / action_span(plant), axis=1))))
     return evals, train, choices
 
 
@@ -329,7 +332,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     timings["evaluation"] = time.perf_counter() - t0
 
     if cfg.select == "training":
-        scores = [float(np.mean(train)) for _, train, _ in evaluated]
+        scores = [float(np.mean(returns)) for _, (returns, _), _ in evaluated]
         selection = {"rule": "training", "method": SELECTION_METHOD, "score": "average return",
                      "initial_states": X_train.tolist(), "scores": scores}
         if cfg.rate_auto:
@@ -340,7 +343,11 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
                                    "average return of any proxy at any candidate λ",
                              input_tv=[c.input_tv[c.chosen] for c in rated])
         else:
-            best = int(np.argmax(scores))
+            # of the proxies the training stream cannot tell apart by more than the tolerance, the smoothest
+            smoothness = [tv for _, (_, tv), _ in evaluated]
+            best = smoothest_of(scores, smoothness, cfg.select_tolerance, name="select_tolerance")
+            selection.update(score=f"least input TV within {cfg.select_tolerance:g} of the best average return",
+                             tolerance=cfg.select_tolerance, input_tv=smoothness)
     else:
         scores = [r.methods["HybridGrid"].evaluation.average_pr for r in records]
         best = int(np.argmax(scores))

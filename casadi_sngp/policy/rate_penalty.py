@@ -50,7 +50,7 @@ from .proxy_policies import HybridPolicy
 
 __all__ = ["RatePenaltyPolicy", "rate_penalised", "rate_cost", "RATE_NORMS", "RATE_AUTO", "AUTO_RATE_FACTORS",
            "AUTO_RATE_SMALLEST", "AUTO_RATE_LARGEST", "auto_rate_factors",
-           "RateChoice", "rate_candidates", "choose_rate", "smoothest_within"]
+           "RateChoice", "rate_candidates", "choose_rate", "smoothest_within", "smoothest_of"]
 
 #: how a change of the input is charged: λ‖Δu/span‖² (l2, smooth: many small steps are cheap) or
 #: λ‖Δu/span‖₁ (l1: exactly what input total variation adds up, so a step costs its size whether it is
@@ -203,10 +203,29 @@ def smoothest_within(choices: list[RateChoice], tolerance: float) -> int:
     return of any proxy at any candidate λ (so the pick loses at most ``tolerance`` against the best
     controller tried); ties go to the lower index. One exists: the proxy that reached R* has a chosen
     λ within its own bound, which is R*'s."""
-    tolerance = check_number(tolerance, "rate_tolerance", minimum=0.0, maximum=1.0)
     if not choices:
         raise ValueError("no proxies to choose from")
     best = max(max(r for r in c.returns if np.isfinite(r)) for c in choices)
+    return smoothest_of([c.returns[c.chosen] for c in choices], [c.input_tv[c.chosen] for c in choices],
+                        tolerance, best=best, name="rate_tolerance")
+
+
+def smoothest_of(returns, input_tv, tolerance: float, *, best: float | None = None, name: str = "tolerance") -> int:
+    """The index with the least input TV among the entries whose average return is at least
+    R* − ``tolerance``·|R*| (R* = ``best``, by default the best finite return of them); ties go to the
+    lower index. With ``tolerance`` 0 it is the best return (its least-TV entry if several tie)."""
+    tolerance = check_number(tolerance, name, minimum=0.0, maximum=1.0)
+    ret = np.asarray(returns, dtype=float)
+    tv = np.asarray(input_tv, dtype=float)
+    if ret.ndim != 1 or ret.shape != tv.shape or not ret.size:
+        raise ValueError(f"one return and one input TV per entry, at least one; got {ret.shape} and {tv.shape}")
+    finite = np.isfinite(ret)
+    if best is None:
+        if not finite.any():
+            raise ValueError("no entry has a finite return")
+        best = float(ret[finite].max())
     bound = best - tolerance * abs(best)
-    eligible = [k for k, c in enumerate(choices) if c.returns[c.chosen] >= bound]
-    return min(eligible, key=lambda k: (choices[k].input_tv[choices[k].chosen], k))
+    eligible = [k for k in range(ret.size) if finite[k] and ret[k] >= bound]
+    if not eligible:
+        raise ValueError(f"no entry's return reaches {bound:g}")
+    return min(eligible, key=lambda k: (tv[k], k))

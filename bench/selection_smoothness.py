@@ -1,0 +1,87 @@
+"""The smoothest of the best: what `--select-tolerance τ` trades, on training data only.
+
+For the proxies of stored ``reproduce`` runs (run with λ = 0), RawGrid's average return and input TV
+(per second, over the action span, summed over the action dimensions: the measure the selection uses)
+on the run's training stream ([seed, 1000003], the starts the run selected on) and on a second
+training-only stream ([seed, 1000004]); the evaluation streams are never simulated. For every τ, the
+proxy the rule picks on the first stream (the least TV among those within τ of the best return), and
+on the second stream its return and TV against the pick of τ = 0 (the best return alone).
+
+    python bench/selection_smoothness.py models/pendulum models/magman models/pendulum-order [RUN ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from casadi_sngp.experiment.reproduce import training_starts
+from casadi_sngp.experiment.simulate import sample_initial_states, simulate
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy import RawPolicy, action_grid
+from casadi_sngp.policy.rate_penalty import smoothest_of
+from casadi_sngp.proxy.proxy import Proxy
+from casadi_sngp.proxy.training import action_span
+
+CHECK_STREAM = 1_000_004
+
+
+def measure(run_dir: Path) -> dict:
+    """Per proxy: average return and TV on the run's training stream (as many starts as it used) and on
+    the check stream (as many)."""
+    data = json.loads((run_dir / "results.json").read_text())
+    cfg = data["config"]
+    if cfg.get("rate_penalty", 0) not in (0, 0.0):
+        raise SystemExit(f"{run_dir}: a run with a rate penalty chooses its proxy by --rate-tolerance")
+    plant = get_plant(data["benchmark"])
+    grid = action_grid(plant, cfg["grid_points"])
+    n = len(data["selection"]["initial_states"])
+    streams = {"train": training_starts(plant, n, cfg["seed"]),
+               "check": sample_initial_states(plant, n, seed=[cfg["seed"], CHECK_STREAM])}
+    out = {name: {"returns": [], "tv": []} for name in streams}
+    for p in data["proxies"]:
+        policy = RawPolicy(plant, Proxy.from_dict(p["expression_graph"]), actions=grid)
+        for name, X in streams.items():
+            runs = simulate(plant, policy, X)
+            out[name]["returns"].append(float(np.mean(runs.returns)))
+            out[name]["tv"].append(float(np.mean(np.sum(runs.input_total_variation / action_span(plant), axis=1))))
+    if not np.allclose(out["train"]["returns"], data["selection"]["scores"], rtol=1e-12, atol=0):
+        raise SystemExit(f"{run_dir}: the run's selection scores are not RawGrid's returns on its training stream")
+    return {"label": f"{run_dir} ({data['benchmark']}, seed {cfg['seed']}, {len(data['proxies'])} proxies)", **out}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--tolerances", type=float, nargs="+", default=[0.01, 0.02, 0.05])
+    args = ap.parse_args()
+    print("| run | τ | pick (τ = 0 pick) | training stream: return loss / TV change | check stream: return change / TV change |")
+    print("|---|---|---|---|---|")
+    summary = {t: {"check_return": [], "check_tv": [], "changed": 0} for t in args.tolerances}
+    for run_dir in args.runs:
+        m = measure(run_dir)
+        tr, ck = m["train"], m["check"]
+        best = smoothest_of(tr["returns"], tr["tv"], 0.0)
+        for t in args.tolerances:
+            k = smoothest_of(tr["returns"], tr["tv"], t)
+            # returns are negative: a return "change" > 0 is better
+            rel = lambda s, i: (s["returns"][i] - s["returns"][best]) / abs(s["returns"][best])  # noqa: E731
+            dtv = lambda s, i: s["tv"][i] / s["tv"][best] - 1.0  # noqa: E731
+            summary[t]["check_return"].append(rel(ck, k))
+            summary[t]["check_tv"].append(dtv(ck, k))
+            summary[t]["changed"] += k != best
+            print(f"| {m['label']} | {t:g} | {k} ({best}) | {100 * rel(tr, k):+.1f} % / {100 * dtv(tr, k):+.0f} % "
+                  f"| {100 * rel(ck, k):+.1f} % / {100 * dtv(ck, k):+.0f} % |")
+    print()
+    for t, s in summary.items():
+        r, v = np.array(s["check_return"]), np.array(s["check_tv"])
+        print(f"τ = {t:g}: pick changed in {s['changed']} of {len(r)} runs; check stream, against the τ = 0 pick: "
+              f"return change median {100 * np.median(r):+.1f} %, worst {100 * r.min():+.1f} %; "
+              f"TV change median {100 * np.median(v):+.0f} %, best {100 * v.min():+.0f} %")
+
+
+if __name__ == "__main__":
+    main()
