@@ -58,7 +58,7 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--tolerances", type=float, nargs="+", default=[0.01, 0.02, 0.05])
     args = ap.parse_args()
-    print("| run | τ | pick (τ = 0 pick) | training stream: return loss / TV change | check stream: return change / TV change |")
+    print("| run | τ | pick (τ = 0 pick) | training stream: return change / TV change | check stream: return change / TV change |")
     print("|---|---|---|---|---|")
     summary = {t: {"check_return": [], "check_tv": [], "changed": 0} for t in args.tolerances}
     for run_dir in args.runs:
