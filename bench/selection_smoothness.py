@@ -47,7 +47,7 @@ def measure(run_dir: Path) -> dict:
         for name, X in streams.items():
             runs = simulate(plant, policy, X)
             out[name]["returns"].append(float(np.mean(runs.returns)))
-            out[name]["tv"].append(float(np.mean(np.sum(runs.input_total_variation / action_span(plant), axis=1))))
+            out[name]["tv"].append(runs.scaled_input_tv(action_span(plant)))
     if not np.allclose(out["train"]["returns"], data["selection"]["scores"], rtol=1e-12, atol=0):
         raise SystemExit(f"{run_dir}: the run's selection scores are not RawGrid's returns on its training stream")
     return {"label": f"{run_dir} ({data['benchmark']}, seed {cfg['seed']}, {len(data['proxies'])} proxies)", **out}

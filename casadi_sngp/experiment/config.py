@@ -118,9 +118,9 @@ class ReproduceConfig:
                           "stream of initial states (training; with --rate-penalty auto, the least RawGrid input TV "
                           "among the proxies within --rate-tolerance of the best return there), or by HybridGrid's "
                           "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES)
-    #: 2 %: among the proxies a training stream cannot tell apart by much, the smoother controller is the one
-    #: to deploy; on a second training stream the pick stayed within 3 % of the best-returning proxy while its
-    #: input TV fell by up to 75 % (bench/README, "The smoothest of the best"); 0 gives the best return alone
+    #: 2 %: of controllers that close in return the smoother one is the one to deploy; on a second training
+    #: stream the pick lost at most 1.3 % against the best-returning proxy while its input TV fell by up to
+    #: 74 % (bench/README, "The smoothest of the best"); 0 gives the best return alone
     select_tolerance: float = setting(0.02, "with --select training: of the proxies whose RawGrid average return on the "
                                       "training stream is within this fraction of the best one's, the one with the least "
                                       "RawGrid input TV there (0: the best return alone; with --rate-penalty auto, "

@@ -37,6 +37,19 @@ def ceiling_share(baseline: RunSummary, ceiling: RunSummary, method: RunSummary)
     return f"{100 * (method.average_return - baseline.average_return) / room:.0f} %" if room > 0 else "n/a"
 
 
+def _chosen_by(selection: dict) -> str:
+    """How the best proxy was chosen, from the run's ``selection`` record."""
+    if selection.get("rule", "paper") != "training":
+        return "HybridGrid average P_r on the evaluation set, as in the paper"
+    by_tv = "RawGrid's least input TV on a training stream of initial states among the proxies within "
+    if "tolerance" in selection:  # --select-tolerance (0: the best return alone)
+        if selection["tolerance"]:
+            return by_tv + f"{100 * selection['tolerance']:g} % of the best RawGrid average return there"
+    elif "input_tv" in selection:  # --rate-penalty auto
+        return by_tv + "the rate tolerance of the best average return there"
+    return "RawGrid's average return on a training stream of initial states"
+
+
 def format_table(results: ExperimentResults) -> str:
     """The paper's table layout: our best proxy, the median over proxies, the trivial-proxy ablations and
     the paper's numbers (for the paper's benchmarks)."""
@@ -46,17 +59,7 @@ def format_table(results: ExperimentResults) -> str:
     paper = results.paper
     methods = results.methods
     cols = ["Baseline", *methods]
-    selection = results.selection or {}
-    rule = selection.get("rule", "paper")
-    chosen = ("RawGrid's average return on a training stream of initial states" if rule == "training"
-              else "HybridGrid average P_r on the evaluation set, as in the paper")
-    tolerance = selection.get("tolerance", 0.0)
-    if rule == "training" and tolerance:
-        chosen = (f"RawGrid's least input TV on a training stream of initial states among the proxies within "
-                  f"{100 * tolerance:g} % of the best RawGrid average return there")
-    elif rule == "training" and "input_tv" in selection and "tolerance" not in selection:
-        chosen = ("RawGrid's least input TV on a training stream of initial states among the proxies within "
-                  "the rate tolerance of the best average return there")
+    chosen = _chosen_by(results.selection or {})
     lines = [
         f"# {b}: {len(results.proxies)} proxies, {results.n_sims} simulations per evaluation set",
         "",

@@ -193,7 +193,7 @@ def _choose_rates(plant, policies: dict, X_train: np.ndarray, rate: _Rate) -> tu
     for m, policy in policies.items():
         runs = [simulate(plant, rate_penalised(policy, lam, rate.scale, rate.norm), X_train) for lam in rate.candidates]
         choice = choose_rate(rate.candidates, [float(np.mean(r.returns)) for r in runs],
-                             [float(np.mean(np.sum(r.input_total_variation / span, axis=1))) for r in runs],
+                             [r.scaled_input_tv(span) for r in runs],
                              rate.tolerance)
         choices[m], returns[m] = choice, runs[choice.chosen].returns
     return choices, returns
@@ -217,7 +217,7 @@ def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_r
             train = (train_returns[SELECTION_METHOD], None)
         else:
             runs = simulate(plant, policies[SELECTION_METHOD], X_train)
-            train = (runs.returns, float(np.mean(np.sum(runs.input_total_variation / action_span(plant), axis=1))))
+            train = (runs.returns, runs.scaled_input_tv(action_span(plant)))
     return evals, train, choices
 
 

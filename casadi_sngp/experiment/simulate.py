@@ -38,6 +38,11 @@ class Trajectories:
         dimension (units of u per second), shape (n, n_u)."""
         return input_total_variation(self.actions, self.ts)
 
+    def scaled_input_tv(self, span) -> float:
+        """The input TV the rate penalty and the proxy choice compare: per run, Σ over action dimensions
+        of TV/span (``span``: the action box's extent), averaged over the runs."""
+        return float(np.mean(np.sum(self.input_total_variation / span, axis=1)))
+
     @property
     def input_switches(self) -> np.ndarray:
         """Steps at which the input changes (in any dimension), per run, shape (n,)."""
