@@ -209,46 +209,32 @@ _POLICY_METHODS = {"raw": "Raw", "rawgrid": "RawGrid", "hybrid": "Hybrid", "hybr
 
 def _controller(args) -> int:
     """``casadi-sngp controller RUN_DIR --policy KIND``: the run's best proxy as csngp_controller.c/.h."""
-    import json
     from pathlib import Path
 
     from ._checks import check_output_dir
-    from .experiment.config import ReproduceConfig
-    from .experiment.reproduce import run_training_set
-    from .experiment.results import load_results
-    from .plants import PLANTS
+    from .experiment.run import Run, _PlantNotBuiltIn
     from .policy.c_controller import POLICY_KINDS, controller_for
-    from .value import ValueFunction
 
     if args.policy not in POLICY_KINDS:
         raise ValueError(f"unknown policy {args.policy!r}; choose one of {', '.join(POLICY_KINDS)}")
-    run = Path(args.run_dir)
-    if not run.is_dir():
-        raise ValueError(f"{str(run)!r} is not a run directory")
-    out = check_output_dir(args.output if args.output is not None else run / f"controller_{args.policy}")
-    for name in ("results.json", "best_proxy.json", "value_function.npz"):
-        if not (run / name).is_file():
-            raise ValueError(f"{str(run)!r} has no {name}: not a complete run directory")
-    results = load_results(run / "results.json")
-    cfg = ReproduceConfig.from_dict(results.config)
-    proxy = load_proxy_file(run / "best_proxy.json")
-    if args.plant is None and results.benchmark not in PLANTS:
-        raise ValueError(f"the run is of plant {results.benchmark!r}, which is not built in: give --plant MODULE:FACTORY")
-    plant = load_plant(args.plant or results.benchmark)
-    if plant.name != results.benchmark:
-        raise ValueError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
-    # with the plant: the value function must have been computed for it (domain, actions, parameters)
-    vf = ValueFunction.load(run / "value_function.npz", plant)
-    # the controller embeds this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
-    if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
-        raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{str(run_dir)!r} is not a run directory")
+    out = check_output_dir(args.output if args.output is not None else run_dir / f"controller_{args.policy}")
+    # Run.load checks the files against each other and the plant (name, parameters, V̂'s plant)
+    try:
+        run = Run.load(run_dir, plant=None if args.plant is None else load_plant(args.plant))
+    except _PlantNotBuiltIn as exc:
+        raise ValueError(f"the run is of plant {exc.plant_name!r}, which is not built in: give --plant "
+                         "MODULE:FACTORY") from None
+    cfg, results = run.config, run.results
     # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
     # the λ the run evaluated this policy of its best proxy with (chosen on the training stream by auto)
     rate_penalty = results.best_proxy.rate_penalty(_POLICY_METHODS[args.policy], results.config)
     needs_training = args.policy.startswith("hybrid") or rate_penalty > 0
-    source, header = controller_for(plant, proxy, args.policy, vf, grid_points=cfg.grid_points, rate_penalty=rate_penalty,
-                                    rate_norm=cfg.rate_norm,
-                                    training_set=run_training_set(plant, vf, cfg) if needs_training else None)
+    source, header = controller_for(run.plant, run.best_proxy, args.policy, run.value_function,
+                                    grid_points=cfg.grid_points, rate_penalty=rate_penalty, rate_norm=cfg.rate_norm,
+                                    training_set=run.training_set if needs_training else None)
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)

@@ -13,7 +13,8 @@ import casadi_sngp.experiment.reproduce as reproduce_module
 from casadi_sngp import _json
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.evaluate import evaluate_policy
-from casadi_sngp.experiment.reproduce import _policies, reproduce, run_training_set, training_starts
+from casadi_sngp.experiment.run import build_policies
+from casadi_sngp.experiment.reproduce import reproduce, run_training_set, training_starts
 from casadi_sngp.experiment.results import METHODS, ExperimentResults, validate_results
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.policy import BaselinePolicy, action_grid, rate_penalised
@@ -171,7 +172,7 @@ def test_every_method_of_every_proxy_and_ablation_records_its_choice(auto_run):
     chosen = set()
     for ev, record in zip(run.evolved, run.results.proxies):
         assert set(record.rate_choices) == set(METHODS)
-        plain = _policies(plant, vf, training.states, ev.proxy, ev.fitted, fine)
+        plain = build_policies(plant, vf, training, ev.proxy, fitted=ev.fitted)
         a = proxy_scale(training, ev.proxy)
         for m, choice in record.rate_choices.items():
             assert choice.lambdas == lambdas and choice.tolerance == 0.05

@@ -15,16 +15,12 @@ import sympy
 
 from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path, load_checkpoint
 from casadi_sngp.experiment.evaluate import evaluate_policy
-from casadi_sngp.experiment.reproduce import ReproduceConfig
-from casadi_sngp.experiment.results import ProxyRecord, validate_results
-from casadi_sngp.plants import get_plant
-from casadi_sngp.policy import BaselinePolicy, HybridPolicy, action_grid, rate_penalised
+from casadi_sngp.experiment import Run
+from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_of, smoothest_within
-from casadi_sngp.proxy.calibration import proxy_scale
-from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy
-from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
+from casadi_sngp.value import fuzzy_v_iteration
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
@@ -47,29 +43,29 @@ def _close(actual, expected, what, rtol=1e-9, atol=1e-9):
 def shipped(request):
     name = request.param
     folder = MODELS / name
+    run = Run.load(folder)
+    assert run.plant.name == FOLDERS[name]
     results = validate_results(json.loads((folder / "results.json").read_text()))
-    plant = get_plant(FOLDERS[name])
-    vf = ValueFunction.load(folder / "value_function.npz")
-    cfg = ReproduceConfig.from_dict(results["config"])
-    ts = make_training_set(plant, vf, weighting=cfg.weighting)
-    return name, folder, results, plant, vf, ts, cfg
+    return name, folder, results, run
 
 
 def test_value_function_is_what_v_iteration_computes(shipped):
-    _, _, _, plant, vf, _, _ = shipped
-    fresh = fuzzy_v_iteration(plant)
-    assert fresh.iterations == vf.iterations
-    _close(fresh.theta, vf.theta, "θ of V̂", rtol=1e-12, atol=1e-12)
+    *_, run = shipped
+    fresh = fuzzy_v_iteration(run.plant)
+    assert fresh.iterations == run.value_function.iterations
+    _close(fresh.theta, run.value_function.theta, "θ of V̂", rtol=1e-12, atol=1e-12)
 
 
 def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipped):
-    _, folder, results, plant, _, ts, cfg = shipped
+    _, folder, results, run = shipped
+    ts, cfg = run.training_set, run.config
     for k, p in enumerate(results["proxies"]):
         proxy = Proxy.from_dict(p["expression_graph"])
         fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
         assert fitted.mean() == p["coverage"], f"proxy {k}"
     best = results["proxies"][results["best"]]
     assert Proxy.load(folder / "best_proxy.json").to_dict() == best["expression_graph"]
+    assert run.best_proxy.to_dict() == best["expression_graph"]
     if cfg.select == "paper":
         assert results["best"] == int(np.argmax([p["methods"]["HybridGrid"]["average_pr"] for p in results["proxies"]]))
     elif cfg.rate_auto:
@@ -91,18 +87,14 @@ def test_every_proxy_reproduces_its_coverage_and_the_best_file_is_the_best(shipp
 
 
 def test_closed_loop_returns_are_reproduced(shipped):
-    _, _, results, plant, vf, ts, cfg = shipped
-    X = np.array(results["initial_states"][:6])
-    base = evaluate_policy(plant, BaselinePolicy(plant, vf), X)
+    _, _, results, run = shipped
+    X = run.evaluation_states[:6]
+    policies = run.policies()  # the run's grid, fitted flags on its training set and recorded λ
+    base = evaluate_policy(run.plant, policies["Baseline"], X)
     _close(base.returns, results["baseline"]["returns"][:6], "Baseline returns")
     best = results["proxies"][results["best"]]
-    proxy = Proxy.from_dict(best["expression_graph"])
-    fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)
-    hg = HybridPolicy(plant, proxy, vf, ts.states, fitted, actions=action_grid(plant, cfg.grid_points))
-    if cfg.rated:  # with the λ HybridGrid ran with, against the proxy's scale on the run's training set
-        lam = ProxyRecord.from_dict(best).rate_penalty("HybridGrid", results["config"])
-        hg = rate_penalised(hg, lam, proxy_scale(ts, proxy), cfg.rate_norm)
-    _close(evaluate_policy(plant, hg, X).returns, best["methods"]["HybridGrid"]["returns"][:6], "HybridGrid returns")
+    _close(evaluate_policy(run.plant, policies["HybridGrid"], X).returns, best["methods"]["HybridGrid"]["returns"][:6],
+           "HybridGrid returns")
     # the ceiling started from these two runs, so it is never below either
     for ceiling, b, h in ((results["ceiling"], results["baseline"], best["methods"]["HybridGrid"]),
                           (results["ceiling"]["heldout"], results["baseline"]["heldout"], best["methods"]["HybridGrid"]["heldout"])):
@@ -110,9 +102,9 @@ def test_closed_loop_returns_are_reproduced(shipped):
 
 
 def test_checkpoints_match_the_run_so_rerunning_skips_the_evolution(shipped):
-    _, folder, results, plant, _, ts, cfg = shipped
+    _, folder, results, run = shipped
     for k, p in enumerate(results["proxies"]):
-        ev = load_checkpoint(checkpoint_path(folder, k), checkpoint_key(cfg, plant, p["seed"]), ts)
+        ev = load_checkpoint(checkpoint_path(folder, k), checkpoint_key(run.config, run.plant, p["seed"]), run.training_set)
         assert ev is not None, f"checkpoint {k} does not belong to the shipped run"
         # the loader recomputes the fitness with the installed NumPy, whose sums may differ from the
         # writer's in the last bit; it accepts 1e-12 relative, and so does this test

@@ -6,6 +6,8 @@
 """
 
 from .optimal_control import OptimalControlResult, optimal_control
+from .run import Run, build_policies
 from .simulate import Trajectories, horizon_steps, sample_initial_states, simulate
 
-__all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps", "optimal_control", "OptimalControlResult"]
+__all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps", "optimal_control", "OptimalControlResult",
+           "Run", "build_policies"]

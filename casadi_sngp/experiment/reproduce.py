@@ -24,7 +24,6 @@ from .._checks import check_output_dir
 from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
-from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from ..policy.rate_penalty import RateChoice, auto_rate_factors, choose_rate, rate_candidates, rate_penalised, smoothest_of, smoothest_within
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
@@ -39,6 +38,7 @@ from .config import ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
+from .run import build_policies
 from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary, run_environment
 from .simulate import Trajectories, sample_initial_states, simulate
 
@@ -144,21 +144,19 @@ def _remove_checkpoints(out: Path, keep: set[int]) -> None:
         print(f"removed {removed} checkpoint file(s) of other settings from {folder}", file=sys.stderr)
 
 
-def _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate: "_Rate | None" = None,
+def _policies(plant, vf, training, proxy, fitted, grid_points, rate: "_Rate | None" = None,
               choices: dict[str, RateChoice] | None = None) -> dict:
-    """The four policies of one proxy, by method (:data:`METHODS`), with the run-time input-rate penalty
-    of ``rate`` (:mod:`casadi_sngp.policy.rate_penalty`; None: none) — λ = ``choices[method].weight``
-    where given (chosen by ``auto``), else ``rate.weight``."""
-    policies = {
-        "Raw": RawPolicy(plant, proxy),
-        "RawGrid": RawPolicy(plant, proxy, actions=fine_actions),
-        "Hybrid": HybridPolicy(plant, proxy, vf, training_states, fitted),
-        "HybridGrid": HybridPolicy(plant, proxy, vf, training_states, fitted, actions=fine_actions),
-    }
-    if rate is None:
-        return policies
-    return {m: rate_penalised(p, rate.weight if choices is None else choices[m].weight, rate.scale, rate.norm)
-            for m, p in policies.items()}
+    """The four policies of one proxy, by method (:data:`METHODS`; :func:`build_policies`), with the
+    run-time input-rate penalty of ``rate`` (None: none) — λ = ``choices[method].weight`` where given
+    (chosen by ``auto``), else ``rate.weight``."""
+    weights = None
+    if rate is not None:
+        weights = rate.weight if choices is None else {m: c.weight for m, c in choices.items()}
+    policies = build_policies(plant, vf, training, proxy, grid_points=grid_points, rate=weights,
+                              rate_norm=rate.norm if rate is not None else "l2",
+                              scale=rate.scale if rate is not None else None, fitted=fitted)
+    del policies["Baseline"]  # evaluated once per run, not per proxy
+    return policies
 
 
 @dataclass(frozen=True)
@@ -199,16 +197,16 @@ def _choose_rates(plant, policies: dict, X_train: np.ndarray, rate: _Rate) -> tu
     return choices, returns
 
 
-def _evaluate_proxy(plant, vf, training_states, proxy, fitted, X_all, baseline_returns, fine_actions,
+def _evaluate_proxy(plant, vf, training, proxy, fitted, X_all, baseline_returns, grid_points,
                     keep_grid_runs: bool, X_train=None, rate: _Rate | None = None, select: bool = True):
     """Every method of one proxy on every initial state; (with ``X_train`` and ``select``) the selection
     method's returns on the training starts; (with ``rate`` ``auto``, which needs ``X_train``) how each
     method's λ was chosen there, else None. A pure function: runs on a worker."""
     choices = None
     if rate is not None and rate.weight is None:
-        choices, train_returns = _choose_rates(plant, _policies(plant, vf, training_states, proxy, fitted, fine_actions),
+        choices, train_returns = _choose_rates(plant, _policies(plant, vf, training, proxy, fitted, grid_points),
                                                X_train, rate)
-    policies = _policies(plant, vf, training_states, proxy, fitted, fine_actions, rate, choices)
+    policies = _policies(plant, vf, training, proxy, fitted, grid_points, rate, choices)
     evals = {m: evaluate_policy(plant, p, X_all, baseline_returns, keep=keep_grid_runs and m == "HybridGrid")
              for m, p in policies.items()}
     train = None
@@ -316,19 +314,18 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
 
     t0 = time.perf_counter()
     base = evaluate_policy(plant, BaselinePolicy(plant, vf), X_all, keep=cfg.ceiling)
-    fine = action_grid(plant, cfg.grid_points)
     # the training stream: where --select training compares the proxies and --rate-penalty auto chooses λ
     needs_train = cfg.select == "training" or cfg.rate_auto
     X_train = training_starts(plant, cfg.training_sims, cfg.seed) if needs_train else None
     # the ceiling starts from the best proxy's HybridGrid runs: keep them rather than simulate again
     evaluated = run_tasks(
         _evaluate_proxy,
-        [(plant, vf, training.states, ev.proxy, ev.fitted, X_all, base.returns, fine, cfg.ceiling, X_train,
+        [(plant, vf, training, ev.proxy, ev.fitted, X_all, base.returns, cfg.grid_points, cfg.ceiling, X_train,
           _rate(cfg, training, ev.proxy), cfg.select == "training") for ev in evolved],
         workers=workers, progress=cfg.progress, desc="evaluating")
     evaluations = [e for e, _, _ in evaluated]
     records = [_proxy_record(ev, evals, split, choices) for ev, (evals, _, choices) in zip(evolved, evaluated)]
-    ablations = _ablations(plant, vf, training, X_all, base.returns, fine, split, workers, cfg, X_train)
+    ablations = _ablations(plant, vf, training, X_all, base.returns, split, workers, cfg, X_train)
     timings["evaluation"] = time.perf_counter() - t0
 
     if cfg.select == "training":
@@ -358,7 +355,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
         t0 = time.perf_counter()
         ceiling = _ceiling(plant, X_all, base, evaluations[best]["HybridGrid"].trajectories, split, cfg, workers)
         timings["ceiling"] = time.perf_counter() - t0
-    showcase = _showcase(plant, vf, training.states, evolved[best], fine, X_eval, records[best],
+    showcase = _showcase(plant, vf, training, evolved[best], cfg.grid_points, X_eval, records[best],
                          _rate(cfg, training, evolved[best].proxy))
     timings["total"] = time.perf_counter() - t_start
     results = ExperimentResults(
@@ -386,7 +383,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
     return ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
 
 
-def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, workers: Workers,
+def _ablations(plant, vf, training, X_all, baseline_returns, split: int, workers: Workers,
                cfg: ReproduceConfig, X_train=None) -> dict:
     """The trivial proxies (:mod:`casadi_sngp.proxy.trivial`) under the same four policies (and rate penalty)."""
     from ..export.sympy import to_sympy
@@ -395,7 +392,7 @@ def _ablations(plant, vf, training, X_all, baseline_returns, fine, split: int, w
     flags = {name: fitted_flags(training.proxy_scores(p), training.best) for name, p in proxies.items()}
     rates = _ablation_rates(cfg, training, proxies)
     evaluated = run_tasks(
-        _evaluate_proxy, [(plant, vf, training.states, p, flags[name], X_all, baseline_returns, fine, False, X_train,
+        _evaluate_proxy, [(plant, vf, training, p, flags[name], X_all, baseline_returns, cfg.grid_points, False, X_train,
                            rates[name], False) for name, p in proxies.items()],
         workers=workers, progress=False)
     out = {}
@@ -414,13 +411,13 @@ def _ablation_rates(cfg: ReproduceConfig, training, proxies: dict) -> dict:
     return {name: _rate(cfg, training, p, warn=False) for name, p in proxies.items()}
 
 
-def _showcase(plant, vf, training_states, best: EvolvedProxy, fine_actions, X_eval, record: ProxyRecord,
+def _showcase(plant, vf, training, best: EvolvedProxy, grid_points, X_eval, record: ProxyRecord,
               rate: _Rate | None = None) -> dict[str, Trajectories]:
     """Baseline, RawGrid and HybridGrid (with the λ they were evaluated with) from the evaluation state
     where the Baseline does worst relative to HybridGrid: where the difference shows."""
     k = int(np.argmax(record.methods["HybridGrid"].evaluation.pr))
     x0 = X_eval[k : k + 1]
-    policies = _policies(plant, vf, training_states, best.proxy, best.fitted, fine_actions, rate, record.rate_choices)
+    policies = _policies(plant, vf, training, best.proxy, best.fitted, grid_points, rate, record.rate_choices)
     return {"Baseline": simulate(plant, BaselinePolicy(plant, vf), x0),
             **{m: simulate(plant, policies[m], x0) for m in ("RawGrid", "HybridGrid")}}
 

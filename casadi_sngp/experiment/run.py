@@ -1,0 +1,246 @@
+"""A stored run (a directory written by :func:`~casadi_sngp.experiment.reproduce` or ``design``) as one
+object, and the one function that builds the policies of a proxy.
+
+:meth:`Run.load` reads ``results.json``, ``best_proxy.json`` and ``value_function.npz`` of a run
+directory and checks them against each other and against the plant; :meth:`Run.policies` gives the
+Baseline and the four proxy policies exactly as the run evaluated them (its grid, the Hybrid flags on
+its own training set, the rate penalty it recorded). :func:`build_policies` is what
+:func:`~casadi_sngp.experiment.reproduce` itself builds them with.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from ..plants.plant import Plant
+from ..policy.base import Policy
+from ..policy.baseline import BaselinePolicy
+from ..policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
+from ..policy.rate_penalty import rate_penalised
+from ..proxy.calibration import proxy_scale
+from ..proxy.fitness import fitted_flags
+from ..proxy.proxy import Proxy
+from ..value.value_function import ValueFunction
+from .config import ReproduceConfig
+from .results import METHODS, ExperimentResults, ProxyRecord, load_results
+
+__all__ = ["Run", "build_policies", "RUN_FILES"]
+
+#: the files a complete run directory holds (besides its reports, figures and checkpoints)
+RUN_FILES = ("results.json", "best_proxy.json", "value_function.npz")
+
+
+class _PlantNotBuiltIn(ValueError):
+    """The run is of a plant that is not built in and none was given (the CLI words its own hint)."""
+
+    def __init__(self, name: str):
+        super().__init__(f"the run is of plant {name!r}, which is not built in: give its Plant "
+                         "(Run.load(directory, plant=...))")
+        self.plant_name = name
+
+
+def build_policies(plant: Plant, value_function: ValueFunction, training_set, proxy, *,
+                   grid_points: int | tuple[int, ...] = 11, rate: float | Mapping[str, float] | None = None,
+                   rate_norm: str = "l2", scale: float | None = None, fitted: np.ndarray | None = None
+                   ) -> dict[str, Policy]:
+    """The Baseline and the four policies of ``proxy``, by method name.
+
+    Parameters
+    ----------
+    plant, value_function
+        The plant and its V̂ (the Baseline, and the Hybrid policies' fallback).
+    training_set : ProxyTrainingSet
+        The run's training set (:func:`~casadi_sngp.experiment.reproduce.run_training_set`): the Hybrid
+        policies fall back to V̂ on its states where ``proxy`` does not fit them, and the rate penalty's
+        proxy scale is measured on it.
+    proxy : Proxy
+        The proxy the Raw, RawGrid, Hybrid and HybridGrid policies use.
+    grid_points : int or tuple of int
+        Points per action dimension of RawGrid's and HybridGrid's action grid (:func:`action_grid`).
+    rate : float or mapping, optional
+        The run-time input-rate penalty λ of the four proxy policies (never the Baseline's): one number
+        for all, or one per method (missing methods: none). None or 0: no penalty.
+    rate_norm : {"l2", "l1"}
+        The rate penalty's norm.
+    scale : float, optional
+        The proxy's scale a of the rate penalty (default :func:`~casadi_sngp.proxy.calibration.proxy_scale`
+        on ``training_set``; only computed when a λ is nonzero).
+    fitted : ndarray of bool, optional
+        The Hybrid policies' fitted flags on ``training_set.states`` (default: where ``proxy``'s best
+        action class is RHS's, :func:`~casadi_sngp.proxy.fitness.fitted_flags`).
+
+    Returns
+    -------
+    dict
+        ``{"Baseline", "Raw", "RawGrid", "Hybrid", "HybridGrid"}`` → :class:`~casadi_sngp.policy.Policy`.
+    """
+    if fitted is None:
+        fitted = fitted_flags(training_set.proxy_scores(proxy), training_set.best)
+    fine = action_grid(plant, grid_points)
+    policies: dict[str, Policy] = {
+        "Raw": RawPolicy(plant, proxy),
+        "RawGrid": RawPolicy(plant, proxy, actions=fine),
+        "Hybrid": HybridPolicy(plant, proxy, value_function, training_set.states, fitted),
+        "HybridGrid": HybridPolicy(plant, proxy, value_function, training_set.states, fitted, actions=fine),
+    }
+    weights = dict(rate) if isinstance(rate, Mapping) else {m: (rate or 0.0) for m in METHODS}
+    unknown = sorted(set(weights) - set(METHODS))
+    if unknown:
+        raise ValueError(f"rate penalties of unknown methods {unknown}; the methods are {', '.join(METHODS)}")
+    if any(w for w in weights.values()):
+        a = proxy_scale(training_set, proxy) if scale is None else scale
+        policies = {m: rate_penalised(p, weights.get(m, 0.0), a, rate_norm) for m, p in policies.items()}
+    return {"Baseline": BaselinePolicy(plant, value_function), **policies}
+
+
+class Run:
+    """A stored run directory, loaded and checked (:meth:`load`).
+
+    Attributes
+    ----------
+    directory : Path
+        The run directory.
+    results : ExperimentResults
+        Its ``results.json``.
+    config : ReproduceConfig
+        The settings the run was computed with.
+    plant : Plant
+        The run's plant (its name and parameters are the run's).
+    value_function : ValueFunction
+        V̂ of ``value_function.npz``, computed for ``plant``.
+    best_proxy : Proxy
+        The proxy of ``best_proxy.json``: the run's chosen proxy (``results.best_proxy``).
+    """
+
+    def __init__(self, directory, results: ExperimentResults, config: ReproduceConfig, plant: Plant,
+                 value_function: ValueFunction, best_proxy: Proxy):
+        self.directory = Path(directory)
+        self.results = results
+        self.config = config
+        self.plant = plant
+        self.value_function = value_function
+        self.best_proxy = best_proxy
+
+    @classmethod
+    def load(cls, directory, plant: Plant | None = None) -> "Run":
+        """The run stored in ``directory``, every file checked against the others.
+
+        Parameters
+        ----------
+        directory : str or Path
+            A run directory with ``results.json``, ``best_proxy.json`` and ``value_function.npz``
+            (e.g. ``models/magman``).
+        plant : Plant, optional
+            The run's plant, for a run of a plant that is not built in (default: the built-in plant
+            named in ``results.json``). Its name and parameters must be the run's.
+
+        Raises
+        ------
+        ValueError
+            One line naming what is missing or does not match: not a directory, a missing file, a
+            damaged file, another plant or other plant parameters, a best_proxy.json that is not the
+            run's best proxy.
+        """
+        from ..plants import PLANTS, get_plant
+
+        directory = Path(directory)
+        if not directory.is_dir():
+            raise ValueError(f"{str(directory)!r} is not a run directory")
+        for name in RUN_FILES:
+            if not (directory / name).is_file():
+                raise ValueError(f"{str(directory)!r} has no {name}: not a complete run directory")
+        results = load_results(directory / "results.json")
+        config = ReproduceConfig.from_dict(results.config)
+        proxy = _load_proxy(directory / "best_proxy.json")
+        if plant is None:
+            if results.benchmark not in PLANTS:
+                raise _PlantNotBuiltIn(results.benchmark)
+            plant = get_plant(results.benchmark)
+        elif not isinstance(plant, Plant):
+            raise ValueError(f"plant must be a casadi_sngp Plant; got {type(plant).__name__}")
+        if plant.name != results.benchmark:
+            raise ValueError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
+        # with the plant: the value function must have been computed for it (domain, actions, parameters)
+        value_function = ValueFunction.load(directory / "value_function.npz", plant)
+        # the policies use this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
+        if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
+            raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
+        if proxy.to_dict() != results.best_proxy.expression_graph:
+            raise ValueError(f"{str(directory / 'best_proxy.json')!r} is not the best proxy of its results.json "
+                             f"(proxy {results.best})")
+        return cls(directory, results, config, plant, value_function, proxy)
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.directory)!r}, plant={self.plant.name!r}, best proxy {self.results.best})"
+
+    @cached_property
+    def training_set(self):
+        """The run's own training set (built on first use with the run's settings: weighting, proxy
+        inputs, input penalty, fitted actions): the Hybrid flags and the rate penalty's scale come from it."""
+        from .reproduce import run_training_set
+
+        return run_training_set(self.plant, self.value_function, self.config)
+
+    @property
+    def evaluation_states(self) -> np.ndarray:
+        """The evaluation set's initial states, shape (n, n_x)."""
+        return np.asarray(self.results.initial_states, dtype=float)
+
+    @property
+    def heldout_states(self) -> np.ndarray:
+        """The held-out set's initial states, shape (n, n_x)."""
+        return np.asarray(self.results.heldout_initial_states, dtype=float)
+
+    def proxy(self, index: int) -> Proxy:
+        """The run's proxy ``index`` (of ``results.proxies``)."""
+        return Proxy.from_dict(self._record(index).expression_graph)
+
+    def _record(self, index: int) -> ProxyRecord:
+        n = len(self.results.proxies)
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
+            raise ValueError(f"proxy index must be an integer in [0, {n}); got {index!r}")
+        return self.results.proxies[int(index)]
+
+    def policies(self, proxy: Proxy | int | None = None) -> dict[str, Policy]:
+        """The Baseline and the four policies of ``proxy`` as the run evaluated them (:func:`build_policies`
+        with the run's grid, its training set and the rate penalty it recorded for each method).
+
+        Parameters
+        ----------
+        proxy : Proxy or int, optional
+            A proxy, or the index of one of the run's proxies; default the best one. A proxy that is not
+            one of the run's gets the run's fixed λ (a run with ``rate_penalty="auto"`` chose λ per proxy:
+            it has none for another one).
+        """
+        record: ProxyRecord | None
+        if proxy is None:
+            proxy, record = self.best_proxy, self.results.best_proxy
+        elif isinstance(proxy, Proxy):
+            graph = proxy.to_dict()
+            record = next((r for r in self.results.proxies if r.expression_graph == graph), None)
+        else:
+            record = self._record(proxy)
+            proxy = Proxy.from_dict(record.expression_graph)
+        cfg = self.config
+        rate = None
+        if cfg.rated:
+            if record is None and cfg.rate_auto:
+                raise ValueError("the run chose λ per proxy (rate_penalty 'auto'): a proxy that is not one of "
+                                 "its own has no λ; give one of the run's proxies or its index")
+            rate = {m: (record.rate_penalty(m, self.results.config) if record is not None else cfg.rate_penalty)
+                    for m in METHODS}
+        return build_policies(self.plant, self.value_function, self.training_set, proxy, grid_points=cfg.grid_points,
+                              rate=rate, rate_norm=cfg.rate_norm)
+
+
+def _load_proxy(path: Path) -> Proxy:
+    """The proxy file ``path``, a one-line ``ValueError`` for a damaged one (nothing in it is executed)."""
+    try:
+        return Proxy.load(path)
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{str(path)!r} is a damaged proxy file ({type(exc).__name__}: {exc})") from exc
