@@ -13,7 +13,7 @@ from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.plants import get_plant
-from casadi_sngp.policy.rate_penalty import smoothest_of
+from casadi_sngp.experiment.selection import smoothest_of
 from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.value import ValueFunction
 

@@ -168,3 +168,17 @@ def test_cli_options_reach_the_settings(monkeypatch):
 def test_run_summary_statistics():
     s = RunSummary(returns=np.array([-4.0, -2.0, -6.0]), pr=np.array([1.0, 2.0, 0.5]))
     assert (s.average_return, s.average_pr, s.median_pr) == (-4.0, pytest.approx(3.5 / 3), 1.0)
+
+
+def test_evaluate_policy_returns_the_results_summary_type():
+    """One evaluation-summary type: what evaluate_policy returns is what results.json stores per set."""
+    import casadi_sngp.experiment.evaluate as evaluate
+    from casadi_sngp.experiment import Run
+
+    run = Run.load(Path(__file__).resolve().parent.parent / "models" / "magman")
+    summary = evaluate.evaluate_policy(run.plant, run.policies()["Baseline"], run.evaluation_states[:2], keep=True)
+    assert type(summary) is RunSummary and summary.trajectories is not None
+    assert "trajectories" not in summary.to_dict()
+    assert summary.to_dict()["returns"] == run.results.baseline.evaluation.returns[:2].tolist()
+    with pytest.warns(DeprecationWarning, match="MethodEvaluation is RunSummary"):
+        assert evaluate.MethodEvaluation is RunSummary

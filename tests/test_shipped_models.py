@@ -17,7 +17,7 @@ from casadi_sngp.experiment.checkpoint import checkpoint_key, checkpoint_path, l
 from casadi_sngp.experiment.evaluate import evaluate_policy
 from casadi_sngp.experiment import Run
 from casadi_sngp.experiment.results import validate_results
-from casadi_sngp.policy.rate_penalty import RateChoice, smoothest_of, smoothest_within
+from casadi_sngp.experiment.selection import RateChoice, smoothest_of, smoothest_within
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.value import fuzzy_v_iteration

@@ -12,11 +12,12 @@ from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import int_at_least, nonnegative_int, number, positive_int, rate_value, setting, settings_to_dict
-from ..policy.rate_penalty import AUTO_RATE_LARGEST, RATE_AUTO, RATE_NORMS
+from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import WEIGHTINGS
 from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
+from .selection import AUTO_RATE_LARGEST, RATE_AUTO
 
 __all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "BENCHMARK_DEFAULTS", "FITNESS_DEFAULTS", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
            "FIT_ACTIONS", "EXECUTION_SETTINGS"]
@@ -85,7 +86,7 @@ class ReproduceConfig:
     #: applied when the policies choose, never in the fitting (proxies and checkpoints do not change with it):
     #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README,
     #: "Input-rate penalty"); "auto" chooses λ per proxy and policy on the training stream
-    #: (casadi_sngp.policy.rate_penalty.choose_rate), since a λ does not carry over between proxies
+    #: (casadi_sngp.experiment.selection.choose_rate), since a λ does not carry over between proxies
     rate_penalty: float | str = setting(0.0, "λ >= 0 or auto: at run time, Raw, RawGrid, Hybrid and HybridGrid of the "
                                         "evolved and the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² "
                                         "(proxy scores scaled to RHS units; no penalty at the first step); never the "

@@ -2,15 +2,25 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..plants.plant import Plant
 from ..policy.base import Policy
-from .simulate import Trajectories, simulate
+from .results import RunSummary
+from .simulate import simulate
 
-__all__ = ["MethodEvaluation", "evaluate_policy", "performance_ratio"]
+__all__ = ["RunSummary", "evaluate_policy", "performance_ratio"]
+
+
+def __getattr__(name: str):
+    # MethodEvaluation had the fields of RunSummary: one type now, the old name kept for a while
+    if name == "MethodEvaluation":
+        import warnings
+
+        warnings.warn("casadi_sngp.experiment.evaluate.MethodEvaluation is RunSummary now "
+                      "(casadi_sngp.experiment.results.RunSummary)", DeprecationWarning, stacklevel=2)
+        return RunSummary
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def performance_ratio(baseline_returns: np.ndarray, method_returns: np.ndarray) -> np.ndarray:
@@ -24,30 +34,31 @@ def performance_ratio(baseline_returns: np.ndarray, method_returns: np.ndarray) 
     return pr
 
 
-@dataclass(frozen=True, eq=False)
-class MethodEvaluation:
-    returns: np.ndarray
-    pr: np.ndarray
-    trajectories: Trajectories | None = None
-    #: Σ|Δu| per second per run and action dimension, shape (n, n_u)
-    input_tv: np.ndarray | None = None
-    #: input changes per run, shape (n,)
-    switches: np.ndarray | None = None
-
-    @property
-    def average_return(self) -> float:
-        return float(np.mean(self.returns))
-
-    @property
-    def average_pr(self) -> float:
-        return float(np.mean(self.pr))
-
-
 def evaluate_policy(
     plant: Plant, policy: Policy, X0: np.ndarray, baseline_returns: np.ndarray | None = None, *, keep: bool = False
-) -> MethodEvaluation:
+) -> RunSummary:
+    """Simulate ``policy`` from every initial state and summarise the runs.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to simulate (its own reward and horizon).
+    policy : Policy
+        The policy under evaluation.
+    X0 : ndarray, shape (n, n_x)
+        The initial states.
+    baseline_returns : ndarray, shape (n,), optional
+        The Baseline's returns from the same states, for P_r (default: the policy's own, P_r = 1).
+    keep : bool
+        Keep the trajectories in the result (memory: every state and action of every run).
+
+    Returns
+    -------
+    RunSummary
+        Returns, P_r, input total variation and switches of every run (and the trajectories with ``keep``).
+    """
     traj = simulate(plant, policy, X0)
     returns = traj.returns
     pr = performance_ratio(returns if baseline_returns is None else baseline_returns, returns)
-    return MethodEvaluation(returns=returns, pr=pr, trajectories=traj if keep else None,
+    return RunSummary(returns=returns, pr=pr, trajectories=traj if keep else None,
                             input_tv=traj.input_total_variation, switches=traj.input_switches)

@@ -24,7 +24,7 @@ from .._checks import check_output_dir
 from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
-from ..policy.rate_penalty import RateChoice, auto_rate_factors, choose_rate, rate_candidates, rate_penalised, smoothest_of, smoothest_within
+from ..policy.rate_penalty import rate_penalised
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
@@ -39,6 +39,7 @@ from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
 from .run import build_policies
+from .selection import RateChoice, auto_rate_factors, choose_rate, rate_candidates, smoothest_of, smoothest_within
 from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary, run_environment
 from .simulate import Trajectories, sample_initial_states, simulate
 

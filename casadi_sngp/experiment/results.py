@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import _json
 from .._names import check_names
-from ..policy.rate_penalty import RateChoice
+from .selection import RateChoice
 
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
@@ -57,14 +57,30 @@ VERSION_1_METHODS = ("Raw", "Hybrid", "HybridGrid")
 # ----------------------------------------------------------------------------- summaries
 @dataclass(frozen=True, eq=False)
 class RunSummary:
-    """One policy on one set of initial states: the return and P_r of every run."""
+    """One policy on one set of initial states: the return and P_r of every run, and its input chattering.
+
+    What :func:`~casadi_sngp.experiment.evaluate.evaluate_policy` returns, and each set's entry of a
+    method in ``results.json`` (:meth:`to_dict`; the trajectories are never written).
+
+    Parameters
+    ----------
+    returns : ndarray, shape (n,)
+        The discounted return of every run.
+    pr : ndarray, shape (n,)
+        P_r = return(Baseline) / return(policy) of every run (> 1: better than the Baseline).
+    input_tv : ndarray, shape (n, n_u), optional
+        Input total variation Σ|Δu| per second, per run and action dimension (results version 2).
+    switches : ndarray, shape (n,), optional
+        Input changes per run.
+    trajectories : Trajectories, optional
+        The closed-loop runs themselves (``evaluate_policy(..., keep=True)``; not stored in results.json).
+    """
 
     returns: np.ndarray
     pr: np.ndarray
-    #: input chattering (version 2): Σ|Δu| per second, per run and action dimension (n, n_u)
     input_tv: np.ndarray | None = None
-    #: input changes per run (n,)
     switches: np.ndarray | None = None
+    trajectories: Any = field(default=None, repr=False)
 
     @property
     def average_input_tv(self) -> list[float] | None:
@@ -122,7 +138,7 @@ class SplitSummary:
 
     @classmethod
     def of(cls, evaluation, at: int) -> "SplitSummary":
-        """From a :class:`~casadi_sngp.experiment.evaluate.MethodEvaluation` (returns, P_r, chattering)."""
+        """From a :class:`RunSummary` of both sets, the first ``at`` runs the evaluation set (its trajectories dropped)."""
         return cls.split(evaluation.returns, evaluation.pr, at, evaluation.input_tv, evaluation.switches)
 
     def to_dict(self) -> dict[str, Any]:
