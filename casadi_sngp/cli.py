@@ -217,7 +217,7 @@ def _controller(args) -> int:
     from .experiment.reproduce import run_training_set
     from .experiment.results import load_results
     from .plants import PLANTS
-    from .policy.c_controller import POLICY_KINDS, controller_for
+    from .controller import POLICY_KINDS, controller_for
     from .value import ValueFunction
 
     if args.policy not in POLICY_KINDS:

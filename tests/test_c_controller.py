@@ -1,4 +1,4 @@
-"""The standalone C controller (casadi_sngp.policy.c_controller, `casadi-sngp controller`): compiled with
+"""The standalone C controller (casadi_sngp.controller, `casadi-sngp controller`): compiled with
 the system C compiler, it chooses the Python policy's action, state for state, on both shipped runs.
 
 Exact equality is the goal. The one excuse allowed is a tie: a state where the Python scores' two best
@@ -20,7 +20,7 @@ from casadi_sngp.cli import main
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.results import load_results
 from casadi_sngp.plants import get_plant
-from casadi_sngp.policy.c_controller import DECLARATION, controller_for, fitted_training_flags, generate_controller
+from casadi_sngp.controller import DECLARATION, controller_for, fitted_training_flags, generate_controller
 from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_grid
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.sngp.expression import Expression, ExprNode
@@ -258,3 +258,44 @@ def test_cli_controller_of_a_state_action_run_takes_the_runs_own_training_set(tm
     assert main(["controller", str(tmp_path / "run"), "--policy", "hybridgrid", "-o", str(tmp_path / "c")]) == 0
     source, _ = controller_for(plant, run.best.proxy, "hybridgrid", vf, grid_points=cfg.grid_points, training_set=own)
     assert (tmp_path / "c" / "csngp_controller.c").read_text() == source
+
+
+# ------------------------------------------------------------------------------------------ the templates
+def test_templates_are_package_data_found_from_an_installed_layout(tmp_path):
+    """What a wheel installs: the package's modules plus the files pyproject.toml declares as package
+    data. The controller's C comes from its template files through importlib.resources, so a copy of
+    exactly those files, away from the checkout, generates the same controller."""
+    import os
+    import sys
+    import tomllib
+
+    import casadi_sngp
+    from casadi_sngp.controller import TEMPLATES, template
+
+    checkout = Path(casadi_sngp.__file__).resolve().parent.parent
+    package_data = tomllib.loads((checkout / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    site = tmp_path / "site"
+    files = [p for p in (checkout / "casadi_sngp").rglob("*.py") if "__pycache__" not in p.parts]
+    files += [p for pkg, globs in package_data.items() for g in globs for p in (checkout / pkg.replace(".", "/")).glob(g)]
+    for path in files:
+        (site / path.relative_to(checkout)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, site / path.relative_to(checkout))
+    assert {p.name for p in (site / "casadi_sngp" / "controller" / "templates").iterdir()} == set(TEMPLATES)
+    script = (
+        "import sys, casadi_sngp.controller as c\n"
+        "from casadi_sngp.plants import get_plant\n"
+        "from casadi_sngp.proxy.proxy import Proxy\n"
+        "assert c.__file__.startswith(sys.argv[1]), c.__file__\n"
+        "src, hdr = c.controller_for(get_plant('magman'), Proxy.load(sys.argv[2]), 'rawgrid')\n"
+        "sys.stdout.write(src + '\\f' + hdr)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    out = subprocess.run([sys.executable, "-c", script, str(site), str(MODELS / "magman" / "best_proxy.json")],
+                         capture_output=True, text=True, check=True, env=env, cwd=tmp_path).stdout
+    source, header = controller_for(get_plant("magman"), Proxy.load(MODELS / "magman" / "best_proxy.json"), "rawgrid")
+    assert out == source + "\f" + header
+    # the templates hold the fixed C: the generated file is the template with its placeholders filled
+    assert "${" not in source and "${" not in header
+    assert template("controller.c.in").template.splitlines()[0].startswith("/* csngp_controller: the ${kind} policy")
+    with pytest.raises(ValueError, match="template"):
+        template("controller.py")

@@ -3,17 +3,18 @@ Python RatePenaltyPolicy's action at every step of a closed-loop run (u_prev = N
 Ties are excused as in tests/test_c_controller.py (two best penalised scores within a relative 1e-12)."""
 
 import ctypes
+import subprocess
 
 import numpy as np
 import pytest
-from test_c_controller import MODELS, TIE_RTOL, compile_controller, needs_cc
+from test_c_controller import CC, MODELS, TIE_RTOL, compile_controller, needs_cc
 
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.results import load_results
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import HybridPolicy, RatePenaltyPolicy, RawPolicy, action_grid
-from casadi_sngp.policy.c_controller import DECLARATION, DECLARATION_RATE, controller_for, fitted_training_flags
+from casadi_sngp.controller import DECLARATION, DECLARATION_RATE, controller_for, fitted_training_flags
 from casadi_sngp.proxy import Proxy, make_training_set
 from casadi_sngp.proxy.calibration import proxy_scale
 from casadi_sngp.policy.rate_penalty import rate_cost
@@ -138,7 +139,11 @@ def test_c_rate_controller_refuses_non_finite_previous_action_and_keeps_the_plai
     assert _call(fn, x, np.full(plant.n_actions, np.nan), plant.n_actions)[0] == 1
     assert _call(fn, x, None, plant.n_actions)[0] == 0
     plain, plain_header = controller_for(plant, proxy, "raw")
-    assert DECLARATION in plain_header and "u_prev" not in plain
+    assert DECLARATION in plain_header and DECLARATION in plain and DECLARATION_RATE not in plain
+    # the template's rate-penalty code is switched off: after the preprocessor nothing reads u_prev
+    (tmp_path / "plain.c").write_text(plain)
+    expanded = subprocess.run([CC, "-E", "-P", str(tmp_path / "plain.c")], capture_output=True, text=True, check=True)
+    assert "csngp_controller(const double *x, double *u)" in expanded.stdout and "u_prev" not in expanded.stdout
 
 
 def test_bad_rate_penalty_for_the_controller(shipped):

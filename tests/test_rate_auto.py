@@ -232,7 +232,7 @@ def test_auto_is_a_pure_function_of_the_seed_whatever_the_jobs(auto_run, tmp_pat
 
 def test_the_controller_takes_the_chosen_lambda_of_its_policy(auto_run, tmp_path):
     from casadi_sngp.cli import main
-    from casadi_sngp.policy.c_controller import DECLARATION, DECLARATION_RATE
+    from casadi_sngp.controller import DECLARATION, DECLARATION_RATE
 
     run, out = auto_run
     best = run.results.best_proxy

@@ -275,7 +275,7 @@ def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypat
     assert "Input-rate penalty" not in format_table(first.results)
     # the run's C controller takes the previous action
     from casadi_sngp.cli import main
-    from casadi_sngp.policy.c_controller import DECLARATION_RATE
+    from casadi_sngp.controller import DECLARATION_RATE
 
     assert main(["controller", str(tmp_path), "--policy", "rawgrid", "-o", str(tmp_path / "c")]) == 0
     assert DECLARATION_RATE in (tmp_path / "c" / "csngp_controller.h").read_text()

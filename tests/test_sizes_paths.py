@@ -94,7 +94,7 @@ def _blocker(tmp_path) -> Path:
     ],
 )
 def test_every_command_checks_its_output_path_before_computing(no_work, tmp_path, capsys, monkeypatch, argv, match):
-    import casadi_sngp.policy.c_controller as c_controller
+    import casadi_sngp.controller as c_controller
 
     monkeypatch.setattr(c_controller, "controller_for", lambda *a, **k: pytest.fail("work started"))
     fill = {"blocker": _blocker(tmp_path), "tmp": tmp_path, "repo": REPO}

@@ -70,11 +70,27 @@ def _comment_safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_ .,:;()+\-\[\]=<>'\"!?#$%&^~|@{}]", "?", text).replace("*/", "*?")
 
 
-def to_c(model, *, name: str = "proxy", fold_constants: bool = True) -> str:
+def to_c(model, *, name: str = "proxy", fold_constants: bool = True, static: bool = False) -> str:
     """C99 source defining ``double name(const double *x)`` (see the module docstring).
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its ``expression_``)
+        or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    name : str
+        The C function's name: a valid, non-reserved C identifier.
+    fold_constants : bool
+        Compute constant sub-expressions once, in Python, and print their values.
+    static : bool
+        Define the function ``static`` (internal linkage), for a translation unit that uses it itself,
+        as the C controller does.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     expr = as_expression(model)
     if (
         not isinstance(name, str)
@@ -95,7 +111,7 @@ def to_c(model, *, name: str = "proxy", fold_constants: bool = True) -> str:
         + " */",
         "#include <math.h>",
         "",
-        f"double {name}(const double *x)",
+        f"{'static ' if static else ''}double {name}(const double *x)",
         "{",
     ]
     if not expr.variables or all(expr.nodes[i].op != "var" for i in reachable_nodes(expr, consts) if i not in consts):

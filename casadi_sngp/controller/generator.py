@@ -1,0 +1,387 @@
+"""A standalone C controller: one proxy policy as a self-contained C99 file plus a header.
+
+:func:`generate_controller` writes the translation unit of ::
+
+    int csngp_controller(const double *x, double *u);   /* state in, action out (physical units) */
+
+which returns 0 and writes the action to ``u``, or returns 1 and leaves ``u`` untouched when a state
+component is not finite. With a run-time input-rate penalty λ > 0 (``rate_penalty``,
+:mod:`casadi_sngp.policy.rate_penalty`) it takes the previous action as well::
+
+    int csngp_controller(const double *x, const double *u_prev, double *u);
+
+``u_prev == NULL`` is the first step (no penalty: the unpenalised policy's action); otherwise every
+candidate's score in RHS units (``scale`` · P where the proxy decides, RHS where the Baseline does)
+loses λ‖(u − u_prev)/span‖², as :class:`~casadi_sngp.policy.RatePenaltyPolicy` computes it; a
+non-finite ``u_prev`` component returns 1 like a non-finite state.
+
+The C is fixed text in the package's template files (``casadi_sngp/controller/templates/controller.c.in``
+and ``controller.h.in``, :class:`string.Template` placeholders); this module fills in the data: sizes,
+tables of numbers, switches (``#define CSNGP_HYBRID 1`` ...) and two generated pieces:
+
+* the plant's transition f(x, u) (RK4 with the wrap/clip/stop boundary rules) and reward r(x, u, x'),
+  CasADi's ``CodeGenerator`` output for ``plant.transition`` / ``plant.reward_function``, included
+  verbatim (the same generated code the compiled batch of :mod:`casadi_sngp.plants._batched` runs).
+  CasADi marks its entry points ``CASADI_SYMBOL_EXPORT``; the template defines that macro as ``static``
+  (its documented purpose: the linkage of the entry points), so nothing is cut out of CasADi's output;
+* the proxy P (:func:`casadi_sngp.export.c.to_c`, ``static``).
+
+The file needs only ``<math.h>`` (link with ``-lm``); only ``csngp_controller`` is visible to the linker
+(CasADi's small math helpers, such as ``csngp__fmin``, have its own ``csngp__`` prefix and, under GCC
+and Clang, hidden visibility). The template holds
+
+* the candidate actions and the argmax over them (first maximum wins; a NaN score wins where it first
+  occurs, both like ``numpy.argmax``);
+* for the Hybrid kinds: per training-grid cell whether the proxy decides (the fitted flag of the
+  nearest training state), the nearest cell found per dimension in HybridPolicy's scaled coordinates
+  (periodic on wrapping dimensions), and the Baseline's RHS = r + γ V̂(f(x, u)) with V̂ the multilinear
+  interpolation of θ, written in the operation order of :meth:`casadi_sngp.value.basis.Grid.basis`
+  so the value agrees bit for bit.
+
+With ``-ffp-contract=off`` (no fused multiply-add; and no ``-ffast-math``) the controller chooses the
+same action as the Python policy except where two candidates' scores are within a few ulps (NumPy's
+``sin``/``exp``/``log`` may differ from libm's by an ulp); ``tests/test_c_controller.py`` measures it.
+
+The nearest-training-state decision of a HybridPolicy is a k-d tree query; on a grid it is separable
+per dimension, so the C code scans each (scaled) axis and looks the cell's flag up. The flag stored
+per cell is the one the tree returns for that cell's own state, so cells that coincide in scaled
+coordinates (the two ends of a wrapping axis) carry the flag the tree would pick for them. A state
+exactly equidistant from two training states (a midpoint between grid lines, a set of measure zero) is
+a tie the tree breaks by its traversal order; the C code takes the first along each axis, so there the
+flag, and with it the action, may be the other neighbour's.
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from importlib import resources
+from string import Template
+
+import casadi as ca
+import numpy as np
+
+from .._checks import check_choice, check_number
+from ..export.c import c_literal, to_c
+from ..plants.plant import Plant
+from ..policy.proxy_policies import HybridPolicy, action_grid
+from ..policy.rate_penalty import RATE_NORMS
+from ..proxy.training import action_span
+from ..value.value_function import ValueFunction
+
+__all__ = ["POLICY_KINDS", "DECLARATION", "DECLARATION_RATE", "TEMPLATES", "generate_controller",
+           "controller_for", "fitted_training_flags", "template"]
+
+#: the policies the C controller implements: proxy argmax over U or the action grid, Hybrid over either
+POLICY_KINDS = ("raw", "rawgrid", "hybrid", "hybridgrid")
+
+#: the one function the header declares
+DECLARATION = "int csngp_controller(const double *x, double *u);"
+#: the declaration with a rate penalty: the previous action too (NULL at the first step)
+DECLARATION_RATE = "int csngp_controller(const double *x, const double *u_prev, double *u);"
+
+#: the template files (package data of ``casadi_sngp.controller``): the source and the header
+TEMPLATES = ("controller.c.in", "controller.h.in")
+
+_PREFIX = "csngp_"
+
+
+@lru_cache(maxsize=None)
+def template(name: str) -> Template:
+    """One of the controller's :data:`TEMPLATES`, read from the installed package.
+
+    Parameters
+    ----------
+    name : str
+        ``"controller.c.in"`` or ``"controller.h.in"``.
+
+    Returns
+    -------
+    string.Template
+        The file's text; its ``$name`` placeholders are what :func:`generate_controller` fills in.
+    """
+    check_choice(name, TEMPLATES, "template")
+    return Template(resources.files(__package__).joinpath("templates", name).read_text(encoding="utf-8"))
+
+
+# ----------------------------------------------------------------------------- CasADi code generation
+def _casadi_code(functions: dict[str, ca.Function]) -> tuple[str, dict[str, ca.Function]]:
+    """CasADi's C for ``functions`` (name -> Function), entry points named ``csngp_<name>`` and internal
+    symbols prefixed ``csngp__``; returned unmodified, with the Functions the entry points evaluate
+    (their work sizes size the call's arrays)."""
+    gen = ca.CodeGenerator(_PREFIX + "casadi", {"with_header": False, "with_export": True, "prefix": _PREFIX})
+    entries = {}
+    for name, fn in functions.items():
+        ins = fn.sx_in()
+        entries[name] = ca.Function(_PREFIX + name, ins, fn.call(ins))
+        gen.add(entries[name])
+    return gen.dump().strip() + "\n", entries
+
+
+def _work_sizes(name: str, fn: ca.Function) -> dict[str, int]:
+    """The ``<name>_sz_*`` placeholders: the array lengths of one call of ``fn`` (at least 1: C has no
+    empty arrays)."""
+    return {f"{name}_sz_arg": max(1, fn.sz_arg()), f"{name}_sz_res": max(1, fn.sz_res()),
+            f"{name}_sz_iw": fn.sz_iw() + 1, f"{name}_sz_w": fn.sz_w() + 1}
+
+
+# ----------------------------------------------------------------------------- C text helpers
+def _array(values, per_line: int = 6) -> str:
+    vals = [c_literal(v) for v in np.asarray(values, dtype=float).ravel()]
+    rows = [", ".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
+    return "{\n  " + ",\n  ".join(rows) + "\n}"
+
+
+def _ints(values, per_line: int = 40) -> str:
+    vals = [str(int(v)) for v in np.asarray(values).ravel()]
+    rows = [",".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
+    return "{\n  " + ",\n  ".join(rows) + "\n}"
+
+
+def _comment(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_ .,:;()+\-\[\]=<>'\"!?#$%&^~|@{}/]", "?", str(text)).replace("*/", "*?")
+
+
+def _value_data(vf: ValueFunction) -> list[str]:
+    """The tables of ``csngp_value``: θ and, per dimension, the grid's bounds, span, last index (b - 1,
+    as a double), wrap flag and stride."""
+    g = vf.grid
+    n = g.n_dims
+    strides = [int(np.prod(g.counts[j + 1:])) for j in range(n)]
+    lower, upper = [float(v) for v in g.lower], [float(v) for v in g.upper]
+    return [
+        f"static const double csngp_gamma = {c_literal(vf.gamma)};",
+        f"static const double csngp_theta[{g.n_points}] = {_array(vf.theta)};",
+        f"static const double csngp_vf_lower[{n}] = {_array(lower)};",
+        f"static const double csngp_vf_upper[{n}] = {_array(upper)};",
+        f"static const double csngp_vf_span[{n}] = {_array([hi - lo for lo, hi in zip(lower, upper)])};",
+        f"static const double csngp_vf_last[{n}] = {_array([c - 1 for c in g.counts])};",
+        f"static const unsigned char csngp_vf_wrap[{n}] = {_ints([bool(w) for w in g.wrap])};",
+        f"static const long csngp_vf_strides[{n}] = {_ints(strides)};",
+    ]
+
+
+def _nearest_data(plant: Plant, policy: HybridPolicy, training_states: np.ndarray) -> list[str]:
+    """The tables of ``csngp_use_proxy``: the fitted flag per training-grid cell and the scaled axes."""
+    n = plant.n_states
+    axes = [np.unique(training_states[:, j]) for j in range(n)]
+    counts = tuple(len(a) for a in axes)
+    mesh = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=1)
+    if mesh.shape != training_states.shape or not np.array_equal(mesh, training_states):
+        raise ValueError("the C controller's Hybrid needs training states on a grid (every combination of the "
+                         "per-dimension values once, the last dimension varying fastest), as V-iteration gives")
+    # the flag per cell is the one the tree returns for the cell's own state (see the module docstring)
+    flags = policy.use_proxy(training_states).astype(int)
+    wrap = [b == "wrap" for b in plant.boundary]
+    scaled = []
+    for j in range(n):
+        # HybridPolicy._scale on axis j alone (it is per dimension)
+        z = (axes[j] - plant.state_lower[j]) / plant.span[j]
+        z = np.mod(z, 1.0) if wrap[j] else np.clip(z, 0.0, 1.0)
+        scaled.append(np.minimum(z, np.nextafter(1.0 if wrap[j] else 3.0, 0)))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return [
+        f"static const unsigned char csngp_fitted[{len(flags)}] = {_ints(flags)};",
+        f"static const double csngp_axes[{sum(counts)}] = {_array(np.concatenate(scaled))};",
+        f"static const int csngp_axis_start[{n}] = {_ints(starts)};",
+        f"static const int csngp_axis_count[{n}] = {_ints(counts)};",
+        f"static const long csngp_cell_stride[{n}] = {_ints([int(np.prod(counts[j + 1:])) for j in range(n)])};",
+        f"static const double csngp_state_lower[{n}] = {_array(plant.state_lower)};",
+        f"static const double csngp_state_span[{n}] = {_array(plant.span)};",
+        f"static const unsigned char csngp_state_wrap[{n}] = {_ints(wrap)};",
+        f"static const double csngp_below_one = {c_literal(np.nextafter(1.0, 0))};",
+    ]
+
+
+# ----------------------------------------------------------------------------- the generator
+def generate_controller(
+    plant: Plant,
+    proxy,
+    kind: str,
+    actions: np.ndarray | None = None,
+    value_function: ValueFunction | None = None,
+    training_states: np.ndarray | None = None,
+    fitted: np.ndarray | None = None,
+    *,
+    grid_points: int | tuple[int, ...] = 11,
+    rate_penalty: float = 0.0,
+    scale: float = 1.0,
+    rate_norm: str = "l2",
+) -> tuple[str, str]:
+    """The C source and header of one policy as ``csngp_controller``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant the policy controls.
+    proxy : Proxy
+        The proxy P whose argmax the policy takes.
+    kind : str
+        One of :data:`POLICY_KINDS`: "raw", "rawgrid", "hybrid" or "hybridgrid".
+    actions : numpy.ndarray, optional
+        The candidates, shape (M, n_u); default ``plant.actions`` for raw/hybrid and
+        ``action_grid(plant, grid_points)`` for rawgrid/hybridgrid.
+    value_function, training_states, fitted : optional
+        The Hybrid kinds' value function V̂, training states (on a grid) and their boolean fitted flags,
+        exactly as :class:`~casadi_sngp.policy.HybridPolicy` takes them.
+    grid_points : int or tuple of int
+        Points per action dimension of the grid kinds' default candidates.
+    rate_penalty : float
+        λ ≥ 0; λ > 0 makes it the :class:`~casadi_sngp.policy.RatePenaltyPolicy` of that policy,
+        declared :data:`DECLARATION_RATE`; λ = 0 keeps :data:`DECLARATION`.
+    scale : float
+        The proxy's scale a > 0 (P in RHS units is a · P) under a rate penalty.
+    rate_norm : str
+        The penalty's norm, "l2" or "l1".
+
+    Returns
+    -------
+    tuple of str
+        (C source, header): ``csngp_controller.c`` and ``csngp_controller.h``.
+    """
+    check_choice(kind, POLICY_KINDS, "policy kind")
+    check_choice(rate_norm, RATE_NORMS, "rate_norm")
+    rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
+    scale = check_number(scale, "scale", minimum=0.0, strict_minimum=True)
+    rated = rate_penalty > 0
+    proxy.check_plant(plant)
+    if actions is None:
+        actions = action_grid(plant, grid_points) if kind.endswith("grid") else plant.actions
+    actions = np.asarray(plant.check_actions(actions, "actions"), dtype=float)
+    hybrid = kind.startswith("hybrid")
+    hybrid_data: list[str] = []
+    if hybrid:
+        if value_function is None or training_states is None or fitted is None:
+            raise ValueError(f"policy kind {kind!r} needs value_function, training_states and fitted")
+        value_function.check_plant(plant)
+        # the Python policy validates the flags and builds the tree the C code mirrors
+        policy = HybridPolicy(plant, proxy, value_function, training_states, fitted, actions)
+        training_states = plant.check_states(training_states, "training_states")
+        hybrid_data = _value_data(value_function) + _nearest_data(plant, policy, training_states)
+    functions = {"transition": plant.transition}
+    if hybrid:
+        functions["reward"] = plant.reward_function
+    casadi_code, entries = _casadi_code(functions)
+    sizes = _work_sizes("transition", entries["transition"])
+    # the reward's placeholders sit in code the preprocessor drops when the policy is not a Hybrid
+    sizes.update(_work_sizes("reward", entries["reward"]) if hybrid else
+                 {f"reward_sz_{k}": 1 for k in ("arg", "res", "iw", "w")})
+    declaration = DECLARATION_RATE if rated else DECLARATION
+    norm_text = "||(u - u_prev)/span||_1" if rate_norm == "l1" else "||(u - u_prev)/span||^2"
+    rate_note = (f" With the input-rate penalty {c_literal(rate_penalty)} * {norm_text} against"
+                 f" {c_literal(scale)} * P (or RHS);\n * u_prev = NULL at the first step (no penalty); a"
+                 " non-finite u_prev also returns 1.") if rated else ""
+    names = {"kind": kind, "plant": _comment(plant.name), "nx": plant.n_states, "nu": plant.n_actions,
+             "state_names": _comment(", ".join(plant.state_names)),
+             "action_names": _comment(", ".join(plant.action_names)),
+             "declaration": declaration, "signature": declaration[:-1], "rate_note": rate_note}
+    source = template("controller.c.in").substitute(
+        names,
+        m=actions.shape[0],
+        hybrid=int(hybrid),
+        next_state=int(proxy.inputs == "next_state"),
+        rated=int(rated),
+        casadi_code=casadi_code,
+        proxy_code=to_c(proxy.expression, name=_PREFIX + "proxy", static=True),
+        actions=_array(actions),
+        hybrid_data="\n".join(hybrid_data),
+        rate_norm_text=norm_text,
+        rate_penalty=c_literal(rate_penalty),
+        scale=c_literal(scale),
+        action_span=_array(action_span(plant)),
+        rate_l1=int(rate_norm == "l1"),
+        **sizes,
+    )
+    return source, template("controller.h.in").substitute(names)
+
+
+def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *, weighting: str = "inverse_square",
+                          training_set=None):
+    """The Hybrid policies' inputs: the training states and the proxy's fitted flags on them.
+
+    Parameters
+    ----------
+    plant : Plant
+        The run's plant.
+    proxy : Proxy
+        The proxy whose fitted flags are wanted.
+    value_function : ValueFunction
+        The run's V̂ (builds the default training set).
+    weighting : str
+        The sample weighting of the default training set.
+    training_set : TrainingSet, optional
+        A run's own training set (:func:`casadi_sngp.experiment.reproduce.run_training_set`); by default
+        the next-state training set of ``value_function`` over U with ``weighting``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (training states (n, n_x), boolean fitted flags (n,)).
+    """
+    from ..proxy.fitness import fitted_flags
+
+    training = _training(plant, value_function, weighting, training_set)
+    return training.states, fitted_flags(training.proxy_scores(proxy), training.best)
+
+
+def _training(plant: Plant, value_function, weighting: str, training_set):
+    from ..proxy.training import make_training_set
+
+    return make_training_set(plant, value_function, weighting=weighting) if training_set is None else training_set
+
+
+def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
+                   weighting: str = "inverse_square", grid_points: int | tuple[int, ...] = 11,
+                   rate_penalty: float = 0.0, scale: float | None = None, training_set=None,
+                   rate_norm: str = "l2") -> tuple[str, str]:
+    """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run.
+
+    The flags and, with ``rate_penalty`` > 0, the proxy's ``scale``
+    (:func:`~casadi_sngp.proxy.calibration.proxy_scale`, unless given) come from ``training_set`` —
+    pass the run's own (:func:`casadi_sngp.experiment.reproduce.run_training_set`): a state-action run
+    fitted on the grid or with an input penalty has another one than the default, the next-state
+    training set of ``value_function`` over U with ``weighting``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The run's plant.
+    proxy : Proxy
+        The proxy the policy maximises.
+    kind : str
+        One of :data:`POLICY_KINDS`.
+    value_function : ValueFunction, optional
+        The run's V̂; needed by the Hybrid kinds and by a rate penalty without ``scale``.
+    weighting : str
+        The default training set's sample weighting, as in the run's configuration.
+    grid_points : int or tuple of int
+        The grid kinds' action grid, as in the run's configuration.
+    rate_penalty : float
+        The input-rate penalty λ ≥ 0 (0: none).
+    scale : float, optional
+        The proxy's scale under a rate penalty (default: computed on the training set).
+    training_set : TrainingSet, optional
+        The run's own training set.
+    rate_norm : str
+        The rate penalty's norm, "l2" or "l1".
+
+    Returns
+    -------
+    tuple of str
+        (C source, header), as :func:`generate_controller`.
+    """
+    from ..proxy.calibration import proxy_scale
+
+    check_choice(kind, POLICY_KINDS, "policy kind")
+    rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
+    states = fitted = None
+    if kind.startswith("hybrid") or (rate_penalty > 0 and scale is None):
+        if value_function is None:
+            raise ValueError(f"policy kind {kind!r}" + (" with a rate penalty" if rate_penalty > 0 else "")
+                             + " needs the value function")
+    if kind.startswith("hybrid"):
+        states, fitted = fitted_training_flags(plant, proxy, value_function, weighting=weighting, training_set=training_set)
+    if rate_penalty > 0 and scale is None:
+        scale = proxy_scale(_training(plant, value_function, weighting, training_set), proxy)
+    return generate_controller(plant, proxy, kind, None, value_function, states, fitted, grid_points=grid_points,
+                               rate_penalty=rate_penalty, scale=1.0 if scale is None else scale, rate_norm=rate_norm)
