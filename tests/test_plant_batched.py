@@ -1,4 +1,4 @@
-"""The compiled, row-batched transition (casadi_sngp.plants._batched) as wired into Plant._evaluate:
+"""The compiled, row-batched transition (casadi_sngp.plants._batched) as wired into a plant's CompiledFunctions:
 bit-for-bit agreement with CasADi's virtual machine, pickling, fork, fallbacks. No timings."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 
 from casadi_sngp import magman, pendulum
 from casadi_sngp.plants import _batched
-from casadi_sngp.plants import plant as plant_module
+from casadi_sngp.plants import compiled
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
 
@@ -35,7 +35,7 @@ def fresh(request):
 
 
 def vm_result(factory, X, U, monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT", "0")
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
     p = factory()
     Xn = p.step(X, U)
     return Xn, p.reward(X, U, Xn)
@@ -43,16 +43,16 @@ def vm_result(factory, X, U, monkeypatch):
 
 @needs_cc
 def test_compiled_path_equals_the_virtual_machine_bit_for_bit(fresh, monkeypatch):
-    """Same libm and -ffp-contract=off (JIT_FLAGS): the compiled loop reproduces the VM exactly, on a
-    batch far larger than any chunk or threshold the code ever had."""
+    """Same libm and -ffp-contract=off (JIT.flags): the compiled loop reproduces the VM exactly, on a
+    batch of 5,000 rows."""
     p = fresh()
     X, U = random_pairs(p, 5000, seed=3)
     vm_next, vm_r = vm_result(fresh, X, U, monkeypatch)
     vm_all = fresh().step_all(X[:700], p.actions)  # still JIT = 0: 700 x M rows on the VM
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     got_next = p.step(X, U)
     got_r = p.reward(X, U, got_next)
-    assert isinstance(p._maps[(p.transition.name(), 5000, True)], _batched.BatchedC)
+    assert isinstance(p.compiled.compiled_call(p.transition, 5000), _batched.BatchedC)
     np.testing.assert_array_equal(got_next, vm_next)
     np.testing.assert_array_equal(got_r, vm_r)
     np.testing.assert_array_equal(p.step_all(X[:700], p.actions), vm_all)
@@ -63,37 +63,37 @@ def test_compiled_path_equals_the_virtual_machine_bit_for_bit(fresh, monkeypatch
 
 @needs_cc
 def test_auto_mode_switches_to_the_compiled_path(monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT", "auto")
-    monkeypatch.setattr(plant_module, "JIT_AFTER", 10_000)
+    monkeypatch.setattr(compiled.JIT, "mode", "auto")
+    monkeypatch.setattr(compiled.JIT, "after", 10_000)
     p = pendulum(R=9.3)
     X, U = random_pairs(p, 6000, seed=4)
     first = p.step(X, U)  # VM, 6000 rows counted
-    assert ("transition", 6000, True) not in p._maps
+    assert p.compiled.compiled_call(p.transition, 6000) is None and p.compiled.vm_rows("transition") == 6000
     p.step(X, U)  # VM, 12000 counted
     third = p.step(X, U)  # compiled
-    assert isinstance(p._maps[("transition", 6000, True)], _batched.BatchedC)
+    assert isinstance(p.compiled.compiled_call(p.transition, 6000), _batched.BatchedC)
     np.testing.assert_array_equal(third, first)
 
 
 @needs_cc
 def test_pickling_drops_ctypes_handles_and_rebuilds(fresh, monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     p = fresh()
     X, U = random_pairs(p, 5000, seed=5)
     before = p.step(X, U)
     r_before = p.reward(X, U, before)
     all_before = p.step_all(X[:300], p.actions)
     q = pickle.loads(pickle.dumps(p))
-    assert not any(len(k) == 3 and k[2] is True for k in q._maps)
+    assert len(q.compiled) == 0  # the copy starts with an empty cache
     np.testing.assert_array_equal(q.step(X, U), before)
     np.testing.assert_array_equal(q.reward(X, U, before), r_before)
     np.testing.assert_array_equal(q.step_all(X[:300], q.actions), all_before)
-    assert isinstance(q._maps[("transition", 5000, True)], _batched.BatchedC)
+    assert isinstance(q.compiled.compiled_call(q.transition, 5000), _batched.BatchedC)
     # the original still works after being pickled, and a compiled call pickles on its own (it
     # rebuilds from its function, flags and compiler) and answers for any number of rows
     np.testing.assert_array_equal(p.step(X, U), before)
-    call = pickle.loads(pickle.dumps(p._maps[("transition", 5000, True)]))
-    assert call.flags == tuple(plant_module.JIT_FLAGS)
+    call = pickle.loads(pickle.dumps(p.compiled.compiled_call(p.transition, 5000)))
+    assert call.flags == tuple(compiled.JIT.flags)
     out = np.empty_like(before)
     call(out, X, U)
     np.testing.assert_array_equal(out, before)
@@ -112,20 +112,20 @@ def test_unpickled_plant_in_a_fresh_process_steps_identically(tmp_path):
     (tmp_path / "plant.pkl").write_bytes(pickle.dumps(p))
     script = (
         "import pickle, sys, numpy as np\n"
-        "from casadi_sngp.plants import plant as plant_module\n"
-        "plant_module.JIT = '1'\n"
+        "from casadi_sngp.plants import compiled\n"
+        "compiled.JIT.mode = '1'\n"
         "d = sys.argv[1]\n"
         "q = pickle.load(open(d + '/plant.pkl', 'rb'))\n"
         "np.save(d + '/out.npy', q.step(np.load(d + '/X.npy'), np.load(d + '/U.npy')))\n"
     )
     # the child imports casadi_sngp from the same place this process did (installed or checkout)
-    root = os.path.dirname(os.path.dirname(os.path.abspath(plant_module.__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.abspath(compiled.__file__)))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(root), os.environ.get("PYTHONPATH", "")])}
     subprocess.run([sys.executable, "-c", script, str(tmp_path)], check=True, env=env)
     got = np.load(tmp_path / "out.npy")
     p_vm = magman()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(plant_module, "JIT", "0")
+        mp.setattr(compiled.JIT, "mode", "0")
         expected = p_vm.step(X, U)
     np.testing.assert_array_equal(got, expected)
 
@@ -133,7 +133,7 @@ def test_unpickled_plant_in_a_fresh_process_steps_identically(tmp_path):
 @needs_cc
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 def test_forked_child_uses_the_inherited_library(monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     p = pendulum()
     X, U = random_pairs(p, 3000, seed=13)
     ref = p.step(X, U)  # the parent has compiled and loaded the library
@@ -154,36 +154,36 @@ def test_jit_off_never_compiles(monkeypatch):
         raise AssertionError("compile_batched called with JIT=0")
 
     monkeypatch.setattr(_batched, "compile_batched", forbidden)
-    monkeypatch.setattr(plant_module, "JIT", "0")
-    monkeypatch.setattr(plant_module, "JIT_AFTER", 0)
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
+    monkeypatch.setattr(compiled.JIT, "after", 0)
     p = pendulum(R=9.4)
     X, U = random_pairs(p, 300, seed=6)
     a = p.step(X, U)
     b = p.step(X, U)
     np.testing.assert_array_equal(a, b)
-    assert not any(len(k) == 3 and k[2] is True for k in p._maps)
+    assert p.compiled.keys() == [("transition", 300)] and p.compiled.compiled_call(p.transition, 300) is None
 
 
 def test_missing_compiler_falls_back_under_auto_and_raises_under_1(monkeypatch):
     monkeypatch.setenv("CC", "/nonexistent/casadi-sngp-cc")
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     with pytest.raises(RuntimeError, match="C compiler"):
         pendulum(R=9.5).step(np.zeros((3, 2)), np.zeros((3, 1)))
-    monkeypatch.setattr(plant_module, "JIT", "auto")
-    monkeypatch.setattr(plant_module, "JIT_AFTER", 0)
+    monkeypatch.setattr(compiled.JIT, "mode", "auto")
+    monkeypatch.setattr(compiled.JIT, "after", 0)
     p = pendulum(R=9.5)
     X, U = random_pairs(p, 50, seed=7)
     got = p.step(X, U)  # compilation impossible: the virtual machine answers
-    assert p._maps[("transition", 50, True)] is None
+    assert p.compiled.compiled_call(p.transition, 50) is None
     np.testing.assert_array_equal(p.step(X, U), got)
-    monkeypatch.setattr(plant_module, "JIT", "0")
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
     np.testing.assert_array_equal(got, pendulum(R=9.5).step(X, U))
 
 
 @needs_cc
 def test_concurrent_callers_get_their_own_results(monkeypatch):
     """Python threads sharing one plant (the ctypes call releases the GIL): no shared buffers."""
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     p = pendulum()
     batches = [random_pairs(p, 400, seed=s) for s in range(6)]
     expected = [p.step(X, U) for X, U in batches]
@@ -205,7 +205,7 @@ def test_concurrent_callers_get_their_own_results(monkeypatch):
 @needs_cc
 def test_driver_refuses_arrays_it_cannot_address():
     p = pendulum()
-    lib = _batched.compile_batched(p.transition, plant_module.JIT_FLAGS)
+    lib = _batched.compile_batched(p.transition, compiled.JIT.flags)
     X, U = random_pairs(p, 10, seed=14)
     out = np.empty((10, 2))
     for bad in ((np.asfortranarray(X), U, out), (X, U.astype(np.float32), out), (X[:9], U, out), (X, U, out[:, :1])):
@@ -223,3 +223,86 @@ def test_unsupported_layouts_are_refused():
     assert not _batched.supported(fn)
     with pytest.raises(ValueError):
         _batched.compile_batched(fn)
+
+
+# ----------------------------------------------------------------------------- the cache object
+def test_cache_builds_one_evaluator_per_key_and_reuses_it(monkeypatch):
+    """Key (function name, rows): a repeated batch size reuses what the first call built; the VM's mapped
+    function is built once per key, and the cache is the plant's own (a replaced plant gets a new one)."""
+    import dataclasses
+
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
+    p = pendulum(R=9.6)
+    X, U = random_pairs(p, 40, seed=16)
+    first = p.step(X, U)
+    mapped = p.compiled.mapped(p.transition, 40)
+    Xn = p.step(X, U)
+    p.reward(X, U, Xn)
+    p.step(X[:7], U[:7])
+    assert sorted(p.compiled.keys()) == [("reward", 40), ("transition", 7), ("transition", 40)]
+    assert p.compiled.mapped(p.transition, 40) is mapped
+    assert ("transition", 40) in p.compiled and len(p.compiled) == 3
+    np.testing.assert_array_equal(Xn, first)
+    other = dataclasses.replace(p, name="pendulum-copy")
+    assert other.compiled is not p.compiled and len(other.compiled) == 0
+    np.testing.assert_array_equal(other.step(X, U), first)
+
+
+@needs_cc
+def test_cache_compiles_once_per_key(monkeypatch):
+    calls = []
+    real = _batched.compile_batched
+
+    def counting(fn, flags=("-O2",), compiler=None):
+        calls.append(fn.name())
+        return real(fn, flags, compiler)
+
+    monkeypatch.setattr(_batched, "compile_batched", counting)
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
+    p = pendulum(R=9.7)
+    X, U = random_pairs(p, 30, seed=17)
+    a = p.step(X, U)
+    np.testing.assert_array_equal(p.step(X, U), a)
+    assert calls == ["transition"]
+    p.step(X[:3], U[:3])  # a new key asks again; the process-wide library cache answers with the same call
+    assert calls == ["transition", "transition"]
+    assert p.compiled.compiled_call(p.transition, 3) is p.compiled.compiled_call(p.transition, 30)
+
+
+def test_pickled_plant_has_an_empty_cache_that_keeps_its_row_counts_and_works(monkeypatch):
+    monkeypatch.setattr(compiled.JIT, "mode", "auto")
+    monkeypatch.setattr(compiled.JIT, "after", 10**9)  # the virtual machine throughout
+    p = magman()
+    X, U = random_pairs(p, 60, seed=18)
+    before = p.step(X, U)
+    assert len(p.compiled) == 1 and p.compiled.vm_rows("transition") == 60
+    q = pickle.loads(pickle.dumps(p))
+    assert len(q.compiled) == 0 and q.compiled.keys() == []
+    assert q.compiled.vm_rows("transition") == 60  # what "auto" has counted survives the trip
+    np.testing.assert_array_equal(q.step(X, U), before)
+    assert q.compiled.vm_rows("transition") == 120 and p.compiled.vm_rows("transition") == 60
+    q.compiled.clear()
+    assert len(q.compiled) == 0 and q.compiled.vm_rows("transition") == 0
+
+
+def test_jit_settings_modes_override_and_a_cache_of_its_own(monkeypatch):
+    assert [compiled.JitSettings(mode=m).resolved_mode() for m in ("auto", " AUTO ", "0", "off", "never", "", "1", "yes")] \
+        == ["auto", "auto", "never", "never", "never", "never", "always", "always"]
+    settings = compiled.JitSettings(mode="1", after=5)
+    with settings.override(mode="0", after=7) as inside:
+        assert inside is settings and (settings.mode, settings.after) == ("0", 7)
+    assert (settings.mode, settings.after) == ("1", 5)
+    with pytest.raises(TypeError, match="unknown JIT setting 'threads'"):
+        with settings.override(threads=2):
+            pass
+
+    def forbidden(*a, **k):
+        raise AssertionError("compile_batched called under a cache setting of mode 0")
+
+    monkeypatch.setattr(_batched, "compile_batched", forbidden)
+    monkeypatch.setattr(compiled.JIT, "mode", "1")  # the process says compile, this plant's cache says never
+    p = pendulum(R=9.8)
+    p.compiled.settings = compiled.JitSettings(mode="0")
+    X, U = random_pairs(p, 20, seed=19)
+    np.testing.assert_array_equal(p.step(X, U), p.step(X, U))
+    assert p.compiled.compiled_call(p.transition, 20) is None

@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from casadi_sngp import UnknownKeywordError, fuzzy_v_iteration, magman, make_plant, pendulum
 from casadi_sngp.experiment import simulate
-from casadi_sngp.plants import plant as plant_module
+from casadi_sngp.plants import compiled
 from casadi_sngp.plants import get_plant, rk4_transition
 from casadi_sngp.policy import BaselinePolicy
 
@@ -172,37 +172,37 @@ def test_get_plant_by_name_with_a_hint():
 def test_jit_modes_give_identical_transitions(monkeypatch):
     p = pendulum()
     X, U = random_pairs(p, 64, seed=5)
-    monkeypatch.setattr(plant_module, "JIT", "0")
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
     vm = p.step(X, U)
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     jit = p.step(X, U)
     np.testing.assert_allclose(jit, vm, rtol=1e-14, atol=1e-14)
 
 
 def test_auto_jit_switches_after_enough_transitions(monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT", "auto")
-    monkeypatch.setattr(plant_module, "JIT_AFTER", 100)
+    monkeypatch.setattr(compiled.JIT, "mode", "auto")
+    monkeypatch.setattr(compiled.JIT, "after", 100)
     p = pendulum(R=9.25)
     X, U = random_pairs(p, 64, seed=8)
     first = p.step(X, U)  # virtual machine (64 transitions so far)
     second = p.step(X, U)  # still the VM: 128 ≥ 100 only counts from the next call
     third = p.step(X, U)  # compiled
-    assert ("transition", 64, True) in p._maps
+    assert p.compiled.compiled_call(p.transition, 64) is not None
     np.testing.assert_array_equal(second, first)
     np.testing.assert_allclose(third, first, rtol=1e-14, atol=1e-14)
 
 
 def test_auto_jit_falls_back_when_compilation_fails(monkeypatch):
-    monkeypatch.setattr(plant_module, "JIT_FLAGS", ("--no-such-compiler-flag",))
-    monkeypatch.setattr(plant_module, "JIT", "1")
+    monkeypatch.setattr(compiled.JIT, "flags", ("--no-such-compiler-flag",))
+    monkeypatch.setattr(compiled.JIT, "mode", "1")
     with pytest.raises(RuntimeError):
         pendulum(R=9.125).step(np.zeros((3, 2)), np.zeros((3, 1)))
-    monkeypatch.setattr(plant_module, "JIT", "auto")
-    monkeypatch.setattr(plant_module, "JIT_AFTER", 0)
+    monkeypatch.setattr(compiled.JIT, "mode", "auto")
+    monkeypatch.setattr(compiled.JIT, "after", 0)
     p = pendulum(R=9.0625)
     X, U = random_pairs(p, 8, seed=9)
     got = p.step(X, U)  # compilation fails, the virtual machine answers
-    monkeypatch.setattr(plant_module, "JIT", "0")
+    monkeypatch.setattr(compiled.JIT, "mode", "0")
     np.testing.assert_array_equal(got, pendulum(R=9.0625).step(X, U))
 
 

@@ -1,8 +1,12 @@
 """Plants, the bottom layer: CasADi ODEs with their discrete transition, boundary rules, reward and
 action set. ``Plant.step`` / ``Plant.step_all`` give f(x, u) for rows or for every state under every
-candidate action, ``Plant.reward`` / ``Plant.reward_all`` the reward alike. Imports no other layer."""
+candidate action, ``Plant.reward`` / ``Plant.reward_all`` the reward alike; each plant's
+:class:`CompiledFunctions` (``plant.compiled``) holds the evaluators, and
+:data:`casadi_sngp.plants.compiled.JIT` (a :class:`JitSettings`) says when they are compiled C. Imports no
+other layer."""
 
 from .._checks import did_you_mean
+from .compiled import CompiledFunctions, JitSettings
 from .gym_pendulum import GymPendulumParams, gym_pendulum
 from .magman import MagmanParams, magman
 from .pendulum import PendulumParams, pendulum
@@ -13,6 +17,8 @@ __all__ = [
     "make_plant",
     "rk4_transition",
     "BOUNDARY_RULES",
+    "CompiledFunctions",
+    "JitSettings",
     "pendulum",
     "PendulumParams",
     "magman",

@@ -7,17 +7,13 @@ CasADi generates C for the scalar function (``casadi.CodeGenerator``); a small d
 evaluates rows ``start <= i < end`` of C-ordered (n, width) arrays (row i of input k starts at
 ``a_k + i * width_k``). The file is compiled once per distinct function with the system C compiler in
 a private temporary folder (removed at exit; the files themselves as soon as the library is loaded) and
-loaded with :mod:`ctypes`; a call runs ``sngp_batch`` over all rows in one loop. With the plant's flags
-(``-ffp-contract=off``, no fused multiply-add) the results have, in our runs, been bit-identical to
-CasADi's virtual machine (same libm).
+loaded with :mod:`ctypes`; a call runs ``sngp_batch`` over all rows in one loop, on the calling thread.
+With the plant's flags (``-ffp-contract=off``, no fused multiply-add) the results have, in our runs,
+been bit-identical to CasADi's virtual machine (same libm).
 
-There is no thread pool: the native pool this module once had (pthreads sharing a batch's rows) bought
-nothing end to end, because a default ``reproduce`` evaluates on joblib worker processes, where it was
-capped to one thread, and the main process's batches were mostly below its 1,024-row threshold (see
-bench/README.md, "Native thread pool: end to end").
-
-Internal module: the switches (``JIT``, ``JIT_FLAGS``, ``JIT_AFTER``) live in
-:mod:`casadi_sngp.plants.plant`, which passes the flags in.
+The setting that decides when a plant compiles (mode, threshold, flags) is
+:data:`casadi_sngp.plants.compiled.JIT`; a plant's :class:`~casadi_sngp.plants.compiled.CompiledFunctions`
+calls :func:`compile_batched` with its flags.
 """
 
 from __future__ import annotations

@@ -13,33 +13,14 @@ symbols:
 ``step(X, U)`` evaluates the transition on a batch of rows; ``step_all(X, actions)`` on every state
 under every candidate action, shape (n, M, n_x) — what value functions, proxies and policies rank
 actions by; ``reward`` / ``reward_all`` likewise. Each has an ``*_unchecked`` variant without input
-validation for inner loops. This module is the bottom layer: it imports no value, proxy, policy or
-experiment code. Two backends, chosen by :data:`JIT`:
-
-* CasADi's virtual machine: ``Function.map`` (cached per batch size) called in place on the NumPy
-  arrays through ``Function.buffer()``; single-threaded; always available;
-* compiled C (default once a plant has done :data:`JIT_AFTER` transitions): CasADi generates C for the
-  SX function, a small driver loops over the rows, the system C compiler builds it once per distinct
-  function and ctypes calls it (:mod:`casadi_sngp.plants._batched`): one C loop over all rows on the
-  calling thread (the call releases the GIL). In our runs bit-identical to the virtual machine (same
-  libm, ``-ffp-contract=off``). Parallelism comes from the process level (joblib workers), not from
-  threads inside a batch.
-
-Switches (module attributes, read at every call; the environment variables set their initial values):
-
-* ``JIT`` / ``CASADI_SNGP_JIT``: ``auto`` (default), ``1`` (compile at once, raise if impossible),
-  ``0`` (never compile: virtual machine only);
-* ``JIT_AFTER`` (100,000): transitions on the virtual machine before "auto" compiles;
-* ``JIT_FLAGS``: compiler flags; ``CC``: compiler (default ``cc``).
-
-``CASADI_SNGP_THREADS`` (the thread count of a native pool that has been removed) is ignored: it
-only ever changed speed, never a result.
+validation for inner loops. How a batch is evaluated (CasADi's virtual machine or compiled C, see
+:data:`casadi_sngp.plants.compiled.JIT`) is the business of the plant's :class:`CompiledFunctions`
+(``plant.compiled``), which holds the mapped and compiled functions. This module is the bottom layer:
+it imports no value, proxy, policy or experiment code.
 """
 
 from __future__ import annotations
 
-import os
-import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,7 +30,7 @@ import numpy as np
 
 from .._checks import as_batch, check_finite, check_number, check_positive_int
 from .._names import check_names
-from . import _batched
+from .compiled import CompiledFunctions
 
 __all__ = ["BOUNDARY_RULES", "NonFiniteError", "Plant", "make_plant", "rk4_transition"]
 
@@ -59,49 +40,9 @@ BOUNDARY_RULES = ("wrap", "clip", "stop")
 #: relative slack when checking that actions lie inside their bounds
 _ACTION_TOL = 1e-9
 
-#: Compile the batched transition with the system C compiler: CasADi generates C for the SX function,
-#: a small driver loops over the rows, ``cc`` builds it once per distinct function (flags JIT_FLAGS,
-#: private temp folder) and it is called through ctypes, see :mod:`casadi_sngp.plants._batched`.
-#: "auto" (default) compiles once a plant has pushed JIT_AFTER transitions through CasADi's virtual
-#: machine (so one-off evaluations such as V-iteration's grid never pay the ~0.2 s compile, long runs get
-#: code 3-5x faster on one thread) and silently keeps the virtual machine if compilation fails (no compiler, bad
-#: flags); "1" compiles at once and raises ``RuntimeError`` if it cannot; "0" never compiles. Set through
-#: the environment variable CASADI_SNGP_JIT or by assigning this attribute.
-JIT = os.environ.get("CASADI_SNGP_JIT", "auto")
-JIT_AFTER = 100_000
-JIT_FLAGS = ("-O2", "-ffp-contract=off")
-
-
-def _jit_mode() -> str:
-    mode = str(JIT).strip().lower()
-    if mode in ("0", "off", "false", "no", "never", ""):
-        return "never"
-    return "auto" if mode == "auto" else "always"
-
-
 class NonFiniteError(ValueError):
     """A plant's model (ODE, discrete map or reward) gave NaN or inf: the message names the state and
     action (and, for a reward, the next state) of the first row where it happened."""
-
-
-class _BufferedCall:
-    """A CasADi Function evaluated in place on NumPy memory (``Function.buffer``). Rebuilt on unpickling;
-    a lock keeps concurrent callers from sharing the buffer."""
-
-    def __init__(self, fn: ca.Function):
-        self.fn = fn
-        self._buf, self._eval = fn.buffer()
-        self._lock = threading.Lock()
-
-    def __call__(self, out: np.ndarray, *args: np.ndarray) -> None:
-        with self._lock:
-            for i, a in enumerate(args):
-                self._buf.set_arg(i, memoryview(a))
-            self._buf.set_res(0, memoryview(out))
-            self._eval()
-
-    def __reduce__(self):
-        return (_BufferedCall, (self.fn,))
 
 
 def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
@@ -159,7 +100,10 @@ class Plant:
     #: (x, u, x_next, s) -> r: the reward with its kinks rounded off over a width scaled by s >= 0 (s = 0
     #: is the reward itself), for gradient-based optimal control; None when the reward is smooth already
     smooth_reward_function: ca.Function | None = None
-    _maps: dict = field(default_factory=dict, repr=False, compare=False)
+    #: the evaluators of ``transition`` and ``reward_function`` built so far (an execution cache, not
+    #: part of the model: not compared, not hashed, not copied by ``dataclasses.replace``; pickled empty)
+    compiled: CompiledFunctions = field(default_factory=CompiledFunctions, init=False, repr=False,
+                                        compare=False, hash=False)
 
     def __post_init__(self):
         _check_plant_names(self.state_names, self.action_names)
@@ -176,38 +120,6 @@ class Plant:
     @property
     def span(self) -> np.ndarray:
         return self.state_upper - self.state_lower
-
-    # ----------------------------------------------------------------- batched evaluation
-    def _mapped(self, fn: ca.Function, n: int) -> ca.Function:
-        key = (fn.name(), n, False)
-        mapped = self._maps.get(key)
-        if mapped is None:
-            mapped = fn.map(n, "serial") if n > 1 else fn
-            self._maps[key] = mapped
-        return mapped
-
-    def _compiled(self, fn: ca.Function, n: int, mode: str) -> _batched.BatchedC | None:
-        """The compiled batched ``fn`` for ``n`` rows, or None (VM) if it cannot be had under "auto".
-        (One library serves every ``n``; the cache is keyed by ``n`` like the VM maps.)"""
-        key = (fn.name(), n, True)
-        if key in self._maps and (self._maps[key] is not None or mode == "auto"):
-            return self._maps[key]  # (a failure remembered under "auto" is raised again under "1")
-        compiled = None
-        if _batched.supported(fn):
-            try:
-                compiled = _batched.compile_batched(fn, JIT_FLAGS)
-            except RuntimeError:
-                if mode != "auto":
-                    raise
-        self._maps[key] = compiled
-        return compiled
-
-    def __getstate__(self):
-        # compiled calls hold ctypes handles: leave them out, the unpickled plant rebuilds them on its
-        # next call (a pickled BatchedC would recompile at once, even where the VM is all that is needed)
-        state = dict(self.__dict__)
-        state["_maps"] = {k: v for k, v in self._maps.items() if not (len(k) == 3 and k[2] is True)}
-        return state
 
     def check_states(self, X, name: str = "X") -> np.ndarray:
         return as_batch(X, self.n_states, name)
@@ -236,39 +148,8 @@ class Plant:
         return X, U
 
     def _evaluate(self, fn: ca.Function, n_out: int, *args: np.ndarray) -> np.ndarray:
-        """``fn`` mapped over the rows of ``args``; returns (n, n_out).
-
-        When :data:`JIT` allows it, through C compiled with the system compiler and called on the
-        NumPy memory (one C loop over the rows); otherwise through
-        CasADi's virtual machine with a reusable zero-copy buffer (no NumPy -> DM -> NumPy conversions).
-        """
-        n = args[0].shape[0]
-        args = tuple(np.ascontiguousarray(a, dtype=float) for a in args)
-        if any(a.ndim != 2 or a.shape[0] != n or a.shape[1] != fn.size1_in(i) for i, a in enumerate(args)):
-            # unusual shapes (e.g. one action row for all states): let CasADi broadcast or complain
-            out = self._mapped(fn, n)(*(a.T for a in args))
-            return np.asarray(out).reshape(n_out, n).T
-        mode = _jit_mode()
-        jit = mode == "always"
-        if mode == "auto":
-            counter = ("vm_rows", fn.name())
-            done = self._maps.get(counter, 0)
-            jit = done >= JIT_AFTER
-            if not jit:
-                self._maps[counter] = done + n
-        out = np.empty((n, n_out))
-        compiled = self._compiled(fn, n, mode) if jit else None
-        if compiled is not None:
-            compiled(out, *args)  # rows of C-ordered arrays
-            return out
-        key = ("buffer", fn.name(), n)
-        fast = self._maps.get(key)
-        if fast is None:
-            fast = _BufferedCall(self._mapped(fn, n))
-            self._maps[key] = fast
-        # CasADi reads buffers column-major: a C-ordered (n, k) array is the (k, n) matrix it expects
-        fast(out, *args)
-        return out
+        """``fn`` mapped over the rows of ``args``; returns (n, n_out) (see :class:`CompiledFunctions`)."""
+        return self.compiled.evaluate(fn, n_out, *args)
 
     def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """``step`` without input validation, for inner loops that already hold valid arrays.
