@@ -213,7 +213,7 @@ def _controller(args) -> int:
 
     from ._checks import check_output_dir
     from .experiment.run import Run, _PlantNotBuiltIn
-    from .policy.c_controller import POLICY_KINDS, controller_for
+    from .controller import POLICY_KINDS, controller_for
 
     if args.policy not in POLICY_KINDS:
         raise ValueError(f"unknown policy {args.policy!r}; choose one of {', '.join(POLICY_KINDS)}")
