@@ -2,7 +2,8 @@
 
 Every ``import`` / ``from … import`` statement of every module in a layer, at any depth (imports inside
 functions count too: they are how a lower layer would call a higher one lazily), is resolved to an
-absolute ``casadi_sngp.<subpackage>`` name and checked against the subpackages that layer must not use.
+absolute ``casadi_sngp.<subpackage>`` name and checked against the subpackages that layer must not use;
+the only lazy arrows allowed are those of ``LAZY_ALLOWED``.
 """
 
 from __future__ import annotations
@@ -26,6 +27,16 @@ FORBIDDEN = {
     "policy": {"experiment", "cli"},
     "export": {"proxy", "policy", "experiment", "cli"},
 }
+
+#: layer -> the higher subpackages it may import inside a function only (called after import, never loaded
+#: with the layer): SNGPRegressor.sympy()/latex()/casadi()/c() call the exports, as PySR's regressor does
+LAZY_ALLOWED = {"sngp": {"export"}}
+
+
+def lazy_import_lines(path: Path) -> set[int]:
+    """Lines of the imports inside a function of the file at ``path``."""
+    functions = [f for f in ast.walk(ast.parse(path.read_text())) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))]
+    return {n.lineno for f in functions for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
 
 
 def imported_modules(path: Path) -> list[tuple[int, str]]:
@@ -52,9 +63,11 @@ def imported_modules(path: Path) -> list[tuple[int, str]]:
 def violations(layer: str) -> list[str]:
     bad = []
     for path in sorted((PACKAGE / layer).rglob("*.py")):
+        lazy = lazy_import_lines(path)
         for line, module in imported_modules(path):
             parts = module.split(".")
-            if parts[0] == "casadi_sngp" and len(parts) > 1 and parts[1] in FORBIDDEN[layer]:
+            if parts[0] == "casadi_sngp" and len(parts) > 1 and parts[1] in FORBIDDEN[layer] and not (
+                    line in lazy and parts[1] in LAZY_ALLOWED.get(layer, ())):
                 bad.append(f"{path.relative_to(PACKAGE)}:{line} imports {module}")
     return bad
 

@@ -83,7 +83,7 @@ _Y = _X[:, 0]
         ({}, _X, np.c_[_Y, _Y], "y must be 1-D"),
         ({}, np.where(_X > 0.5, np.nan, _X), _Y, "X contains NaN"),
         ({}, _X, np.where(_Y > 0.5, np.inf, _Y), "y contains NaN or inf"),
-        ({}, np.zeros((0, 2)), np.zeros(0), "at least one sample"),
+        ({}, np.zeros((0, 2)), np.zeros(0), "0 sample\\(s\\)"),
         ({"functions": ()}, _X, _Y, "functions is empty"),
         ({"functions": ("add", "sine")}, _X, _Y, "unknown function 'sine'; did you mean 'sin'"),
         ({"head_functions": ("lnn",)}, _X, _Y, "did you mean 'ln'"),
@@ -104,7 +104,7 @@ def test_bad_input(params, X, y, match):
 def test_predict_checks(fitted):
     with pytest.raises(ValueError, match="not fitted"):
         SNGPRegressor().predict(_X)
-    with pytest.raises(ValueError, match="3 features, but the regressor was fitted with 2"):
+    with pytest.raises(ValueError, match="X has 3 features, but SNGPRegressor is expecting 2 features as input"):
         fitted.predict(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="X contains NaN"):
         fitted.predict(np.array([[np.nan, 0.0]]))

@@ -155,6 +155,19 @@ class Population:
         self._constant_fitness_hook = getattr(fitness, "constant_fitness", None)
         self.evaluations = 0  # node evaluations (kernel calls) so far
 
+    # ---------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict:
+        # some kernels are lambdas, which pickle cannot store; they are functions of the op names, so a
+        # pickle (of a fitted SNGPRegressor, for one) keeps the names and the kernels are looked up on load
+        state = self.__dict__.copy()
+        del state["_head_kernels"], state["_tail_kernels"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._head_kernels = [head_kernel(n) for n in self._function_names]
+        self._tail_kernels = [tail_kernel(n) for n in self._function_names]
+
     # ---------------------------------------------------------------- inspection
     def region(self, i: int) -> str:
         if i < self.n_constants:

@@ -1,56 +1,182 @@
-"""``SNGPRegressor``: symbolic regression with the SNGP engine, scikit-learn style.
+"""``SNGPRegressor``: symbolic regression with the SNGP engine, as a scikit-learn estimator.
 
 The fitness is the MSE, by default with linear scaling (Keijzer): the engine evolves the *shape* P and
 the regressor's model is ``a + b·P`` with the closed-form least-squares ``a, b`` of the best node;
 ``expression_`` contains that scaling as ``const``/``mul``/``add`` nodes, so every export of
-``expression_`` is the complete model. The export functions take the fitted regressor itself
-(``casadi_sngp.export.to_latex(regressor)``, ``to_sympy``, ``to_c``, ``to_casadi``, ``to_numpy``).
+``expression_`` is the complete model. The fitted regressor gives the exports as methods, as PySR's
+does (:meth:`SNGPRegressor.sympy`, :meth:`~SNGPRegressor.latex`, :meth:`~SNGPRegressor.casadi`,
+:meth:`~SNGPRegressor.c`), and the export functions take it too (``casadi_sngp.export.to_latex(model)``).
+
+scikit-learn is not needed to use the regressor: it follows the estimator conventions itself
+(keyword parameters that ``__init__`` only stores, validation in :meth:`~SNGPRegressor.fit`, fitted
+attributes ending in ``_``, ``get_params``/``set_params``, ``__sklearn_tags__``) and passes
+``sklearn.utils.estimator_checks.check_estimator`` (tests/test_estimator_checks.py), so ``clone``,
+``Pipeline``, ``GridSearchCV`` and ``cross_val_score`` accept it.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import sys
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
 
 from .._checks import check_finite, check_kwargs, check_positive_int
 from .config import SNGPConfig
-from .constants import optimize_constants, tune_constants, tuning_seed
+from .constants import ConstantTuning, optimize_constants, tune_constants, tuning_seed
 from .engine import SNGP, SNGPResult
 from .expression import Expression, ExprNode
 from .fitness import MSEFitness
 from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS
 
-__all__ = ["SNGPRegressor"]
+__all__ = ["SNGPRegressor", "NotFittedError", "linearly_scaled"]
+
+
+class NotFittedError(ValueError, AttributeError):
+    """A method that needs a fitted :class:`SNGPRegressor` was called before :meth:`~SNGPRegressor.fit`.
+
+    Both a ``ValueError`` and an ``AttributeError``, as scikit-learn's ``NotFittedError`` is.
+    """
+
+
+def _hint_unknown_keywords(init):
+    """Wrap ``init`` so that a misspelt keyword gets a "did you mean" hint instead of Python's bare
+    ``TypeError``. The signature stays ``init``'s: ``functools.wraps`` sets ``__wrapped__``, which
+    ``inspect.signature``, ``help()`` and scikit-learn's ``get_params`` follow."""
+    names = tuple(inspect.signature(init).parameters)[1:]
+
+    @functools.wraps(init)
+    def checked(self, *args, **params):
+        check_kwargs(params, names, type(self).__name__)  # UnknownKeywordError: a ValueError and a TypeError
+        init(self, *args, **params)
+
+    return checked
+
+
+def _same(value, default) -> bool:
+    """``value`` is ``default`` (for the repr; a parameter may be anything, e.g. an array, until fit)."""
+    if value is default:
+        return True
+    try:
+        return type(value) is type(default) and bool(value == default)
+    except (TypeError, ValueError):
+        return False
+
+
+@functools.lru_cache(maxsize=None)
+def _not_fitted_subclass(sklearn_error: type) -> type:
+    return type("NotFittedError", (NotFittedError, sklearn_error), {"__module__": __name__})
+
+
+def _not_fitted_error() -> type[NotFittedError]:
+    """:class:`NotFittedError`, also a subclass of scikit-learn's when scikit-learn is loaded (its
+    ``check_is_fitted`` users and estimator checks catch that one); scikit-learn is never imported for it."""
+    sklearn_error = getattr(sys.modules.get("sklearn.exceptions"), "NotFittedError", None)
+    return NotFittedError if sklearn_error is None else _not_fitted_subclass(sklearn_error)
+
+
+def _column_vector_warning() -> type[Warning]:
+    """scikit-learn's ``DataConversionWarning`` when scikit-learn is loaded (so its users' warning
+    filters catch it), else ``UserWarning``: scikit-learn is never imported for it."""
+    sklearn_exceptions = sys.modules.get("sklearn.exceptions")
+    return getattr(sklearn_exceptions, "DataConversionWarning", UserWarning)
 
 
 class SNGPRegressor:
     """Symbolic regressor (``fit``/``predict``/``score``) on top of :class:`~casadi_sngp.sngp.SNGP`.
 
-    Parameters (keyword-only; stored as given, validated in :meth:`fit`, which runs the engine on
-    :meth:`sngp_config`, their :class:`~casadi_sngp.sngp.config.SNGPConfig`):
-    ``population_size`` (L, every node incl. terminals), ``head_fraction``, ``max_iterations``,
-    ``time_limit`` (s), ``target_fitness`` (stop when the training (scaled) MSE ≤ it), ``linear_scaling``,
-    ``constants`` (None → engine default), ``functions`` (tail function set, None → SPEC F_s),
-    ``head_functions`` (None → SPEC F_e), ``mutations_per_iteration``, ``move_best``, ``selection``,
-    ``genes`` and ``gene_penalty`` (multi-gene output, :mod:`.multigene`: the model is the least-squares
-    combination of up to ``genes`` evolved nodes, default 8 — chosen on training data, see bench/README;
-    1: one node with linear scaling, the engine of the paper, where ``linear_scaling`` applies),
-    ``tune_constants`` (rounds of hill climbing on the evolved shape's constants on the same fitness,
-    after the search, then the scaling refitted; 0: off), ``optimize_constants`` (Levenberg–Marquardt
-    iterations on the constants of the finished model, ``expression_``, for the training MSE, through
-    CasADi derivatives — :func:`~casadi_sngp.sngp.constants.optimize_constants`; kept only if the MSE
-    drops; 0: off), ``random_state``, ``progress``, ``callback``.
+    Every parameter is keyword-only and stored as given; :meth:`fit` validates them (through
+    :meth:`sngp_config`, their :class:`~casadi_sngp.sngp.config.SNGPConfig`) and runs the engine. A
+    misspelt keyword raises :class:`~casadi_sngp.UnknownKeywordError` with a "did you mean" hint.
 
-    Fitted attributes: ``expression_``, ``fitness_`` (training MSE), ``history_``, ``n_features_in_``,
-    ``result_`` (the engine's :class:`SNGPResult`), ``scaling_`` (``(a, b)``, ``(0, 1)`` without scaling),
-    ``constant_tuning_`` (the :class:`~casadi_sngp.sngp.constants.ConstantTuning` of the shape, or None).
-    With ``genes`` > 1 ``expression_`` is the engine's whole model (``result_.best_expression``, genes in
-    ``result_.gene_model``) and ``scaling_`` is ``(0, 1)``; ``fitness_`` is always the training MSE of
-    ``expression_``. ``constant_optimisation_``: the Levenberg–Marquardt result (None when off); when it
-    moved the constants, ``scaling_`` is the search's scaling, not the constants in ``expression_``.
+    Parameters
+    ----------
+    population_size : int, default 200
+        L, the number of nodes, terminals included.
+    head_fraction : float, default 0.5
+        Share of the function nodes in the constant-valued head, in [0, 1).
+    max_iterations : int, default 5000
+        SNGP iterations.
+    time_limit : float or None, default 300.0
+        Seconds the search may take (None: no limit). A search stopped by it is not reproducible.
+    target_fitness : float or None, default None
+        Stop once the training (scaled) MSE is at most this.
+    linear_scaling : bool, default True
+        Fit ``a + b·P`` in closed form to the evolved shape P (one gene only, ``genes=1``).
+    constants : sequence of float or None, default None
+        Constant terminals (None: :data:`~casadi_sngp.sngp.DEFAULT_CONSTANTS`).
+    functions : sequence of str or None, default None
+        Tail function set (None: :data:`~casadi_sngp.sngp.TAIL_FUNCTIONS`, SPEC F_s).
+    head_functions : sequence of str or None, default None
+        Head function set (None: :data:`~casadi_sngp.sngp.HEAD_FUNCTIONS`, SPEC F_e).
+    mutations_per_iteration : int, default 1
+        Smut mutations per iteration, accepted or undone together.
+    selection : {"depthwise", "uniform"}, default "depthwise"
+        Node selection.
+    restart_after : int or None, default None
+        Restart from a fresh population after this many iterations without gain (None: never).
+    move_best : {"left", "right"} or None, default None
+        Copy the best expression to the start or end of the population every ``move_interval``
+        iterations (None: off).
+    move_interval : int, default 50
+        Iterations between two moves of the best expression.
+    genes : int, default 8
+        Multi-gene output (:mod:`~casadi_sngp.sngp.multigene`): the model is the least-squares
+        combination of up to ``genes`` evolved nodes (8 was chosen on training data, see bench/README);
+        1: one node with linear scaling, the engine of the paper, where ``linear_scaling`` applies.
+    gene_penalty : float, default 0.1
+        Multi-gene complexity penalty: the search compares MSE·(1 + gene_penalty·n_genes).
+    tune_constants : int, default 0
+        Rounds of hill climbing on the evolved shape's constants on the search's fitness after the
+        search, the scaling then refitted (0: off).
+    optimize_constants : int, default 0
+        Levenberg–Marquardt iterations on the constants of the finished model for the training MSE,
+        through CasADi derivatives (:func:`~casadi_sngp.sngp.constants.optimize_constants`); kept only if
+        the MSE drops (0: off).
+    random_state : int or None, default None
+        Seed of the search; a seeded search (not stopped by ``time_limit``) is reproducible to the bit.
+    progress : bool, default False
+        Show a tqdm progress bar.
+    callback : callable or None, default None
+        ``callback(iteration, best_fitness)`` after every iteration (1-based); returning True stops.
+
+    Attributes
+    ----------
+    expression_ : Expression
+        The fitted model, scaling included.
+    fitness_ : float
+        Training MSE of ``expression_``.
+    history_ : numpy.ndarray
+        The search's best fitness after each iteration.
+    n_features_in_ : int
+        Number of features seen by :meth:`fit`.
+    feature_names_in_ : numpy.ndarray of str
+        The column names of ``X``, when it had string column names (a pandas DataFrame); otherwise not set.
+    result_ : SNGPResult
+        The engine's result.
+    scaling_ : tuple of float
+        ``(a, b)`` of the linear scaling; ``(0, 1)`` without it and with ``genes`` > 1, where
+        ``expression_`` is the engine's whole model (``result_.best_expression``, genes in
+        ``result_.gene_model``). When Levenberg–Marquardt moved the constants, it is the search's
+        scaling, not the constants in ``expression_``.
+    constant_tuning_ : ConstantTuning or None
+        The hill climbing on the shape's constants (None when ``tune_constants=0``).
+    constant_optimisation_ : ConstantTuning or None
+        The Levenberg–Marquardt result (None when ``optimize_constants=0``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).uniform(-1, 1, (100, 2))
+    >>> model = SNGPRegressor(max_iterations=500, random_state=0).fit(X, X[:, 0] ** 2 + X[:, 1])
+    >>> model.sympy()  # doctest: +SKIP
+    x0**2 + x1
     """
 
+    @_hint_unknown_keywords
     def __init__(
         self,
         *,
@@ -64,8 +190,10 @@ class SNGPRegressor:
         functions: Sequence[str] | None = None,
         head_functions: Sequence[str] | None = None,
         mutations_per_iteration: int = 1,
-        move_best: str | None = None,
         selection: str = "depthwise",
+        restart_after: int | None = None,
+        move_best: str | None = None,
+        move_interval: int = 50,
         genes: int = 8,
         gene_penalty: float = 0.1,
         tune_constants: int = 0,
@@ -73,9 +201,8 @@ class SNGPRegressor:
         random_state: int | None = None,
         progress: bool = False,
         callback: Callable[[int, float], bool] | None = None,
-        **unknown,
-    ):
-        check_kwargs(unknown, self._PARAMS, "SNGPRegressor")  # did-you-mean for misspelt parameters
+    ) -> None:
+        # scikit-learn convention: store only, validate in fit (so clone and set_params see the values given)
         self.population_size = population_size
         self.head_fraction = head_fraction
         self.max_iterations = max_iterations
@@ -86,8 +213,10 @@ class SNGPRegressor:
         self.functions = functions
         self.head_functions = head_functions
         self.mutations_per_iteration = mutations_per_iteration
-        self.move_best = move_best
         self.selection = selection
+        self.restart_after = restart_after
+        self.move_best = move_best
+        self.move_interval = move_interval
         self.genes = genes
         self.gene_penalty = gene_penalty
         self.tune_constants = tune_constants
@@ -96,49 +225,132 @@ class SNGPRegressor:
         self.progress = progress
         self.callback = callback
 
-    _PARAMS = (
-        "population_size", "head_fraction", "max_iterations", "time_limit", "target_fitness",
-        "linear_scaling", "constants", "functions", "head_functions", "mutations_per_iteration",
-        "move_best", "selection", "genes", "gene_penalty", "tune_constants", "optimize_constants", "random_state", "progress", "callback",
-    )
+    # ------------------------------------------------------------------------------------------------
+    # scikit-learn's estimator protocol, without importing scikit-learn
+    @classmethod
+    def _param_defaults(cls) -> dict:
+        return {name: p.default for name, p in inspect.signature(cls.__init__).parameters.items() if name != "self"}
 
-    # scikit-learn compatibility (no sklearn import needed)
     def get_params(self, deep: bool = True) -> dict:
-        return {k: getattr(self, k) for k in self._PARAMS}
+        """The parameters, as given to ``__init__`` or :meth:`set_params`.
+
+        Parameters
+        ----------
+        deep : bool, default True
+            Accepted for scikit-learn; no parameter is itself an estimator.
+
+        Returns
+        -------
+        dict
+            Parameter name to value.
+        """
+        return {name: getattr(self, name) for name in self._param_defaults()}
 
     def set_params(self, **params) -> "SNGPRegressor":
-        check_kwargs(params, self._PARAMS, "SNGPRegressor.set_params")
-        for k, v in params.items():
-            setattr(self, k, v)
+        """Set parameters (stored as given, validated by the next :meth:`fit`).
+
+        Parameters
+        ----------
+        **params
+            Parameter values by name; an unknown name raises
+            :class:`~casadi_sngp.UnknownKeywordError` with a "did you mean" hint.
+
+        Returns
+        -------
+        SNGPRegressor
+            This regressor.
+        """
+        check_kwargs(params, self._param_defaults(), f"{type(self).__name__}.set_params")
+        for name, value in params.items():
+            setattr(self, name, value)
         return self
 
+    def __sklearn_tags__(self):
+        """scikit-learn's tags (called by scikit-learn only, so importing it here costs nothing else):
+        a single-output regressor that needs ``y``, dense finite input only."""
+        from sklearn.utils import InputTags, RegressorTags, Tags, TargetTags
+
+        return Tags(estimator_type="regressor", target_tags=TargetTags(required=True),
+                    regressor_tags=RegressorTags(), input_tags=InputTags())
+
     def __repr__(self) -> str:
-        changed = {k: v for k, v in self.get_params().items() if v != type(self)().get_params()[k]}
-        return f"SNGPRegressor({', '.join(f'{k}={v!r}' for k, v in changed.items())})"
+        defaults = self._param_defaults()
+        changed = {k: v for k, v in self.get_params().items() if not _same(v, defaults[k])}
+        return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in changed.items())})"
 
     # ------------------------------------------------------------------------------------------------
-    @staticmethod
-    def _check_X(X, n_features: int | None = None) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
+    def _check_X(self, X, n_features: int | None = None) -> np.ndarray:
+        if hasattr(X, "tocsr") or hasattr(X, "todense"):  # scipy.sparse without importing it
+            raise TypeError(f"{type(self).__name__} does not support sparse input: pass X.toarray()")
+        X = np.asarray(X)
+        if np.iscomplexobj(X):
+            raise ValueError("Complex data not supported: X must be real")
+        X = X.astype(float, copy=False)
         if X.ndim != 2:
             raise ValueError(
                 f"X must be a 2-D array (n_samples, n_features); got shape {X.shape}"
-                + (" — reshape a single feature with X.reshape(-1, 1)" if X.ndim == 1 else "")
+                + (". Reshape your data with X.reshape(-1, 1) for a single feature or X.reshape(1, -1) for "
+                   "a single sample" if X.ndim == 1 else "")
             )
-        if X.shape[0] < 1 or X.shape[1] < 1:
-            raise ValueError(f"X must have at least one sample and one feature; got shape {X.shape}")
+        # scikit-learn's wording, which its estimator checks look for
+        for axis, what in ((0, "sample"), (1, "feature")):
+            if X.shape[axis] < 1:
+                raise ValueError(f"Found array with 0 {what}(s) (shape={X.shape}) while a minimum of 1 is required.")
         if n_features is not None and X.shape[1] != n_features:
-            raise ValueError(f"X has {X.shape[1]} features, but the regressor was fitted with {n_features}")
+            raise ValueError(
+                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting {n_features} features as input"
+            )
         check_finite(X, "X")
         return X
 
+    def _check_y(self, y, n_samples: int) -> np.ndarray:
+        if y is None:
+            raise ValueError(f"{type(self).__name__} requires y to be passed, but the target y is None")
+        y = np.asarray(y)
+        if np.iscomplexobj(y):
+            raise ValueError("Complex data not supported: y must be real")
+        y = y.astype(float, copy=False)
+        if y.ndim == 2 and y.shape[1] == 1:
+            warnings.warn("A column-vector y was passed when a 1d array was expected: y is used as y.ravel()",
+                          _column_vector_warning(), stacklevel=3)
+            y = y[:, 0]
+        if y.ndim != 1:
+            raise ValueError(f"y must be 1-D (n_samples,); got shape {y.shape}")
+        if y.shape[0] != n_samples:
+            raise ValueError(f"X and y have different numbers of samples: {n_samples} vs {y.shape[0]}")
+        check_finite(y, "y")
+        return y
+
+    @staticmethod
+    def _feature_names(X) -> np.ndarray | None:
+        columns = getattr(X, "columns", None)
+        if columns is None:
+            return None
+        names = np.asarray(columns, dtype=object)
+        return names if names.size and all(isinstance(n, str) for n in names) else None
+
     def sngp_config(self) -> SNGPConfig:
-        """The engine settings of these parameters (validated: ``ValueError`` for a bad one)."""
+        """The engine settings of these parameters.
+
+        Returns
+        -------
+        SNGPConfig
+            The validated search settings.
+
+        Raises
+        ------
+        ValueError
+            For a bad parameter, named.
+        """
         functions = TAIL_FUNCTIONS if self.functions is None else self.functions
         # the regressor names the tail set ``functions``: its own two checks say so
         if isinstance(functions, str):
             raise ValueError(f"functions must be a sequence of names, not the string {functions!r}")
-        if len(list(functions)) == 0:
+        try:
+            functions = tuple(functions)
+        except TypeError:
+            raise ValueError(f"functions must be a sequence of names; got {functions!r}") from None
+        if len(functions) == 0:
             raise ValueError("functions is empty: the tail needs at least one function")
         settings = dict(
             population_size=self.population_size,
@@ -149,8 +361,10 @@ class SNGPRegressor:
             time_limit=self.time_limit,
             target_fitness=self.target_fitness,
             mutations_per_iteration=self.mutations_per_iteration,
-            move_best=self.move_best,
             selection=self.selection,
+            restart_after=self.restart_after,
+            move_best=self.move_best,
+            move_interval=self.move_interval,
             genes=self.genes,
             gene_penalty=self.gene_penalty,
             tune_constants=self.tune_constants,
@@ -160,15 +374,29 @@ class SNGPRegressor:
         return SNGPConfig(**settings)
 
     def fit(self, X, y) -> "SNGPRegressor":
+        """Run the search on ``(X, y)``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Finite real features (a pandas DataFrame's string column names are kept in
+            ``feature_names_in_``).
+        y : array-like of shape (n_samples,)
+            Finite real targets.
+
+        Returns
+        -------
+        SNGPRegressor
+            This regressor, fitted.
+
+        Raises
+        ------
+        ValueError
+            For bad data or a bad parameter (named).
+        """
+        feature_names = self._feature_names(X)
         X = self._check_X(X)
-        y = np.asarray(y, dtype=float)
-        if y.ndim == 2 and y.shape[1] == 1:
-            y = y[:, 0]
-        if y.ndim != 1:
-            raise ValueError(f"y must be 1-D (n_samples,); got shape {y.shape}")
-        if y.shape[0] != X.shape[0]:
-            raise ValueError(f"X and y have different numbers of samples: {X.shape[0]} vs {y.shape[0]}")
-        check_finite(y, "y")
+        y = self._check_y(y, X.shape[0])
         if not isinstance(self.linear_scaling, (bool, np.bool_)):
             raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
         config = self.sngp_config()
@@ -190,11 +418,15 @@ class SNGPRegressor:
         self.result_: SNGPResult = result
         self.history_ = result.history
         self.n_features_in_ = X.shape[1]
+        if feature_names is not None:
+            self.feature_names_in_ = feature_names
+        elif hasattr(self, "feature_names_in_"):
+            del self.feature_names_in_  # a refit on unnamed columns forgets the names
         return self
 
     def _fit_single(self, X, config: SNGPConfig, fitness: MSEFitness, result: SNGPResult) -> None:
         shape, best = result.best_expression, float(result.best_fitness)
-        self.constant_tuning_ = None
+        self.constant_tuning_: ConstantTuning | None = None
         if config.tune_constants:
             # tune the evolved shape on the search's own fitness (with linear scaling, a and b stay closed-form)
             tuning = tune_constants(shape, X, fitness, rounds=config.tune_constants, seed=tuning_seed(self.random_state))
@@ -224,19 +456,46 @@ class SNGPRegressor:
         self.expression_ = model
         self.fitness_ = float(plain.explicit(model.evaluate(X)[None, :])[0])
 
-    def _check_fitted(self) -> None:
+    def _check_fitted(self) -> Expression:
         if not hasattr(self, "expression_"):
-            raise ValueError("this SNGPRegressor is not fitted yet: call fit(X, y) first")
+            raise _not_fitted_error()(f"this {type(self).__name__} is not fitted yet: call fit(X, y) first")
+        return self.expression_
 
     def predict(self, X) -> np.ndarray:
-        self._check_fitted()
+        """The model's values at ``X``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Finite real features, as many as in :meth:`fit`.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n_samples,)
+            ``expression_`` evaluated row by row.
+        """
+        expression = self._check_fitted()
         X = self._check_X(X, self.n_features_in_)
-        return self.expression_.evaluate(X)
+        return expression.evaluate(X)
 
     def score(self, X, y) -> float:
-        """Coefficient of determination R² of ``predict(X)`` against ``y``."""
-        y = np.asarray(y, dtype=float).ravel()
+        """Coefficient of determination R² of ``predict(X)`` against ``y``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Features.
+        y : array-like of shape (n_samples,)
+            True targets.
+
+        Returns
+        -------
+        float
+            1 − SS_res / SS_tot (1.0 for a perfect fit; for a constant ``y``, 1.0 if matched exactly,
+            else 0.0).
+        """
         p = self.predict(X)
+        y = np.asarray(y, dtype=float).ravel()
         if y.shape != p.shape:
             raise ValueError(f"y must have {p.shape[0]} values; got shape {y.shape}")
         ss_res = float(np.sum((y - p) ** 2))
@@ -245,9 +504,104 @@ class SNGPRegressor:
             return 1.0 if ss_res == 0.0 else 0.0
         return 1.0 - ss_res / ss_tot
 
+    # ------------------------------------------------------------------------------------------------
+    # the exports of the fitted model, as PySR's regressor gives them. casadi_sngp.export is a layer above
+    # this one: it is imported on the call, never when this module loads (tests/test_layers.py)
+    def sympy(self, *, fold_constants: bool = True, simplify: bool = False):
+        """The fitted model as a SymPy expression (:func:`casadi_sngp.export.to_sympy`).
+
+        Parameters
+        ----------
+        fold_constants : bool, default True
+            Fold constant subexpressions into numbers.
+        simplify : bool, default False
+            Simplify (kept only where numerically equal to the model).
+
+        Returns
+        -------
+        sympy.Expr
+            Over real symbols ``x0, x1, …``.
+        """
+        from ..export import to_sympy
+
+        return to_sympy(self._check_fitted(), fold_constants=fold_constants, simplify=simplify)
+
+    def latex(self, *, fold_constants: bool = True, precision: int = 4) -> str:
+        """The fitted model as LaTeX source (:func:`casadi_sngp.export.to_latex`).
+
+        Parameters
+        ----------
+        fold_constants : bool, default True
+            Fold constant subexpressions into numbers.
+        precision : int, default 4
+            Significant digits of the constants.
+
+        Returns
+        -------
+        str
+            LaTeX math (without ``$`` delimiters).
+        """
+        from ..export import to_latex
+
+        return to_latex(self._check_fitted(), fold_constants=fold_constants, precision=precision)
+
+    def casadi(self, *, kind: str = "SX", name: str = "model"):
+        """The fitted model as a differentiable ``casadi.Function`` (:func:`casadi_sngp.export.to_casadi`).
+
+        Parameters
+        ----------
+        kind : {"SX", "MX"}, default "SX"
+            CasADi's symbol type of the graph.
+        name : str, default "model"
+            The function's name.
+
+        Returns
+        -------
+        casadi.Function
+            ``name(x) -> y``: ``x`` a column of ``n_features_in_`` values, ``y`` a scalar. Its expression
+            on symbols of your own: ``casadi_sngp.export.casadi_expression(model, x)``.
+        """
+        from ..export import to_casadi
+
+        return to_casadi(self._check_fitted(), kind=kind, name=name)
+
+    def c(self, *, name: str = "model", fold_constants: bool = True) -> str:
+        """The fitted model as self-contained C99 source (:func:`casadi_sngp.export.to_c`).
+
+        Parameters
+        ----------
+        name : str, default "model"
+            The C function's name.
+        fold_constants : bool, default True
+            Fold constant subexpressions into numbers.
+
+        Returns
+        -------
+        str
+            Source defining ``double name(const double *x)``.
+        """
+        from ..export import to_c
+
+        return to_c(self._check_fitted(), name=name, fold_constants=fold_constants)
+
 
 def linearly_scaled(shape: Expression, outputs: np.ndarray, fitness: MSEFitness) -> tuple[Expression, float, float]:
-    """``a + b·shape`` with the least-squares ``a, b`` of ``fitness`` for ``shape``'s ``outputs``; and a, b."""
+    """The linearly scaled model ``a + b·shape``.
+
+    Parameters
+    ----------
+    shape : Expression
+        The evolved shape P.
+    outputs : numpy.ndarray of shape (n_samples,)
+        P's values on the training inputs.
+    fitness : MSEFitness
+        The fitness whose closed-form least-squares ``a, b`` are used.
+
+    Returns
+    -------
+    tuple of (Expression, float, float)
+        ``a + b·shape`` (no extra nodes for ``a = 0, b = 1``), ``a`` and ``b``.
+    """
     a, b = fitness.scaling(np.asarray(outputs)[None, :])
     a, b = float(a[0]), float(b[0])
     return _scaled(shape, a, b), a, b
