@@ -181,3 +181,96 @@ def test_constant_tuning_fits_better_and_stays_seeded(linear_scaling):
     assert tuned.fitness_ == pytest.approx(np.mean((tuned.predict(X) - y) ** 2), rel=1e-6)
     assert again.expression_ == tuned.expression_ and again.fitness_ == tuned.fitness_
     assert "tune_constants" in tuned.get_params()
+
+
+# --------------------------------------------------------------------------------------------------------
+# the PySR-style exports of the fitted regressor: model.sympy(), .latex(), .casadi(), .c()
+
+@pytest.fixture(scope="module")
+def exact():
+    """y = x0² + x1, found exactly (one gene, seed 3: the search stops on the target at iteration 954)."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (50, 2))
+    model = SNGPRegressor(max_iterations=2000, random_state=3, genes=1, time_limit=None, target_fitness=1e-20)
+    return model.fit(X, X[:, 0] ** 2 + X[:, 1]), X
+
+
+def test_sympy_and_latex_of_an_exact_fit(exact):
+    import sympy
+
+    model, _ = exact
+    assert model.result_.stopped_by == "target" and model.fitness_ == 0.0
+    x0, x1 = sympy.symbols("x0 x1", real=True)
+    e = model.sympy()
+    assert sympy.simplify(e - (x0**2 + x1)) == 0
+    assert e.free_symbols == {x0, x1}
+    assert model.latex() == "x_{0}^{2} + x_{1}"
+    assert model.sympy(simplify=True) == x0**2 + x1
+
+
+def test_casadi_and_c_of_an_exact_fit(exact, tmp_path):
+    import ctypes
+    import shutil
+    import subprocess
+
+    import casadi
+
+    model, X = exact
+    F = model.casadi()
+    assert isinstance(F, casadi.Function) and F.name() == "model" and F.size_in(0) == (2, 1)
+    got = np.array([float(F(x)) for x in X[:5]])
+    np.testing.assert_allclose(got, X[:5, 0] ** 2 + X[:5, 1], rtol=1e-15)
+    # differentiable: the gradient of x0² + x1 is (2·x0, 1)
+    x = casadi.SX.sym("x", 2)
+    J = casadi.Function("J", [x], [casadi.jacobian(model.casadi(kind="MX", name="m")(x), x)])
+    np.testing.assert_allclose(np.array(J([0.3, -0.7])), [[0.6, 1.0]], rtol=1e-15)
+    src = model.c(name="f")
+    assert "double f(const double *x)" in src
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    (tmp_path / "f.c").write_text(src)
+    subprocess.run([cc, "-O0", "-shared", "-fPIC", "-o", str(tmp_path / "f.so"), str(tmp_path / "f.c"), "-lm"],
+                   check=True)
+    f = ctypes.CDLL(str(tmp_path / "f.so")).f
+    f.restype, f.argtypes = ctypes.c_double, [ctypes.POINTER(ctypes.c_double)]
+    for row in X[:5]:
+        assert f((ctypes.c_double * 2)(*row)) == model.predict(row[None, :])[0]
+
+
+def test_sympy_of_a_multigene_fit_is_the_truth_up_to_round_off():
+    import sympy
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (50, 2))
+    model = SNGPRegressor(max_iterations=100, random_state=0, time_limit=None, target_fitness=1e-20)
+    e = model.fit(X, X[:, 0] ** 2 + X[:, 1]).sympy()
+    # least squares leaves coefficients like 1.0 and 1e-16: rounded to 9 digits, the model is the truth
+    rounded = e.xreplace({c: sympy.Float(round(float(c), 9)) for c in e.atoms(sympy.Float)})
+    x0, x1 = sympy.symbols("x0 x1", real=True)
+    assert sympy.simplify(sympy.nsimplify(rounded) - (x0**2 + x1)) == 0
+
+
+def test_the_exports_refuse_an_unfitted_regressor():
+    from casadi_sngp.sngp import NotFittedError
+
+    for method in ("sympy", "latex", "casadi", "c"):
+        with pytest.raises(NotFittedError, match="not fitted yet: call fit"):
+            getattr(SNGPRegressor(), method)()
+
+
+def test_sngp_loads_no_export_code_until_an_export_is_asked_for():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from casadi_sngp.sngp import SNGPRegressor\n"
+        "X = np.random.default_rng(0).uniform(size=(20, 2))\n"
+        "m = SNGPRegressor(max_iterations=20, random_state=0).fit(X, X[:, 0])\n"
+        "before = 'casadi_sngp.export' in sys.modules\n"
+        "m.latex()\n"
+        "print(before, 'casadi_sngp.export' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]

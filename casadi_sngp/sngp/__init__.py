@@ -6,8 +6,9 @@ Modules: :mod:`.config` (``SNGPConfig``, the search settings), :mod:`.engine` (`
 least-squares combination of nodes), :mod:`.expression` (expression graphs and their NumPy evaluator),
 :mod:`.constants` (constant tuning: hill climbing, and Levenberg–Marquardt through CasADi derivatives),
 :mod:`.casadi_ops` (the CasADi builders of the primitives, imported lazily), :mod:`.fitness`, :mod:`.primitives`,
-:mod:`.regressor` (``SNGPRegressor``). Nothing here imports :mod:`casadi_sngp.export`; the exports take
-an Expression, a fitted regressor or a proxy.
+:mod:`.regressor` (``SNGPRegressor``). Nothing here imports :mod:`casadi_sngp.export` when it loads (the
+fitted regressor's ``sympy()``, ``latex()``, ``casadi()`` and ``c()`` import it on the call); the exports
+take an Expression, a fitted regressor or a proxy.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from .expression import Evaluator, Expression, ExprNode
 from .fitness import Fitness, MSEFitness
 from .population import Population
 from .primitives import HEAD_FUNCTIONS, HEAD_LIMIT, PRIMITIVES, TAIL_FUNCTIONS, get_primitive
-from .regressor import SNGPRegressor
+from .regressor import NotFittedError, SNGPRegressor
 
 __all__ = [
     "Expression",
@@ -32,6 +33,7 @@ __all__ = [
     "Fitness",
     "MSEFitness",
     "SNGPRegressor",
+    "NotFittedError",
     "DEFAULT_CONSTANTS",
     "PRIMITIVES",
     "HEAD_FUNCTIONS",

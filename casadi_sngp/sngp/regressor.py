@@ -170,10 +170,12 @@ class SNGPRegressor:
     Examples
     --------
     >>> import numpy as np
-    >>> X = np.random.default_rng(0).uniform(-1, 1, (100, 2))
-    >>> model = SNGPRegressor(max_iterations=500, random_state=0).fit(X, X[:, 0] ** 2 + X[:, 1])
-    >>> model.sympy()  # doctest: +SKIP
+    >>> X = np.random.default_rng(0).uniform(-1, 1, (50, 2))
+    >>> model = SNGPRegressor(genes=1, max_iterations=2000, time_limit=None, target_fitness=0.0, random_state=3)
+    >>> model.fit(X, X[:, 0] ** 2 + X[:, 1]).sympy()
     x0**2 + x1
+    >>> model.latex()
+    'x_{0}^{2} + x_{1}'
     """
 
     @_hint_unknown_keywords
