@@ -15,7 +15,19 @@ __all__ = ["Grid", "make_grid"]
 
 @dataclass(frozen=True, eq=False)
 class Grid:
-    """An equidistant grid over a box; points are ordered C-style (the last dimension varies fastest)."""
+    """An equidistant grid over a box; points are ordered C-style (the last dimension varies fastest).
+
+    Build one with :func:`make_grid` (which validates the bounds and counts).
+
+    Attributes
+    ----------
+    lower, upper : numpy.ndarray of shape (n_dims,)
+        The box's bounds (the first and last grid point of every dimension).
+    counts : tuple of int
+        Grid points per dimension (at least 2 each).
+    wrap : tuple of bool
+        Per dimension, True when it wraps (an angle): values are brought into [lower, upper) first.
+    """
 
     lower: np.ndarray
     upper: np.ndarray
@@ -25,14 +37,17 @@ class Grid:
 
     @property
     def n_dims(self) -> int:
+        """Number of dimensions."""
         return len(self.counts)
 
     @property
     def n_points(self) -> int:
+        """Number of grid points, the product of ``counts``."""
         return int(np.prod(self.counts))
 
     @property
     def axes(self) -> tuple[np.ndarray, ...]:
+        """The grid coordinates of every dimension, ``counts[j]`` equidistant values each."""
         return tuple(np.linspace(lo, hi, b) for lo, hi, b in zip(self.lower, self.upper, self.counts))
 
     @property
@@ -42,6 +57,18 @@ class Grid:
         return np.stack([m.ravel() for m in mesh], axis=1)
 
     def bring_inside(self, X: np.ndarray) -> np.ndarray:
+        """States moved into the box: wrapped dimensions taken modulo their period, then all clipped.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, n_dims)
+            States.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n, n_dims)
+            A new array (``X`` is not changed).
+        """
         X = np.array(X, dtype=float, copy=True)
         for j in range(self.n_dims):
             lo, hi = self.lower[j], self.upper[j]
@@ -51,10 +78,21 @@ class Grid:
         return X
 
     def basis(self, X) -> sp.csr_matrix:
-        """φ(X): sparse (n, n_points) matrix of normalised triangular memberships (rows sum to 1).
+        """φ(X): the normalised triangular memberships of states (rows sum to 1).
 
         Each row has at most 2^n non-zeros: per dimension the two neighbouring centres share the weight
-        linearly, and the n-D membership is their product (multilinear interpolation).
+        linearly, and the n-D membership is their product (multilinear interpolation). States outside
+        the box are brought inside first (:meth:`bring_inside`).
+
+        Parameters
+        ----------
+        X : array-like of shape (n, n_dims) or (n_dims,)
+            States.
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix of shape (n, n_points)
+            φ(X); V̂(X) = φ(X) @ θ.
         """
         X = self.bring_inside(np.atleast_2d(X))
         n = X.shape[0]
@@ -75,6 +113,26 @@ class Grid:
 
 
 def make_grid(lower: Sequence[float], upper: Sequence[float], counts: Sequence[int], wrap: Sequence[bool] | None = None) -> Grid:
+    """A validated :class:`Grid`.
+
+    Parameters
+    ----------
+    lower, upper : sequence of float
+        Finite bounds of the box, ``lower < upper`` in every dimension.
+    counts : sequence of int
+        Grid points per dimension (each at least 2).
+    wrap : sequence of bool, optional
+        Per dimension, whether it wraps (default: none does).
+
+    Returns
+    -------
+    Grid
+
+    Raises
+    ------
+    ValueError
+        For mismatched lengths, a count below 2 or bad bounds.
+    """
     counts = tuple(counts)
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)

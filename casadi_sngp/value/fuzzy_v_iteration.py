@@ -22,6 +22,7 @@ from .value_function import ValueFunction
 
 __all__ = ["fuzzy_v_iteration", "GridTransitions", "grid_transitions", "ConvergenceWarning", "METHODS"]
 
+#: the solvers of :func:`fuzzy_v_iteration`: synchronous sweeps (the paper's) and policy iteration
 METHODS = ("plain", "policy")
 
 
@@ -32,7 +33,11 @@ class ConvergenceWarning(UserWarning):
 @dataclass(eq=False)
 class GridTransitions:
     """Everything V-iteration needs from the plant, computed once: per grid state and action the reward
-    and the basis of the next state."""
+    and the basis of the next state (:func:`grid_transitions`; N grid points, M actions).
+
+    Pass one to :func:`fuzzy_v_iteration` (``transitions=``) to solve several γ or ε without simulating
+    the plant again.
+    """
 
     grid: Grid
     #: rewards r(s^i, u^j), shape (N, M)
@@ -44,7 +49,20 @@ class GridTransitions:
     seconds: float
 
     def q_values(self, theta: np.ndarray, gamma: float) -> np.ndarray:
-        """r(s^i, u^j) + γ θᵀφ(f(s^i, u^j)), shape (N, M)."""
+        """The Q-values of a value function on the grid.
+
+        Parameters
+        ----------
+        theta : numpy.ndarray of shape (N,)
+            V̂'s parameters (its values at the grid points).
+        gamma : float
+            Discount factor.
+
+        Returns
+        -------
+        numpy.ndarray of shape (N, M)
+            r(s^i, u^j) + γ θᵀφ(f(s^i, u^j)).
+        """
         return self.rewards + gamma * np.column_stack([phi @ theta for phi in self.phi_next])
 
 
@@ -53,6 +71,20 @@ def _plant_grid(plant: Plant, counts: Sequence[int]) -> Grid:
 
 
 def grid_transitions(plant: Plant, grid: Grid) -> GridTransitions:
+    """Simulate every grid state under every action of ``plant`` once.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (its ``actions`` are the discrete action set).
+    grid : Grid
+        The grid over the plant's state domain.
+
+    Returns
+    -------
+    GridTransitions
+        Rewards, next states and the basis of the next states; ``seconds`` is the time it took.
+    """
     t0 = time.perf_counter()
     S = grid.points
     Xn = plant.step_all_unchecked(S, plant.actions)
@@ -148,8 +180,44 @@ def fuzzy_v_iteration(
 
     ``method="plain"`` is the synchronous update θ ← max_u [r + γ θᵀφ(f)] until ‖θ − θ⁻‖∞ ≤ ε (the
     paper's algorithm); ``method="policy"`` reaches the same fixed point by policy iteration with sparse
-    direct solves, in far fewer sweeps. Not converged within ``max_iter``: a ``ConvergenceWarning`` and
-    ``converged=False``.
+    direct solves, in far fewer sweeps.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; its ``defaults`` give the grid, γ and ε not passed here.
+    grid : sequence of int, optional
+        Grid points per state dimension (default: the plant's, else 21 each).
+    gamma : float, optional
+        Discount factor in (0, 1) (default: the plant's, else 0.99).
+    epsilon : float, optional
+        Stopping tolerance on the sup-norm residual, > 0 (default: the plant's, else 1e-6).
+    max_iter : int, default 100000
+        Most sweeps (plain) or policy steps (policy).
+    method : {"plain", "policy"}, default "plain"
+        The solver (:data:`METHODS`).
+    transitions : GridTransitions, optional
+        Precomputed :func:`grid_transitions` on the same grid (the plant is then not simulated).
+    warn : bool, default True
+        Warn when not converged.
+
+    Returns
+    -------
+    ValueFunction
+        V̂, with ``converged``, ``iterations``, ``residuals`` and the timings in ``metadata``.
+
+    Raises
+    ------
+    ValueError
+        For a bad argument, or ``transitions`` of another grid; an unknown keyword gets a "did you
+        mean" hint.
+    NonFiniteError
+        When a reward or next state is NaN or inf.
+
+    Warns
+    -----
+    ConvergenceWarning
+        When ε is not reached within ``max_iter`` (then ``converged=False``).
     """
     check_kwargs(unknown, ["grid", "gamma", "epsilon", "max_iter", "method", "transitions", "warn"], "fuzzy_v_iteration()")
     check_choice(method, METHODS, "method")

@@ -20,7 +20,9 @@ from .basis import Grid, make_grid
 
 __all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION", "MAX_GRID_POINTS"]
 
+#: the ``format`` entry of a value-function file's metadata
 FORMAT = "casadi_sngp.value_function"
+#: the file format's version (:meth:`ValueFunction.load` reads this one only)
 FORMAT_VERSION = 1
 #: most grid points (θ entries) a value-function file may hold
 MAX_GRID_POINTS = 50_000_000
@@ -31,6 +33,35 @@ _METHODS = ("plain", "policy")
 
 @dataclass(eq=False)
 class ValueFunction:
+    """V̂(x) = θᵀφ(x): a value function on an equidistant grid with the triangular basis.
+
+    Made by :func:`~casadi_sngp.value.fuzzy_v_iteration` or read by :meth:`load`; call it on a batch of
+    states for V̂, use :meth:`rhs` for the Bellman right-hand side the policies maximise.
+
+    Attributes
+    ----------
+    theta : numpy.ndarray of shape (grid.n_points,)
+        θ, V̂ at the grid points (C order).
+    grid : Grid
+        The grid and its basis.
+    plant_name : str
+        The plant it was computed for.
+    gamma : float
+        Discount factor.
+    epsilon : float
+        The solver's tolerance.
+    iterations : int
+        Sweeps or policy steps taken.
+    converged : bool
+        Whether ε was reached.
+    residuals : numpy.ndarray
+        The residual after every sweep or policy step.
+    method : str
+        The solver, ``"plain"`` or ``"policy"``.
+    metadata : dict
+        The plant's parameters and actions, timings, and anything else kept with the file.
+    """
+
     theta: np.ndarray
     grid: Grid
     plant_name: str
@@ -45,13 +76,36 @@ class ValueFunction:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __call__(self, X) -> np.ndarray:
-        """V̂ at a batch of states (n, n_x) → (n,). States outside the grid are wrapped/clipped first."""
+        """V̂ at a batch of states.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, n_x) or (n_x,)
+            States; outside the grid they are wrapped/clipped first.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n,)
+        """
         return self.grid.basis(as_batch(X, self.grid.n_dims, "X")) @ self.theta
 
     def check_plant(self, plant: Plant, *, strict: bool = False) -> None:
-        """Refuse a plant whose state dimension differs from the grid's; with ``strict``, also one that
-        is not the plant this value function was computed for (name, grid bounds and wrapping, and the
-        physical parameters and action set when the metadata records them)."""
+        """Refuse a plant this value function does not fit.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant to check.
+        strict : bool, default False
+            Also refuse a plant that is not the one this value function was computed for (name, grid
+            bounds and wrapping, and the physical parameters and action set when the metadata records
+            them); without it only the state dimension must match.
+
+        Raises
+        ------
+        ValueError
+            Naming the mismatch.
+        """
         if self.grid.n_dims != plant.n_states:
             raise ValueError(
                 f"value function has {self.grid.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}"
@@ -74,9 +128,24 @@ class ValueFunction:
             raise ValueError(f"value function was computed for actions {actions}, plant {plant.name!r} has {plant.actions.tolist()}")
 
     def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
-        """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)) for every state of X (n, n_x) and every candidate
-        action (M, n_u), shape (n, M). ``next_states`` (n, M, n_x), as from ``plant.step_all``, saves the
-        transitions when already at hand."""
+        """The Bellman right-hand side RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)).
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant (f and r).
+        X : array-like of shape (n, n_x)
+            States.
+        actions : array-like of shape (M, n_u)
+            Candidate actions.
+        next_states : array-like of shape (n, M, n_x), optional
+            f(x, u) as from ``plant.step_all``, when already at hand.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n, M)
+            RHS of every state and candidate action.
+        """
         self.check_plant(plant)
         X = plant.check_states(X)
         actions = plant.check_actions(actions, "actions")
@@ -85,7 +154,23 @@ class ValueFunction:
         return self.rhs_unchecked(plant, X, actions, next_states)
 
     def rhs_unchecked(self, plant: Plant, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
-        """:meth:`rhs` without input validation, for inner loops that already hold valid arrays."""
+        """:meth:`rhs` without input validation, for inner loops that already hold valid arrays.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant.
+        X : numpy.ndarray of shape (n, n_x)
+            Valid states.
+        actions : numpy.ndarray of shape (M, n_u)
+            Valid actions.
+        next_states : numpy.ndarray of shape (n, M, n_x), optional
+            f(x, u), when at hand.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n, M)
+        """
         Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
         n, M = Xn.shape[:2]
         return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
@@ -96,7 +181,18 @@ class ValueFunction:
         return self.theta.reshape(self.grid.counts)
 
     def to_casadi(self, name: str = "V"):
-        """A ``casadi.Function`` x ↦ θᵀφ(x) (MX, linear interpolant) that wraps/clips like ``__call__``."""
+        """V̂ as a CasADi function (MX, a linear interpolant) that wraps/clips like ``__call__``.
+
+        Parameters
+        ----------
+        name : str, default "V"
+            The function's name.
+
+        Returns
+        -------
+        casadi.Function
+            ``name(x) -> V``.
+        """
         import casadi as ca
 
         interp = ca.interpolant(
@@ -115,7 +211,18 @@ class ValueFunction:
     # ------------------------------------------------------------------ files
     def save(self, path) -> Path:
         """Write a versioned NPZ: θ, the residuals and the metadata as strict JSON (non-finite numbers
-        as the strings "inf"/"-inf"/"nan")."""
+        as the strings "inf"/"-inf"/"nan").
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write (``.npz`` by convention).
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
         path = Path(path)
         meta = {
             "format": FORMAT,
@@ -143,7 +250,24 @@ class ValueFunction:
         """Read a file written by :meth:`save`, checking every field: finite θ of the grid's shape,
         0 < γ < 1, ε > 0, the grid's size (at most :data:`MAX_GRID_POINTS` points, checked before θ is
         read); with ``plant``, that the file was computed for it (:meth:`check_plant` with
-        ``strict=True``). ``ValueError`` naming the file and the field otherwise."""
+        ``strict=True``).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+        plant : Plant, optional
+            The plant the file must be for.
+
+        Returns
+        -------
+        ValueFunction
+
+        Raises
+        ------
+        ValueError
+            Naming the file and the bad field.
+        """
         if not Path(path).is_file():
             raise ValueError(f"{path}: no such value-function file")
         try:
