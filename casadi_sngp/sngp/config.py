@@ -142,6 +142,17 @@ class SNGPConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "SNGPConfig":
+        """The configuration of a :meth:`to_dict` record (missing fields take their defaults).
+
+        Parameters
+        ----------
+        data : dict
+            Field name to value; an unknown name gets a "did you mean" hint.
+
+        Returns
+        -------
+        SNGPConfig
+        """
         if not isinstance(data, dict):
             raise ValueError(f"an SNGP configuration must be a JSON object; got {type(data).__name__}")
         from .._settings import build

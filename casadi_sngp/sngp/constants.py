@@ -45,6 +45,20 @@ def tuning_seed(seed: int | None) -> np.random.SeedSequence | None:
 
 @dataclass(frozen=True)
 class ConstantTuning:
+    """The outcome of :func:`tune_constants` or :func:`optimize_constants`.
+
+    Attributes
+    ----------
+    expression : Expression
+        The tuned expression; the start itself when nothing improved it.
+    fitness_before, fitness_after : float
+        The fitness (MSE for :func:`optimize_constants`) of the start and of the result (≤ the start's).
+    rounds : int
+        Rounds (hill climbing) or iterations (Levenberg–Marquardt) run.
+    accepted : int
+        Rounds whose best step was kept, or steps that lowered the squared error.
+    """
+
     expression: Expression
     #: fitness of the start and of the result (≤ start)
     fitness_before: float
@@ -63,10 +77,32 @@ def tune_constants(
     batch: int = 8,
     seed: int | np.random.SeedSequence | None = 0,
 ) -> ConstantTuning:
-    """Hill-climb the constants of ``expression`` on ``fitness`` of its outputs at X (n, n_variables).
+    """Hill-climb the constants of ``expression`` on ``fitness`` of its outputs at ``X``.
 
-    ``rounds`` × ``batch`` candidate steps in all. Returns the tuned expression (the start if no step
-    improved it or it has no constants) with both fitness values.
+    Each round draws ``batch`` candidates, each one constant changed by a random relative and absolute
+    step, and keeps the best if it is not worse.
+
+    Parameters
+    ----------
+    expression : Expression
+        The expression whose ``const`` nodes are tuned.
+    X : array-like of shape (n, n_variables)
+        Inputs.
+    fitness : callable
+        A fitness plug-in (:mod:`~casadi_sngp.sngp.fitness`): ``(k, n)`` outputs to ``(k,)`` values,
+        lower is better.
+    rounds : int, default 250
+        Rounds of hill climbing.
+    batch : int, default 8
+        Candidates per round.
+    seed : int, numpy.random.SeedSequence or None, default 0
+        Seed of the steps (:func:`tuning_seed` gives a search's own stream).
+
+    Returns
+    -------
+    ConstantTuning
+        The tuned expression (the start if no step improved it or it has no constants) with both
+        fitness values.
     """
     check_positive_int(rounds, "rounds")
     check_positive_int(batch, "batch")
@@ -112,9 +148,26 @@ def _mse(expression: Expression, X, y) -> float:
 def optimize_constants(expression: Expression, X, y, *, iterations: int = 30) -> ConstantTuning:
     """Levenberg–Marquardt on the constants of ``expression`` for the MSE against ``y`` at ``X``.
 
-    At most ``iterations`` Jacobian evaluations (CasADi). Returns the optimised expression only if its
-    MSE (NumPy evaluation) is below the start's, else the start itself (``rounds``: iterations run,
-    ``accepted``: steps that lowered the squared error).
+    The residuals and their Jacobian come from CasADi (the constants as symbols, nothing folded); the
+    normal equations are solved with :mod:`~casadi_sngp.sngp.reductions`, so a run is the same on every
+    machine.
+
+    Parameters
+    ----------
+    expression : Expression
+        The expression whose ``const`` nodes are fitted.
+    X : array-like of shape (n, n_variables)
+        Inputs.
+    y : array-like of shape (n,)
+        Targets.
+    iterations : int, default 30
+        At most this many Jacobian evaluations.
+
+    Returns
+    -------
+    ConstantTuning
+        The optimised expression only if its MSE (NumPy evaluation) is below the start's, else the
+        start itself (``rounds``: iterations run, ``accepted``: steps that lowered the squared error).
     """
     import casadi
 

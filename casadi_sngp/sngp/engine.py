@@ -57,7 +57,13 @@ __all__ = ["SNGP", "SNGPResult", "Population", "DEFAULT_CONSTANTS"]
 
 @dataclass
 class SNGPResult:
-    """Outcome of :meth:`SNGP.run`."""
+    """Outcome of :meth:`SNGP.run`: the best expression found, its fitness and how the run went.
+
+    ``best_expression`` is the best node's expression (``genes`` = 1) or the whole multi-gene model;
+    ``best_fitness`` its fitness (the penalised one for a multi-gene model); ``best_index`` the best
+    node of ``population``; ``iterations`` and ``elapsed`` (s) the work done; the other fields are
+    described where they are declared.
+    """
 
     best_expression: Expression
     best_fitness: float
@@ -82,6 +88,7 @@ class SNGPResult:
     gene_model: GeneModel | None = None
 
     def expression_of(self, i: int) -> Expression:
+        """The expression of node ``i`` of the final population (:meth:`Population.expression_of`)."""
         return self.population.expression_of(i)
 
 
@@ -103,13 +110,28 @@ _ENGINE_KEYWORDS = ("config", "random_state", "callback", "progress")
 class SNGP:
     """The SNGP engine (see the module docstring for the method and the choices made).
 
-    ``config``: the search settings (:class:`~casadi_sngp.sngp.config.SNGPConfig`; default: the paper's);
-    ``**settings``: SNGPConfig fields that replace the config's (``SNGP(max_iterations=100)``; an unknown
-    name raises :class:`~casadi_sngp.UnknownKeywordError` with a "did you mean" hint). The engine reads
-    every field except ``tune_constants``, which the callers that tune a finished expression
-    (:class:`~casadi_sngp.sngp.SNGPRegressor`, :func:`~casadi_sngp.proxy.evolve_proxy`) read.
-    ``random_state`` seeds the run; ``callback(iteration, best_fitness)`` (1-based iteration; returning
-    True stops); ``progress`` shows a tqdm bar.
+    Parameters
+    ----------
+    config : SNGPConfig, optional
+        The search settings (default: the paper's). The engine reads every field except
+        ``tune_constants``, which the callers that tune a finished expression
+        (:class:`~casadi_sngp.sngp.SNGPRegressor`, :func:`~casadi_sngp.proxy.evolve_proxy`) read.
+    random_state : int, numpy.random.SeedSequence or None, optional
+        Seed of the run (None: fresh entropy).
+    callback : callable, optional
+        ``callback(iteration, best_fitness)`` after every iteration (1-based); returning True stops.
+    progress : bool, default False
+        Show a tqdm progress bar.
+    **settings
+        SNGPConfig fields that replace the config's (``SNGP(max_iterations=100)``); an unknown name
+        raises :class:`~casadi_sngp.UnknownKeywordError` with a "did you mean" hint.
+
+    Attributes
+    ----------
+    config : SNGPConfig
+        The validated settings.
+    population : Population or None
+        The population of the last :meth:`run` (None before one).
     """
 
     def __init__(
@@ -146,7 +168,23 @@ class SNGP:
 
     # -------------------------------------------------------------------------------------------
     def sizes(self, n_variables: int) -> tuple[int, int, int]:
-        """(n_terminals, n_head, n_tail) for ``n_variables`` inputs; ValueError if L is too small."""
+        """The population's region sizes for ``n_variables`` inputs.
+
+        Parameters
+        ----------
+        n_variables : int
+            Number of input variables.
+
+        Returns
+        -------
+        tuple of int
+            ``(n_terminals, n_head, n_tail)``.
+
+        Raises
+        ------
+        ValueError
+            When ``population_size`` leaves no function node after the terminals.
+        """
         config = self.config
         n_terminals = len(config.constants) + n_variables
         n_functions = config.population_size - n_terminals
@@ -161,7 +199,24 @@ class SNGP:
         return n_terminals, n_head, n_functions - n_head
 
     def initialize(self, X, fitness, variable_names=None, rng=None) -> Population:
-        """Validate the inputs and build a random, fully evaluated population."""
+        """Validate the inputs and build a random, fully evaluated population.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_variables)
+            Finite inputs.
+        fitness : callable
+            The fitness plug-in (:mod:`~casadi_sngp.sngp.fitness`).
+        variable_names : sequence of str, optional
+            Distinct names of the variables (default ``x0, x1, …``).
+        rng : numpy.random.Generator, optional
+            The random stream (default: one seeded by ``random_state``).
+
+        Returns
+        -------
+        Population
+            Also kept as :attr:`population`.
+        """
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             raise ValueError(f"X must be 2-D (n_samples, n_variables); got shape {X.shape} — use X[:, None]")
@@ -204,7 +259,24 @@ class SNGP:
         return self.population.expression_of(i)
 
     def run(self, X, fitness, variable_names=None) -> SNGPResult:
-        """Evolve on inputs ``X`` (n_samples, n_variables) under ``fitness`` (lower is better)."""
+        """Evolve a population on inputs ``X`` under ``fitness``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_variables)
+            Finite inputs.
+        fitness : callable
+            The fitness plug-in, ``(k, n_samples)`` outputs to ``(k,)`` values, lower is better
+            (:mod:`~casadi_sngp.sngp.fitness`; ``genes`` > 1 needs an
+            :class:`~casadi_sngp.sngp.MSEFitness`).
+        variable_names : sequence of str, optional
+            Distinct names of the variables (default ``x0, x1, …``).
+
+        Returns
+        -------
+        SNGPResult
+            The best expression, its fitness, the history and the final population.
+        """
         t0 = time.perf_counter()
         rng = np.random.default_rng(self.random_state)
         pop = self.initialize(X, fitness, variable_names, rng)

@@ -39,6 +39,22 @@ def check_variable_names(names) -> None:
 
 @dataclass(frozen=True)
 class ExprNode:
+    """One node of an :class:`Expression`: a constant, a variable or a primitive over lower nodes.
+
+    Attributes
+    ----------
+    op : str
+        ``"const"``, ``"var"`` or a primitive name of :data:`~casadi_sngp.sngp.PRIMITIVES`.
+    args : tuple of int
+        Operand indices into ``Expression.nodes``, all lower than this node's own index.
+    value : float or None
+        The value of a ``"const"`` node.
+    var : int or None
+        The variable index of a ``"var"`` node.
+    head : bool
+        True for a head (constant-valued) function node, whose result is clamped to ±HEAD_LIMIT.
+    """
+
     #: 'const', 'var', or a primitive name from ``PRIMITIVES``
     op: str
     #: operand indices into ``Expression.nodes`` (all lower than this node's own index)
@@ -53,6 +69,26 @@ class ExprNode:
 
 @dataclass(frozen=True)
 class Expression:
+    """A frozen expression graph (a DAG): what the SNGP engine finds and every export reads.
+
+    Nodes are topologically ordered, the root is the last one; equal graphs compare equal. Validated
+    on construction (``ValueError`` naming the bad node).
+
+    Attributes
+    ----------
+    nodes : tuple of ExprNode
+        The nodes, every operand before its user.
+    variables : tuple of str
+        The variable names (``var`` nodes index them; column j of ``X`` is variable j).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x_squared = Expression((ExprNode("var", var=0), ExprNode("square", (0,))), ("x",))
+    >>> x_squared.evaluate(np.array([[3.0]]))
+    array([9.])
+    """
+
     nodes: tuple[ExprNode, ...]
     variables: tuple[str, ...]
 
@@ -75,6 +111,7 @@ class Expression:
 
     @property
     def root(self) -> int:
+        """Index of the root node (the last one)."""
         return len(self.nodes) - 1
 
     def evaluate(self, X, constants=None) -> np.ndarray:

@@ -170,6 +170,7 @@ class Population:
 
     # ---------------------------------------------------------------- inspection
     def region(self, i: int) -> str:
+        """The region of node ``i``: ``"constant"``, ``"variable"``, ``"head"`` or ``"tail"``."""
         if i < self.n_constants:
             return "constant"
         if i < self.head_start:
@@ -179,10 +180,12 @@ class Population:
         return "tail"
 
     def op_name(self, i: int) -> str:
+        """The operation of node ``i``: ``"const"``, ``"var"`` or a primitive name."""
         code = self._op_code[i]
         return "const" if code == _CONSTANT else "var" if code == _VARIABLE else self._function_names[code]
 
     def operands(self, i: int) -> tuple[int, ...]:
+        """The operand positions of node ``i`` (empty for a terminal, one for a unary function)."""
         return (self._operand0[i], self._operand1[i])[: self._arity[i]]
 
     def users(self, i: int) -> tuple[int, ...]:
@@ -191,13 +194,17 @@ class Population:
 
     @property
     def best_index(self) -> int:
+        """Position of the node with the lowest fitness (the first one on a tie)."""
         return int(np.argmin(self.fitness))
 
     @property
     def best_fitness(self) -> float:
+        """The population's lowest fitness."""
         return float(self.fitness.min())
 
     def valid_operand_count(self, i: int) -> int:
+        """How many positions node ``i`` may take as an operand: none for a terminal, the constants and
+        the lower head nodes for a head node, every lower node for a tail node."""
         if i < self.head_start:
             return 0
         if i < self.tail_start:
@@ -211,9 +218,11 @@ class Population:
         return k
 
     def valid_operands(self, i: int) -> np.ndarray:
+        """Every valid operand position of node ``i``, ascending."""
         return np.array([self.valid_operand(i, k) for k in range(self.valid_operand_count(i))], dtype=int)
 
     def is_valid_operand(self, i: int, a: int) -> bool:
+        """Whether node ``i`` may take node ``a`` as an operand (see :meth:`valid_operand_count`)."""
         if i < self.head_start:
             return False
         if i < self.tail_start:

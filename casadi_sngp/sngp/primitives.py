@@ -56,6 +56,20 @@ def _pln(a):
 
 @dataclass(frozen=True)
 class Primitive:
+    """A function of the SNGP function sets, with its NumPy reference semantics.
+
+    Attributes
+    ----------
+    name : str
+        The name the configuration, the expressions and every export table use.
+    arity : int
+        Number of operands, 1 or 2.
+    numpy : callable
+        The NumPy implementation (elementwise on arrays).
+    protected : bool
+        True for the protected operators (``div``, ``exp``, ``ln``), by default in the head only.
+    """
+
     name: str
     arity: int
     numpy: Callable[..., np.ndarray]
@@ -63,6 +77,7 @@ class Primitive:
     protected: bool = False
 
 
+#: every primitive by name
 PRIMITIVES: dict[str, Primitive] = {
     p.name: p
     for p in (
@@ -86,7 +101,22 @@ TAIL_FUNCTIONS: tuple[str, ...] = ("add", "sub", "mul", "square", "cube", "sqrt"
 
 
 def get_primitive(name: str) -> Primitive:
-    """The primitive called ``name``; ``ValueError`` with a "did you mean" hint for an unknown name."""
+    """The primitive called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PRIMITIVES`.
+
+    Returns
+    -------
+    Primitive
+
+    Raises
+    ------
+    ValueError
+        With a "did you mean" hint, for an unknown name.
+    """
     try:
         return PRIMITIVES[name]
     except KeyError:
