@@ -1,13 +1,78 @@
+"""Shared test set-up: a headless matplotlib, repeatable Hypothesis draws, and the session fixtures (the
+Table II V̂ per plant, the tiny search budget)."""
+
 import matplotlib
 
-matplotlib.use("Agg")
+matplotlib.use("Agg")  # before anything imports pyplot
 
+import copy
 import os
+from types import MappingProxyType
 
+import pytest
 from hypothesis import settings
+
+from casadi_sngp.plants import get_plant
+from casadi_sngp.value import fuzzy_v_iteration
 
 # property tests draw the same examples on every run, so CI cannot fail on a new draw that nobody saw
 # locally; `HYPOTHESIS_PROFILE=explore pytest` draws fresh examples (and keeps a failure database)
 settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
+
+#: the smallest search that still runs every stage of `reproduce` (V-iteration, proxies, selection,
+#: evaluation); pass it as ``reproduce(plant, **tiny_budget)`` or extend it with ``{**tiny_budget, ...}``
+TINY_BUDGET = MappingProxyType({"proxies": 1, "iterations": 60, "sims": 3, "training_sims": 3, "jobs": 1,
+                                "progress": False})
+
+
+class TableII:
+    """The Table II V̂ of each built-in plant (``fuzzy_v_iteration`` at the plant's defaults), computed on
+    first use and shared by the whole session.
+
+    ``table_ii(name)`` gives ``(plant, vf)``. The shared ``vf.theta`` and ``vf.residuals`` are read-only,
+    so a test that changed them in place would fail instead of changing every later test's V̂; a test
+    that needs to change a V̂ takes its own with ``table_ii.copy(name)``.
+    """
+
+    def __init__(self):
+        self._solved = {}
+
+    def __call__(self, name: str):
+        if name not in self._solved:
+            plant = get_plant(name)
+            vf = fuzzy_v_iteration(plant)
+            for array in (vf.theta, vf.residuals):
+                array.setflags(write=False)
+            self._solved[name] = (plant, vf)
+        return self._solved[name]
+
+    def copy(self, name: str):
+        """``(plant, vf)`` with a V̂ of the test's own (writable arrays); the plant is still shared."""
+        plant, vf = self(name)
+        return plant, copy.deepcopy(vf)
+
+
+@pytest.fixture(scope="session")
+def table_ii() -> TableII:
+    """The session's Table II V̂ per plant: ``table_ii("pendulum")`` → ``(plant, vf)``."""
+    return TableII()
+
+
+@pytest.fixture(scope="session")
+def pendulum_table_ii(table_ii):
+    """``(plant, vf)``: the pendulum and its Table II V̂ (shared, read-only arrays)."""
+    return table_ii("pendulum")
+
+
+@pytest.fixture(scope="session")
+def magman_table_ii(table_ii):
+    """``(plant, vf)``: the magnetic manipulator and its Table II V̂ (shared, read-only arrays)."""
+    return table_ii("magman")
+
+
+@pytest.fixture(scope="session")
+def tiny_budget():
+    """`TINY_BUDGET`, the one tiny search budget for end-to-end runs (read-only; extend it with ``{**tiny_budget, ...}``)."""
+    return TINY_BUDGET
