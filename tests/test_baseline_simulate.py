@@ -12,19 +12,20 @@ from casadi_sngp.experiment import horizon_steps, sample_initial_states, simulat
 from casadi_sngp.policy import BaselinePolicy
 from casadi_sngp.value import make_grid
 
-PLANTS = {"pendulum": pendulum, "magman": magman}
 
+@pytest.fixture(scope="module")
+def solved(table_ii):
+    @functools.lru_cache(maxsize=None)
+    def solve(name):
+        plant, vf = table_ii(name)  # Table II settings
+        assert vf.converged
+        return plant, vf, BaselinePolicy(plant, vf)
 
-@functools.lru_cache(maxsize=None)
-def solved(name):
-    plant = PLANTS[name]()
-    vf = fuzzy_v_iteration(plant)  # Table II settings
-    assert vf.converged
-    return plant, vf, BaselinePolicy(plant, vf)
+    return solve
 
 
 @pytest.fixture(scope="module", params=["pendulum", "magman"])
-def setup(request):
+def setup(request, solved):
     return solved(request.param)
 
 
@@ -119,7 +120,7 @@ def test_sample_initial_states_is_seeded_and_uniform_over_the_domain():
     np.testing.assert_array_equal(sample_initial_states(pendulum(), 5), sample_initial_states(pendulum(), 5))
 
 
-def test_pendulum_baseline_swings_up_from_hanging_down():
+def test_pendulum_baseline_swings_up_from_hanging_down(solved):
     plant, _, policy = solved("pendulum")
     X0 = np.array([[np.pi - 0.01, 0.0], [-np.pi + 0.01, 0.0], [3.0, 0.0], [-2.5, 1.0]])
     tr = simulate(plant, policy, X0)  # 3 s
@@ -133,7 +134,7 @@ def test_pendulum_baseline_swings_up_from_hanging_down():
     assert np.all(np.abs(tr.states[:, -50:, 1]).max(axis=1) < 2.0)
 
 
-def test_magman_baseline_brings_the_ball_to_the_target():
+def test_magman_baseline_brings_the_ball_to_the_target(solved):
     plant, _, policy = solved("magman")
     X0 = np.array([[0.03, 0.0], [0.0, 0.0], [0.05, 0.0], [0.02, 0.1]])
     tr = simulate(plant, policy, X0)  # 1 s

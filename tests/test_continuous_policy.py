@@ -5,7 +5,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from casadi_sngp import fuzzy_v_iteration, magman
 from casadi_sngp.plants import make_plant
 from casadi_sngp.policy import HybridPolicy, RawPolicy, action_grid
 from casadi_sngp.policy.continuous import (
@@ -59,9 +58,8 @@ def test_state_action_proxy():
 
 
 @pytest.fixture(scope="module")
-def shipped_magman():
-    plant = magman()
-    vf = fuzzy_v_iteration(plant)
+def shipped_magman(magman_table_ii):
+    plant, vf = magman_table_ii
     ts = make_training_set(plant, vf, weighting="inverse")
     proxy = Proxy.load(MODELS / "magman" / "best_proxy.json")
     fitted = fitted_flags(ts.proxy_scores(proxy), ts.best)

@@ -258,16 +258,14 @@ def test_rate_max_sets_the_candidates_a_run_tries(auto_run):
     assert run.results.proxies[0].rate_choices["RawGrid"].lambdas == rate_candidates(scale)
 
 
-def test_the_ablations_scales_fall_back_without_a_warning_in_every_run():
+def test_the_ablations_scales_fall_back_without_a_warning_in_every_run(pendulum_table_ii):
     import warnings
 
-    from casadi_sngp.plants import get_plant
     from casadi_sngp.proxy.trivial import trivial_proxies
-    from casadi_sngp.value import fuzzy_v_iteration
 
-    plant = get_plant("pendulum")
+    plant, vf = pendulum_table_ii
     cfg = ReproduceConfig.make("pendulum", rate_penalty="auto", progress=False)
-    training = run_training_set(plant, fuzzy_v_iteration(plant), cfg)
+    training = run_training_set(plant, vf, cfg)
     proxies = trivial_proxies(plant)
     # the goal distance orders the pendulum's actions against RHS: proxy_scale falls back, and says so ...
     with pytest.warns(RuntimeWarning, match="do not rise with RHS"):

@@ -12,19 +12,16 @@ from casadi_sngp.experiment.reproduce import reproduce
 from casadi_sngp.experiment.report import format_table
 from casadi_sngp.experiment.results import ExperimentResults
 from casadi_sngp.experiment.simulate import simulate
-from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import (ArgmaxPolicy, BaselinePolicy, ContinuousProxyPolicy, HybridPolicy, Policy,
                                 RatePenaltyPolicy, RawPolicy, action_grid, rate_penalised)
 from casadi_sngp.proxy import Proxy, make_training_set
 from casadi_sngp.proxy.calibration import centred_slope, proxy_scale
 from casadi_sngp.sngp.expression import Expression, ExprNode
-from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration
 
 
 @pytest.fixture(scope="module")
-def pendulum():
-    plant = get_plant("pendulum")
-    return plant, fuzzy_v_iteration(plant)
+def pendulum(pendulum_table_ii):
+    return pendulum_table_ii
 
 
 class FixedScores(ArgmaxPolicy):
@@ -251,19 +248,16 @@ def test_value_fitness_like_proxy_gets_scale_one(pendulum):
     assert proxy_scale(training, proxy) == pytest.approx(1.0, abs=1e-3)
 
 
-SMALL = {"proxies": 1, "iterations": 60, "sims": 3, "training_sims": 3, "jobs": 1, "progress": False}
-
-
-def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypatch):
-    first = reproduce("magman", out=str(tmp_path), **SMALL)
+def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypatch, tiny_budget):
+    first = reproduce("magman", out=str(tmp_path), **tiny_budget)
     assert first.results.resumed_proxies == 0 and first.results.config["rate_penalty"] == 0.0
     calls = []
     real = reproduce_module.evolve_proxy
     monkeypatch.setattr(reproduce_module, "evolve_proxy", lambda *a, **k: calls.append(1) or real(*a, **k))
     # another λ: the same proxies (no evolution), other policies; the other results need --overwrite
     with pytest.raises(ValueError, match="rate_penalty"):
-        reproduce("magman", out=str(tmp_path), rate_penalty=2.0, **SMALL)
-    second = reproduce("magman", out=str(tmp_path), rate_penalty=2.0, overwrite=True, **SMALL)
+        reproduce("magman", out=str(tmp_path), rate_penalty=2.0, **tiny_budget)
+    second = reproduce("magman", out=str(tmp_path), rate_penalty=2.0, overwrite=True, **tiny_budget)
     assert calls == [] and second.results.resumed_proxies == 1
     assert second.evolved[0].proxy.to_dict() == first.evolved[0].proxy.to_dict()
     assert second.results.config["rate_penalty"] == 2.0

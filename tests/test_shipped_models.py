@@ -24,7 +24,7 @@ from casadi_sngp.proxy.calibration import proxy_scale
 from casadi_sngp.proxy import make_training_set
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy
-from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
+from casadi_sngp.value import ValueFunction
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
@@ -55,9 +55,9 @@ def shipped(request):
     return name, folder, results, plant, vf, ts, cfg
 
 
-def test_value_function_is_what_v_iteration_computes(shipped):
-    _, _, _, plant, vf, _, _ = shipped
-    fresh = fuzzy_v_iteration(plant)
+def test_value_function_is_what_v_iteration_computes(shipped, table_ii):
+    name, _, _, plant, vf, _, _ = shipped
+    fresh = table_ii(FOLDERS[name])[1]  # this session's V-iteration at the plant's defaults
     assert fresh.iterations == vf.iterations
     _close(fresh.theta, vf.theta, "θ of V̂", rtol=1e-12, atol=1e-12)
 

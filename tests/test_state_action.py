@@ -25,22 +25,19 @@ from casadi_sngp.proxy.evolve import evolve_proxy, search_features
 from casadi_sngp.proxy.training import action_penalty
 from casadi_sngp.sngp.config import SNGPConfig
 from casadi_sngp.sngp.expression import Expression, ExprNode
-from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration
 
 CC = shutil.which("cc") or shutil.which("gcc")
 K = 0.7  # P(x, u) = −(u − K·x_0)²: its maximiser over u is K·x_0
 
 
 @pytest.fixture(scope="module")
-def pendulum():
-    plant = get_plant("pendulum")
-    return plant, fuzzy_v_iteration(plant)
+def pendulum(pendulum_table_ii):
+    return pendulum_table_ii
 
 
 @pytest.fixture(scope="module")
-def magman():
-    plant = get_plant("magman")
-    return plant, fuzzy_v_iteration(plant)
+def magman(magman_table_ii):
+    return magman_table_ii
 
 
 def tracking_proxy(plant, k: float = K, action: int = 0) -> Proxy:

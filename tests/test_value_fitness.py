@@ -16,15 +16,13 @@ from casadi_sngp.plants import get_plant
 from casadi_sngp.proxy import OrderClassFitness, fitted_flags, make_training_set
 from casadi_sngp.proxy.evolve import evolve_proxy
 from casadi_sngp.sngp.config import SNGPConfig
-from casadi_sngp.value.fuzzy_v_iteration import fuzzy_v_iteration
 
 SMALL = dict(proxy_fitness="value", genes=3, proxies=2, iterations=60, sims=3, training_sims=3, progress=False)
 
 
 @pytest.fixture(scope="module")
-def training_set():
-    plant = get_plant("pendulum")
-    return make_training_set(plant, fuzzy_v_iteration(plant), weighting="inverse")
+def training_set(pendulum_table_ii):
+    return make_training_set(*pendulum_table_ii, weighting="inverse")
 
 
 def _mse(ts, proxy) -> float:
