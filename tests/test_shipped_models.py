@@ -20,7 +20,6 @@ from casadi_sngp.experiment.results import validate_results
 from casadi_sngp.experiment.selection import RateChoice, smoothest_of, smoothest_within
 from casadi_sngp.proxy.fitness import fitted_flags
 from casadi_sngp.proxy.proxy import Proxy
-from casadi_sngp.value import fuzzy_v_iteration
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 BENCHMARKS = ("pendulum", "magman")
@@ -49,9 +48,9 @@ def shipped(request):
     return name, folder, results, run
 
 
-def test_value_function_is_what_v_iteration_computes(shipped):
-    *_, run = shipped
-    fresh = fuzzy_v_iteration(run.plant)
+def test_value_function_is_what_v_iteration_computes(shipped, table_ii):
+    name, *_, run = shipped
+    fresh = table_ii(FOLDERS[name])[1]  # this session's V-iteration at the plant's defaults
     assert fresh.iterations == run.value_function.iterations
     _close(fresh.theta, run.value_function.theta, "θ of V̂", rtol=1e-12, atol=1e-12)
 
