@@ -167,7 +167,9 @@ def api_page(sub: str) -> str:
         if not names and k > 0:
             continue
         members = "\n".join(f"        - {n}" for n in names) if names else ""
-        block = f"::: {mod.__name__}\n{options}\n      members:{' false' if not names else ''}\n{members}"
+        # the package's own heading is the page title
+        opts = options.replace("show_root_heading: true", "show_root_heading: false") if k == 0 else options
+        block = f"::: {mod.__name__}\n{opts}\n      members:{' false' if not names else ''}\n{members}"
         out += [block.rstrip(), ""]
         documented.update(names)
     return "\n".join(out)
@@ -252,7 +254,13 @@ def on_files(files, config):
     for uri, content in generated.items():
         files.append(File.generated(config, uri, content=content))
     for uri, path in _mirrored(config).items():
-        files.append(File.generated(config, uri, abs_src_path=str(path)))
+        if path == ROOT / uri:
+            # a real file at the same place relative to the repository (mkdocs-jupyter needs one: its
+            # wrapper of a notebook's File does not see a generated file's source path)
+            files.append(File(uri, src_dir=str(ROOT), dest_dir=config.site_dir,
+                              use_directory_urls=config.use_directory_urls))
+        else:
+            files.append(File.generated(config, uri, abs_src_path=str(path)))
     return files
 
 

@@ -1,0 +1,200 @@
+"""The documentation: the site builds in strict mode (a warning fails), its generated pages say what the code
+says, and every public name has a docstring.
+
+The site is generated partly at build time by docs/hooks.py (the options page from the settings' help
+metadata, the API reference from the docstrings, the shipped runs' reports); the notebooks are executed
+at the small budgets the hook sets.
+"""
+
+import dataclasses
+import importlib
+import importlib.util
+import inspect
+import json
+import os
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = "casadi_sngp"
+
+
+def _hooks():
+    spec = importlib.util.spec_from_file_location("casadi_sngp_docs_hooks", ROOT / "docs" / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# ------------------------------------------------------------------------------------ docstrings
+def _public_modules():
+    """Every public module of the package (no path part starting with "_"), the package itself included."""
+    pkg = importlib.import_module(PACKAGE)
+    yield pkg
+    for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{PACKAGE}."):
+        if any(part.startswith("_") for part in info.name.split(".")[1:]):
+            continue
+        yield importlib.import_module(info.name)
+
+
+def _own_doc(cls) -> str:
+    """A class's own docstring; the text dataclasses and named tuples generate ("Name(a, b)") is none."""
+    doc = (cls.__dict__.get("__doc__") or "").strip()
+    return "" if doc.startswith(f"{cls.__name__}(") else doc
+
+
+def _method_doc(cls, name: str, member) -> str:
+    if isinstance(member, (staticmethod, classmethod)):
+        member = member.__func__
+    if isinstance(member, property):
+        return (member.__doc__ or "").strip()
+    # an override of a documented method keeps its base class's documentation
+    return (inspect.getdoc(getattr(cls, name)) or "").strip()
+
+
+def undocumented_names() -> list[str]:
+    """The public names without a docstring: every class and function in a module's ``__all__``, and the
+    public methods and properties each such class defines itself."""
+    missing, seen = [], set()
+    for module in _public_modules():
+        for name in getattr(module, "__all__", []):
+            obj = getattr(module, name)
+            if not (inspect.isclass(obj) or inspect.isfunction(obj)) or id(obj) in seen:
+                continue
+            seen.add(id(obj))
+            where = f"{getattr(obj, '__module__', module.__name__)}.{obj.__qualname__}"
+            if inspect.isfunction(obj):
+                if not (obj.__doc__ or "").strip():
+                    missing.append(where)
+                continue
+            if not _own_doc(obj):
+                missing.append(where)
+            fields = {f.name for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else set()
+            for attr, member in vars(obj).items():
+                if attr.startswith("_") or attr in fields:
+                    continue
+                if isinstance(member, (staticmethod, classmethod, property)) or inspect.isfunction(member):
+                    if not _method_doc(obj, attr, member):
+                        missing.append(f"{where}.{attr}")
+    return sorted(missing)
+
+
+def test_every_public_name_has_a_docstring():
+    missing = undocumented_names()
+    assert not missing, f"{len(missing)} public names without a docstring:\n" + "\n".join(missing)
+
+
+def test_the_docstring_check_sees_a_missing_docstring():
+    @dataclasses.dataclass
+    class Undocumented:
+        x: int = 0
+
+        def method(self):
+            return self.x
+
+    class Documented(Undocumented):
+        """Documented."""
+
+        def method(self):
+            """Documented."""
+            return 1
+
+    assert _own_doc(Undocumented) == "" and _own_doc(Documented) == "Documented."
+    assert _method_doc(Undocumented, "method", vars(Undocumented)["method"]) == ""
+    assert _method_doc(Documented, "method", vars(Documented)["method"]) == "Documented."
+
+
+# ------------------------------------------------------------------------------ generated pages
+def test_options_page_lists_every_option_with_its_help():
+    from casadi_sngp._settings import cli_fields
+    from casadi_sngp.experiment.config import ReproduceConfig
+    from casadi_sngp.sngp.config import SNGPConfig
+
+    hooks = _hooks()
+    page = hooks.options_page()
+    fields = cli_fields(ReproduceConfig) + cli_fields(SNGPConfig)
+    assert len(fields) > 10
+    for f in fields:
+        row = next(line for line in page.splitlines() if line.startswith(f"| `{hooks._flag(f)}` |"))
+        assert f.metadata["help"].split("|")[0][:40] in row
+
+
+def test_options_page_groups_by_the_settings_groups(monkeypatch):
+    from casadi_sngp import _settings
+
+    hooks = _hooks()
+    groups = {"essentials": ("What to run", "plant, budget, seed, output, jobs"),
+              "advanced": ("Research knobs", "settings whose studies found them not worth a default")}
+    monkeypatch.setattr(_settings, "OPTION_GROUPS", groups, raising=False)
+    page = hooks.options_page()
+    # a field without a group is an advanced one; an empty group gets no section
+    assert "## Research knobs" in page and "settings whose studies" in page
+    grouped = {f.metadata.get("group") for f in _settings.cli_fields(importlib.import_module(
+        "casadi_sngp.experiment.config").ReproduceConfig)}
+    assert ("## What to run" in page) == ("essentials" in grouped)
+    monkeypatch.delattr(_settings, "OPTION_GROUPS")
+    assert "## All options" in hooks.options_page()
+
+
+def test_options_page_links_the_studies_that_name_a_flag(tmp_path, monkeypatch):
+    hooks = _hooks()
+    study = tmp_path / "studies" / "weights"
+    study.mkdir(parents=True)
+    (study / "README.md").write_text("# Proxy fitness weights\nSettings: `--weighting`, `--proxies`\n"
+                                     "Decision: 1/d in reproduce\n\n## Question\n")
+    monkeypatch.setattr(hooks, "ROOT", tmp_path)
+    page = hooks.options_page()
+    row = next(line for line in page.splitlines() if line.startswith("| `--weighting` |"))
+    assert row.endswith("[Proxy fitness weights](studies/weights/README.md) |")
+    assert "| [Proxy fitness weights](studies/weights/README.md) | `--weighting`, `--proxies` | 1/d in reproduce |" in page
+    # without studies/ the page has no study links and no studies section
+    monkeypatch.setattr(hooks, "ROOT", tmp_path / "nowhere")
+    assert "studies/" not in hooks.options_page()
+
+
+def test_api_pages_cover_every_subpackage_and_name():
+    hooks = _hooks()
+    subs = hooks.subpackages()
+    assert {"plants", "value", "sngp", "proxy", "policy", "experiment", "export", "envs"} <= set(subs)
+    for sub in subs:
+        page = hooks.api_page(sub)
+        for module in hooks._modules(f"{PACKAGE}.{sub}")[1:]:
+            for name in getattr(module, "__all__", []):
+                assert f"::: {module.__name__}\n" in page and f"        - {name}\n" in page, (module.__name__, name)
+
+
+def test_shipped_run_pages_are_their_tables():
+    hooks = _hooks()
+    runs = hooks.runs()
+    assert {"pendulum", "magman"} <= {r.name for r in runs}
+    for run in runs:
+        page = hooks.run_page(run)
+        body = [line for line in (run / "table.md").read_text().splitlines() if line.startswith("|")]
+        assert all(line in page.splitlines() for line in body)
+
+
+# ------------------------------------------------------------------------------------ the build
+@pytest.mark.slow
+def test_site_builds_in_strict_mode(tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+           "CASADI_SNGP_DOCS_CACHE": "false", "NO_MKDOCS_2_WARNING": "1"}
+    site = tmp_path / "site"
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
+                           "-d", str(site)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0, log[-5000:]
+    # mkdocs's own warnings (strict mode already fails on them; the kernel's log lines are not mkdocs's)
+    assert not [line for line in log.splitlines() if line.startswith("WARNING")], log[-5000:]
+    # the generated pages and the executed notebooks are in the site
+    assert "--proxies" in (site / "options" / "index.html").read_text()
+    assert "make_plant" in (site / "api" / "plants" / "index.html").read_text()
+    walkthrough = (site / "notebooks" / "pendulum_walkthrough" / "index.html").read_text()
+    assert "jp-OutputArea-output" in walkthrough
+    # the notebooks in git keep no outputs: the build executed copies
+    for nb in (ROOT / "notebooks").glob("*.ipynb"):
+        cells = json.loads(nb.read_text())["cells"]
+        assert all(c["outputs"] == [] for c in cells if c["cell_type"] == "code"), nb.name
