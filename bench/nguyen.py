@@ -2,8 +2,11 @@
 
 Usage::
 
-    PYTHONPATH=. python bench/nguyen.py [--budget 4] [--seeds 10] [--problems 1,2,...]
+    python -m bench.nguyen [--budget 4] [--seeds 10] [--problems 1,2,...]
         [--engines sngp,operon,gplearn] [--json out.json]
+    python -m bench.nguyen --smoke    # tiny budget, the engines that are installed (tests/test_bench.py)
+
+Operon and gplearn come with the ``bench`` extra (``pip install -e ".[bench]"``).
 
 Problems (standard definitions, Uy et al. 2011): Nguyen-1…4 are x³+x²+x … x⁶+…+x on U[-1, 1],
 Nguyen-5 sin(x²)cos(x)−1 and Nguyen-6 sin(x)+sin(x+x²) on U[-1, 1], Nguyen-7 ln(x+1)+ln(x²+1) on U[0, 2],
@@ -29,9 +32,9 @@ reported: the rate of held-out R² > 0.999 and the median held-out R².
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -103,7 +106,7 @@ def run_sngp(X, y, budget: float, seed: int, *, regressor_factory=None):
 
 
 def _describe_sngp(model) -> str:
-    from casadi_sngp.export.sympy import to_sympy
+    from casadi_sngp.export import to_sympy
 
     try:
         return str(to_sympy(model))
@@ -232,10 +235,18 @@ def run_nguyen_comparison(
 
 
 def _load() -> float | None:
-    try:
-        return os.getloadavg()[0]
-    except OSError:  # not available on this platform
-        return None
+    from bench.common import load_average
+
+    return load_average()
+
+
+#: the module each engine needs (SNGP's is this package's own)
+ENGINE_MODULES = {"operon": "pyoperon", "gplearn": "gplearn"}
+
+
+def installed_engines(engines: Sequence[str] = ENGINES) -> list[str]:
+    """``engines`` without those whose package is not installed (Operon and gplearn are bench extras)."""
+    return [e for e in engines if e not in ENGINE_MODULES or importlib.util.find_spec(ENGINE_MODULES[e]) is not None]
 
 
 def _stats(runs: list) -> dict:
@@ -281,14 +292,26 @@ def main(argv=None) -> int:
     ap.add_argument("--engines", default=",".join(ENGINES), help="comma-separated, from " + ", ".join(ENGINES))
     ap.add_argument("--json", default=None, help="also write the full result (all runs) to this file")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--smoke", action="store_true",
+                    help="tiny budget: Nguyen-1 and -8, one seed, 0.3 s per run (Operon: 1 s), installed engines only")
     args = ap.parse_args(argv)
+    from bench.common import command_line, machine_line
+
+    engines = args.engines.split(",")
+    if args.smoke:
+        args.budget, args.seeds, args.problems = 0.3, 1, "1,8"
+        skipped = [e for e in engines if e not in installed_engines(engines)]
+        engines = installed_engines(engines)
+        if skipped:
+            print(f"# skipped (not installed): {', '.join(skipped)}")
     problems = [f"Nguyen-{int(k)}" for k in args.problems.split(",")]
+    print(machine_line())
+    print(command_line())
     t0 = time.perf_counter()
     result = run_nguyen_comparison(args.budget, range(args.seeds), problems=problems,
-                                   engines=args.engines.split(","), verbose=args.verbose)
+                                   engines=engines, verbose=args.verbose)
     print(f"budget {args.budget:g} s per run, seeds 0..{args.seeds - 1}, success = {result['criterion']}")
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"total {time.perf_counter() - t0:.0f} s; load average {result['load'][0]} at the start, "
+    print(f"total {time.perf_counter() - t0:.0f} s; load average {result['load'][0]} at the start, "
           f"{result['load'][1]} at the end")
     print(format_table(result))
     if args.json:

@@ -6,8 +6,9 @@ The budget is the default run's but 4 proxies of 5000 SNGP iterations (about a m
 ablations. The three settings run interleaved (one of each per repeat) so that a noisy machine affects
 them alike; the script also checks that they give identical results.
 
-    python bench/parallel_backends.py [--benchmark pendulum] [--proxies 4] [--iterations 5000] [--repeats 3]
-                                      [--proxy-fitness order]
+    python -m bench.parallel_backends [--benchmark pendulum] [--proxies 4] [--iterations 5000] [--repeats 3]
+                                      [--proxy-fitness order] [--sims 50] [--training-sims 200]
+    python -m bench.parallel_backends --smoke    # tiny budget (tests/test_bench.py)
 
 (order-class proxies by default, as when the figures in bench/README were measured; the pendulum's
 own default is now ``value``).
@@ -17,14 +18,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import time
 
-from casadi_sngp.experiment.reproduce import reproduce
+from bench.common import command_line, machine_line
+from casadi_sngp import reproduce
 
 SETTINGS = {"--jobs 1": {"jobs": 1}, "--jobs 2": {"jobs": 2}, "dask LocalCluster (2 workers)": {"backend": "dask", "jobs": 2}}
+#: ``--settings`` keys of SETTINGS (the ratios are to --jobs 1, which always runs)
+KEYS = {"jobs1": "--jobs 1", "jobs2": "--jobs 2", "dask": "dask LocalCluster (2 workers)"}
 
 
 def _comparable(results) -> str:
@@ -35,7 +37,7 @@ def _comparable(results) -> str:
     return json.dumps(data, sort_keys=True)
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--benchmark", default="pendulum")
     ap.add_argument("--proxies", type=int, default=4)
@@ -43,16 +45,32 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--proxy-fitness", default="order", choices=("order", "value"),
                     help="the proxies' fitness (explicit: the pendulum's default changed to value after these figures)")
-    args = ap.parse_args()
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"reproduce {args.benchmark}: {args.proxies} proxies x {args.iterations} iterations, defaults otherwise")
-    times: dict[str, list[float]] = {name: [] for name in SETTINGS}
+    ap.add_argument("--sims", type=int, default=None, help="evaluation (and held-out) states (default: the run's)")
+    ap.add_argument("--training-sims", type=int, default=None, help="training-stream starts (default: the run's)")
+    ap.add_argument("--settings", default="jobs1,jobs2,dask", help="comma-separated, from " + ", ".join(KEYS))
+    ap.add_argument("--smoke", action="store_true",
+                    help="tiny budget: 2 proxies x 200 iterations, 5 + 5 states, 5 training starts, 1 repeat, "
+                         "no Dask (its start-up alone is ~10 s; tests/test_backends.py runs it)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.proxies, args.iterations, args.repeats, args.sims, args.training_sims = 2, 200, 1, 5, 5
+        args.settings = "jobs1,jobs2"
+    unknown = set(args.settings.split(",")) - set(KEYS)
+    if unknown:
+        ap.error(f"unknown --settings {', '.join(sorted(unknown))}; known: {', '.join(KEYS)}")
+    settings = {KEYS[k]: SETTINGS[KEYS[k]] for k in KEYS if k in {"jobs1", *args.settings.split(",")}}
+    budget = {k: v for k, v in (("sims", args.sims), ("training_sims", args.training_sims)) if v is not None}
+    print(machine_line())
+    print(command_line())
+    print(f"reproduce {args.benchmark}: {args.proxies} proxies x {args.iterations} iterations, "
+          f"{budget or 'defaults'} otherwise")
+    times: dict[str, list[float]] = {name: [] for name in settings}
     reference = {}
     for r in range(args.repeats):
-        for name, how in SETTINGS.items():
+        for name, how in settings.items():
             t0 = time.perf_counter()
             run = reproduce(args.benchmark, proxies=args.proxies, iterations=args.iterations, progress=False,
-                            write=False, proxy_fitness=args.proxy_fitness, **how)
+                            write=False, proxy_fitness=args.proxy_fitness, **budget, **how)
             times[name].append(time.perf_counter() - t0)
             reference.setdefault(_comparable(run.results), []).append(name)
             print(f"  repeat {r + 1}: {name}: {times[name][-1]:.1f} s "
@@ -64,7 +82,8 @@ def main() -> None:
     for name, t in times.items():
         m = statistics.median(t)
         print(f"| {name} | {m:.1f} s | {m / base:.2f} |")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

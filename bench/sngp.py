@@ -1,41 +1,38 @@
-"""Bench of the SNGP engine (issue 3, item 7).
+"""Speed of the SNGP engine: 5000 iterations, L = 200, MSE with linear scaling over 3,087 samples.
 
-(a) 5000 iterations, L = 200, on a fitness over 3,087 samples (the size of the pendulum proxy task:
-    441 states × 7 actions) of 2 variables: wall and CPU time (median of ``--runs``), node evaluations
-    per second, and the share of time inside NumPy kernels (tail kernels + the batched fitness calls,
-    timed in an instrumented replay of the same seed) vs Python overhead. Target: ≤ 10 s.
-    ``--genes N``: the same with a multi-gene model (:mod:`casadi_sngp.sngp.multigene`), times only.
-(b) ``SNGPRegressor`` vs Operon and gplearn on Nguyen-1…8 at equal wall-clock budgets — delegated to
-    ``bench/nguyen.py::run_nguyen_comparison(budget_seconds, seeds)``; skipped when that is missing.
+The task has the size of the pendulum's proxy search (441 states × 7 actions) on 2 variables. Printed:
+wall and CPU time per run (median over ``--runs`` seeds), node evaluations per CPU second, and the
+**kernel baseline** measured in the same run: the same number of node evaluations done as bare NumPy
+row operations (``np.multiply`` into a preallocated row of 3,087 samples), i.e. an engine with no
+Python overhead at all. ``overhead = engine CPU time / kernel baseline CPU time``. Target: CPU time
+<= 10 s per run. ``--genes 8`` times the multi-gene model (SNGPRegressor's default) instead.
 
-Run:  python bench/sngp.py [--runs 3] [--iterations 5000] [--genes 1] [--budget 10] [--seeds 10] [--skip-nguyen]
-BLAS is pinned to one thread (one core, as the target says) before NumPy is imported.
+    python -m bench.sngp                      # 3 runs, about 10 s
+    python -m bench.sngp --genes 8 --runs 3
+    python -m bench.sngp --smoke              # tiny budget (tests/test_bench.py)
+
+BLAS is pinned to one thread (one core, as the target says) before NumPy is imported. SNGPRegressor's
+quality against Operon and gplearn is ``python -m bench.nguyen``.
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("MKL_NUM_THREADS", "1")
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "bench"))
-
+from bench.common import command_line, machine_line  # noqa: E402
 from casadi_sngp.sngp import SNGP, MSEFitness  # noqa: E402
-from casadi_sngp.sngp.population import Population  # noqa: E402
 
 N_SAMPLES = 3087
+TARGET_CPU_SECONDS = 10.0
 
 
 def task(seed: int = 0):
@@ -47,115 +44,58 @@ def task(seed: int = 0):
 
 
 def run_once(X, fitness, iterations: int, seed: int, genes: int = 1):
+    """(wall s, CPU s, result) of one seeded run of ``iterations`` iterations, L = 200."""
     eng = SNGP(population_size=200, max_iterations=iterations, time_limit=None, random_state=seed, genes=genes)
     c0, w0 = time.process_time(), time.perf_counter()
     res = eng.run(X, fitness)
     return time.perf_counter() - w0, time.process_time() - c0, res
 
 
-def instrumented(X, fitness, iterations: int, seed: int):
-    """Replay of the same run with the NumPy kernels timed (the trajectory is identical)."""
-    acc = {"kernel": 0.0, "fitness": 0.0, "calls": 0}
-    perf = time.perf_counter
-    orig_init = Population.__init__
-
-    def init(self, *a, **k):
-        orig_init(self, *a, **k)
-
-        def wrap_k(f):
-            def g(o, a, b):
-                t = perf()
-                f(o, a, b)
-                acc["kernel"] += perf() - t
-                acc["calls"] += 1
-
-            return g
-
-        self._tail_kernels = [wrap_k(f) for f in self._tail_kernels]
-        fit = self._fitness_function
-
-        def wf(rows):
-            t = perf()
-            r = fit(rows)
-            acc["fitness"] += perf() - t
-            acc["calls"] += 1
-            return r
-
-        self._fitness_function = wf
-
-    Population.__init__ = init
-    try:
-        wall, cpu, res = run_once(X, fitness, iterations, seed)
-    finally:
-        Population.__init__ = orig_init
-    # cost of the timing itself (two perf_counter calls and a wrapper call per timed call)
-    t = perf()
-    for _ in range(100000):
-        perf()
-        perf()
-    overhead = (perf() - t) / 100000 * acc["calls"]
-    return wall - overhead, acc, res
+def kernel_baseline(evaluations: int) -> float:
+    """CPU seconds of ``evaluations`` bare row operations on 3,087 samples (no engine around them)."""
+    rng = np.random.default_rng(0)
+    a, b, out = rng.random(N_SAMPLES), rng.random(N_SAMPLES), np.empty(N_SAMPLES)
+    c0 = time.process_time()
+    for _ in range(evaluations):
+        np.multiply(a, b, out=out)
+    return time.process_time() - c0
 
 
-def part_a(runs: int, iterations: int, genes: int = 1):
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3, help="seeded runs 0..N-1 (medians)")
+    ap.add_argument("--iterations", type=int, default=5000)
+    ap.add_argument("--genes", type=int, default=1, help="1: the single-node engine of the paper")
+    ap.add_argument("--smoke", action="store_true", help="tiny budget: 1 run of 200 iterations")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.runs, args.iterations = 1, 200
+
+    print(machine_line())
+    print(command_line())
     X, y = task()
     fitness = MSEFitness(y, linear_scaling=True)
-    walls, cpus, evals = [], [], []
-    for r in range(runs):
-        wall, cpu, res = run_once(X, fitness, iterations, seed=r, genes=genes)
+    print(f"\n## {args.iterations} iterations, L = 200, {N_SAMPLES} samples, 2 variables, MSE with linear "
+          f"scaling, genes = {args.genes}")
+    print("| seed | wall [s] | CPU [s] | node evaluations | evaluations per CPU s | kernel baseline CPU [s] | "
+          "overhead | best MSE |\n|---|---|---|---|---|---|---|---|")
+    walls, cpus, rates, overheads = [], [], [], []
+    for seed in range(args.runs):
+        wall, cpu, res = run_once(X, fitness, args.iterations, seed, args.genes)
+        base = kernel_baseline(res.evaluations)
         walls.append(wall)
         cpus.append(cpu)
-        evals.append(res.evaluations)
-        print(f"  run {r}: wall {wall:6.2f} s  cpu {cpu:6.2f} s  node evaluations {res.evaluations:,}  "
-              f"best MSE {res.best_fitness:.4g}")
-    w, c = statistics.median(walls), statistics.median(cpus)
-    ev = statistics.median(evals)
-    if genes > 1:  # the kernel-share replay is for the engine of the paper only
-        print(f"(a) {iterations} iterations, L = 200, {N_SAMPLES} samples, genes = {genes}: wall median {w:.2f} s, "
-              f"CPU median {c:.2f} s (target <= 10 s CPU: {'PASS' if c <= 10 else 'FAIL'})")
-        return dict(wall=w, cpu=c)
-    total, acc, _ = instrumented(X, fitness, iterations, seed=0)
-    share_k = acc["kernel"] / total
-    share_f = acc["fitness"] / total
-    print(f"(a) {iterations} iterations, L = 200, {N_SAMPLES} samples, 2 variables, MSE + linear scaling")
-    print(f"    wall time   median {w:.2f} s  (runs: {', '.join(f'{v:.2f}' for v in walls)})  target <= 10 s: "
-          f"{'PASS' if w <= 10 else 'FAIL'}")
-    print(f"    CPU time    median {c:.2f} s")
-    print(f"    node evaluations/s  {ev / w:,.0f} (wall), {ev / c:,.0f} (CPU); "
-          f"{ev / iterations:.1f} re-evaluated nodes per iteration")
-    print(f"    time in NumPy kernels: tail kernels {share_k:.0%}, batched fitness {share_f:.0%}, "
-          f"together {share_k + share_f:.0%}; Python overhead (selection, bookkeeping, head scalars, "
-          f"copies) {1 - share_k - share_f:.0%}")
-    return dict(wall=w, cpu=c, evals_per_s=ev / w, share_kernels=share_k, share_fitness=share_f)
-
-
-def part_b(budget: float, seeds: int):
-    try:
-        from nguyen import format_table, run_nguyen_comparison  # bench/nguyen.py
-    except ImportError as exc:
-        print(f"(b) skipped: bench/nguyen.py with run_nguyen_comparison(budget_seconds, seeds) is not "
-              f"available ({exc})")
-        return None
-    print(f"(b) Nguyen-1..8, SNGPRegressor vs gplearn, {budget:g} s per fit, {seeds} seeds")
-    out = run_nguyen_comparison(budget, list(range(seeds)))
-    if out is not None:
-        print(format_table(out))
-    return out
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--iterations", type=int, default=5000)
-    ap.add_argument("--budget", type=float, default=10.0, help="seconds per fit in part (b)")
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--genes", type=int, default=1, help="part (a) with a multi-gene model (default 1: off)")
-    ap.add_argument("--skip-nguyen", action="store_true")
-    args = ap.parse_args(argv)
-    part_a(args.runs, args.iterations, args.genes)
-    if not args.skip_nguyen:
-        part_b(args.budget, args.seeds)
+        rates.append(res.evaluations / cpu)
+        overheads.append(cpu / base)
+        print(f"| {seed} | {wall:.2f} | {cpu:.2f} | {res.evaluations} | {rates[-1]:.0f} | {base:.3f} | "
+              f"{overheads[-1]:.2f} | {res.best_fitness:.4g} |", flush=True)
+    cpu = statistics.median(cpus)
+    print(f"\nmedian: wall {statistics.median(walls):.2f} s, CPU {cpu:.2f} s, {statistics.median(rates):.0f} "
+          f"node evaluations per CPU s, overhead {statistics.median(overheads):.2f}")
+    print(f"# target (CPU <= {TARGET_CPU_SECONDS:g} s per run at 5000 iterations):",
+          "met" if cpu <= TARGET_CPU_SECONDS else "MISSED")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""Every benchmark in bench/ runs as ``python -m bench.<name> --smoke`` and prints parseable figures.
+
+Each runs in a fresh process from the repository root (as a user runs it), at its tiny budget; the
+assertions read what it prints: the rows are there, the numbers parse, times and ratios are positive,
+and the checks the benchmark makes itself (convergence, bit-identical results) hold. No timed assertion.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def run_bench(name: str, *args: str, timeout: float = 300) -> str:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    done = subprocess.run([sys.executable, "-m", f"bench.{name}", "--smoke", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.startswith("# machine: ") and f"# command: python -m bench.{name} --smoke" in done.stdout
+    return done.stdout
+
+
+def tables(text: str) -> list[list[dict[str, str]]]:
+    """The markdown tables of ``text``, each a list of rows {header: cell}."""
+    found, lines = [], text.splitlines()
+    for i in range(len(lines) - 1):
+        if lines[i].startswith("| ") and re.fullmatch(r"\|(---\|)+", lines[i + 1]):
+            head = [c.strip() for c in lines[i].strip("|").split("|")]
+            rows = []
+            for line in lines[i + 2:]:
+                if not line.startswith("|"):
+                    break
+                rows.append(dict(zip(head, (c.strip() for c in line.strip("|").split("|")))))
+            found.append(rows)
+    return found
+
+
+def positive(cell: str) -> float:
+    value = float(cell.rstrip("s %").strip())
+    assert value > 0, cell
+    return value
+
+
+def test_value_iteration():
+    out = run_bench("value_iteration")
+    vi, tp = tables(out)
+    assert [(r["plant"], r["method"]) for r in vi] == [(p, m) for p in ("pendulum", "magman") for m in ("plain", "policy")]
+    for r in vi:
+        assert r["converged"] == "True"
+        assert positive(r["total [s]"]) >= float(r["solve [s]"]) > 0
+    # the sweep counts are deterministic (Table II settings)
+    assert {(r["plant"], r["method"]): r["sweeps"] for r in vi}[("pendulum", "plain")] == "1177"
+    assert [(r["plant"], r["batch"]) for r in tp] == [("pendulum", "500"), ("magman", "500")]
+    for r in tp:
+        for col in ("compiled [1/s]", "NumPy RK4 [1/s]", "ratio", "VM [1/s]", "VM ratio"):
+            positive(r[col])
+        assert float(r["abs CasADi-NumPy"]) < 1e-12  # the NumPy RK4 is the same ODE, substeps and boundaries
+        assert r["same"] == "True"  # compiled C and CasADi's VM agree bit for bit
+    assert "# targets:" in out
+
+
+def test_sngp():
+    out = run_bench("sngp")
+    (rows,) = tables(out)
+    assert len(rows) == 1 and rows[0]["seed"] == "0"
+    r = rows[0]
+    for col in ("wall [s]", "CPU [s]", "evaluations per CPU s", "kernel baseline CPU [s]", "overhead"):
+        positive(r[col])
+    assert int(r["node evaluations"]) > 200  # more than one node per iteration is re-evaluated
+    assert float(r["overhead"]) > 1  # the engine is slower than its bare kernels
+    assert re.search(r"median: wall [\d.]+ s, CPU [\d.]+ s, \d+ node evaluations per CPU s, overhead [\d.]+", out)
+
+
+def test_nguyen():
+    out = run_bench("nguyen")
+    (rows,) = tables(out)
+    assert [r["problem"] for r in rows] == ["Nguyen-1", "Nguyen-8", "**all**"]
+    engines = ["SNGP"] + [name for name, module in (("Operon", "pyoperon"), ("gplearn", "gplearn"))
+                          if importlib.util.find_spec(module) is not None]
+    for r in rows:
+        for e in engines:
+            assert re.fullmatch(r"[0-2]/[12]", r[f"{e} exact"]) and re.fullmatch(r"[0-2]/[12]", r[f"{e} R²>0.999"])
+            assert float(r[f"{e} median R²"]) <= 1.0
+            positive(r[f"{e} median s"])
+    assert rows[-1]["SNGP exact"].endswith("/2")
+
+
+def test_parallel_backends():
+    out = run_bench("parallel_backends")
+    assert "identical results across settings and repeats: yes" in out
+    (rows,) = tables(out)
+    assert [r["setting"] for r in rows] == ["--jobs 1", "--jobs 2"]
+    assert float(rows[0]["ratio to --jobs 1"]) == 1.0
+    for r in rows:
+        positive(r["median wall time"])
+        positive(r["ratio to --jobs 1"])
+
+
+def test_gym_pendulum():
+    pytest.importorskip("gymnasium")
+    out = run_bench("gym_pendulum")
+    (rows,) = tables(out)
+    ours = {r["policy"]: r for r in rows if r["source"] == "ours, measured"}
+    assert set(ours) == {"Baseline", "RawGrid"}
+    for r in ours.values():
+        assert -200 * 16.3 <= float(r["mean episode return"]) <= 0  # Pendulum-v1's reward is in [-16.3, 0]
+        assert float(r["std over episodes"]) >= 0
+    assert {r["policy"] for r in rows if r["source"].endswith("published")} == {"TD3", "DDPG", "SAC", "A2C", "PPO"}
+    ratio = re.search(r"return ratio RawGrid vs Baseline \(same episodes\): ([\d.]+)%", out)
+    assert ratio and float(ratio.group(1)) > 0
