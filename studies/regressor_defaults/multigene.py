@@ -2,9 +2,11 @@
 
 Usage::
 
-    PYTHONPATH=. python bench/multigene.py [--iterations 2000] [--seeds 3] [--settings NAME,...]
+    python -m studies.regressor_defaults.multigene [--iterations 2000] [--seeds 3] [--settings NAME,...]
 
-Each run takes the 20 training points of ``bench/nguyen.py``'s ``make_data(problem, seed)`` for seeds
+Frozen with the study that chose SNGPRegressor's defaults (studies/regressor_defaults/README.md).
+
+Each run takes the 20 training points of ``bench.nguyen``'s ``make_data(problem, seed)`` for seeds
 100, 101, … (apart from the bench's seeds 0–9), fits on the first 15 and scores on the other 5 (a
 validation split of the training data: the held-out points of the bench are never looked at). A fixed
 number of iterations (not a time limit) makes the comparison independent of the machine's load; the
@@ -19,17 +21,14 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from nguyen import NGUYEN, R2_OK, SUCCESS_RMSE, make_data, r2_score  # noqa: E402
+from bench.nguyen import NGUYEN, R2_OK, SUCCESS_RMSE, make_data, r2_score  # noqa: E402
 
 #: the settings compared (SNGPRegressor keywords on top of its defaults)
 SETTINGS: dict[str, dict] = {

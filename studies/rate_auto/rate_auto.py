@@ -1,7 +1,7 @@
 """``--rate-penalty auto`` in full runs (issue #11): next-state against state-action proxies, λ = 0
 against λ chosen per proxy and policy on each run's own training stream.
 
-Run:  python bench/rate_auto.py --out DIR [--plants magman] [--seeds 0 1 2 3] [--kinds next-state sa-advantage]
+Run:  python -m studies.rate_auto.rate_auto --out DIR [--plants magman] [--seeds 0 1 2 3] [--kinds next-state sa-advantage]
                                 [--proxies 10] [--norm l1] [--tolerance 0.05] [--rate-max 0.5] [--jobs 2]
 
 For every plant, kind and seed: ``reproduce(plant, seed=s, **KINDS[kind])`` — the reproduction's own
@@ -36,12 +36,12 @@ from casadi_sngp.experiment.results import load_results
 #: the settings of each kind over the reproduction's defaults
 KINDS = {
     "next-state": {},
-    # the state-action proxy that takes the penalty (bench/README, "State-action proxies that take the
+    # the state-action proxy that takes the penalty (studies/rate_penalty, "State-action proxies that take the
     # penalty"): advantage regression on the corners and the 3 best other grid actions of each state
     "sa-advantage": {"proxy": "state-action", "proxy_fitness": "advantage", "fit_actions": "grid",
                      "fit_coarse": 3, "fit_top": 3},
     # the paper's order-class fitness on the same (x, u) sample: it covers far more training states than
-    # the advantage fit (bench/README, "Fitted on HybridGrid's grid") but its scale is arbitrary
+    # the advantage fit (studies/state_action_proxy, "Fitted on HybridGrid's grid") but its scale is arbitrary
     "sa-order": {"proxy": "state-action", "fit_actions": "grid", "fit_coarse": 3, "fit_top": 3},
 }
 METHODS = ("RawGrid", "HybridGrid")

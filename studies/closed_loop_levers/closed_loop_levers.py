@@ -1,6 +1,6 @@
 """What makes the proxy a controller (issue #10): levers measured on TRAINING data only.
 
-Run:  python bench/closed_loop_levers.py [--plants pendulum,magman] [--proxies 4] [--iterations 20000]
+Run:  python -m studies.closed_loop_levers.closed_loop_levers [--plants pendulum,magman] [--proxies 4] [--iterations 20000]
                                         [--fitness order|value] [--genes 1]
                                         [--levers base,target-51,target-101,dagger,...] [--seeds 0] [--jobs 2]
 

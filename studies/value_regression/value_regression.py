@@ -1,7 +1,7 @@
 """Value-regression proxies against the order-class proxies at equal time, on TRAINING data (issue #10).
 
-Run:  PYTHONPATH=. python bench/value_regression.py [--plants pendulum,magman] [--seeds 0,1] [--proxies 6]
-                                                   [--seconds 15] [--jobs 1] [--out /tmp/value_regression.json]
+Run:  python -m studies.value_regression.value_regression [--plants pendulum,magman] [--seeds 0,1] [--proxies 6]
+                                                          [--seconds 15] [--jobs 1] [--out /tmp/value_regression.json]
 
 For each plant and seed: V̂ = ``fuzzy_v_iteration(plant)`` and the training set as ``reproduce`` builds
 it (``make_training_set(plant, vf, weighting="inverse")``); for proxy seeds ``proxy_seed(seed, k)``,
@@ -14,11 +14,12 @@ reproduce's ``SNGPConfig(head_fraction=0)``, affine features):
   sample weights, and value-1 is kept comparable to value-8); the proxy is a + b·(best node);
 * **value-8**: the same target with ``genes=8``: the proxy is the multi-gene model (no gate);
 * **value-8 gated**: the same search (same run, so the same time) gated as in
-  ``bench/multigene_proxies.py``: the model only if its order-class fitness beats every single node of
+  ``bench/multigene_proxies.py`` (a dead end, studies/multigene_proxies; its three helpers
+  live on below): the model only if its order-class fitness beats every single node of
   the final population, else the best such node.
 
 Every proxy is composed back to the physical next state. Closed loop (helpers of
-``bench/closed_loop_levers.py``) from the training starts ``[seed, 1_000_003]`` and the check starts
+``studies.closed_loop_levers``) from the training starts ``[seed, 1_000_003]`` and the check starts
 ``[seed, 1_000_004]`` (30 each; the evaluation streams are never touched): return ratio = Baseline
 average return / method average return for Raw, RawGrid (11 actions per dimension) and HybridGrid
 (fitted flags on the training set). Reported: medians over the K proxies, swing-ups (proxies with
@@ -31,33 +32,59 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
-from pathlib import Path
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from closed_loop_levers import (CHECK_STREAM, N_STARTS, POLICIES, TRAIN_STREAM, WEIGHTING, _parallel,  # noqa: E402
-                                evaluate_task, summarise)
-from multigene_proxies import as_proxy, order_gate, value_search  # noqa: E402
+from studies.closed_loop_levers.closed_loop_levers import (CHECK_STREAM, N_STARTS, POLICIES, TRAIN_STREAM,  # noqa: E402
+                                                           WEIGHTING, _parallel, evaluate_task, summarise)
 
 from casadi_sngp.experiment.config import REPRODUCTION_SNGP  # noqa: E402
 from casadi_sngp.experiment.simulate import sample_initial_states, simulate  # noqa: E402
 from casadi_sngp.plants import get_plant  # noqa: E402
 from casadi_sngp.policy.baseline import BaselinePolicy  # noqa: E402
-from casadi_sngp.proxy import make_training_set  # noqa: E402
-from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed  # noqa: E402
+from casadi_sngp.proxy import Proxy, make_training_set  # noqa: E402
+from casadi_sngp.proxy.evolve import evolve_proxy, proxy_seed, search_features  # noqa: E402
 from casadi_sngp.proxy.fitness import OrderClassFitness  # noqa: E402
-from casadi_sngp.sngp import MSEFitness  # noqa: E402
+from casadi_sngp.sngp import SNGP, MSEFitness, SNGPConfig  # noqa: E402
 from casadi_sngp.sngp.regressor import _scaled  # noqa: E402
 from casadi_sngp.value import fuzzy_v_iteration  # noqa: E402
 
 VARIANTS = ("current", "value-1", "value-8", "value-8 gated")
+GENES = 8
+
+
+# value_search, order_gate and as_proxy: moved here from bench/multigene_proxies.py (git show ccd66b4:bench/multigene_proxies.py)
+def value_search(ts, config: SNGPConfig, seed: int, features: str = "affine", genes: int = GENES):
+    """SNGP fitted by least squares to the training set's RHS values (action-major, as the proxy's
+    inputs); returns the engine's result, the search features and their values Z."""
+    feats = search_features(ts.plant, features, ts.proxy_inputs)
+    Z = np.column_stack([f.evaluate(ts.inputs()) for _, f in feats])
+    target = ts.rhs.T.reshape(-1)
+    fitness = MSEFitness(target, linear_scaling=genes == 1)
+    result = SNGP(config.replace(genes=genes), random_state=seed).run(
+        Z, fitness, variable_names=[name for name, _ in feats])
+    return result, feats, Z
+
+
+def order_gate(ts, result, Z):
+    """The multi-gene model if it orders the actions better (lower order-class fitness) than every
+    single node of the final population, else the best such node; and whether the model was kept."""
+    fitness = OrderClassFitness(ts)
+    pop = result.population
+    node_fitness = fitness(pop.outputs)
+    best_node = int(np.argmin(node_fitness))
+    model_fitness = float(fitness(result.best_expression.evaluate(Z)[None, :])[0])
+    kept = model_fitness < node_fitness[best_node]
+    return (result.best_expression if kept else pop.expression_of(best_node)), bool(kept)
+
+
+def as_proxy(ts, shape, feats, seed: int) -> Proxy:
+    """``shape`` (an expression of the search features) composed back to the proxy's physical inputs."""
+    return Proxy(shape.compose([f for _, f in feats]), inputs=ts.proxy_inputs, info={"seed": int(seed)})
 SWING_UP = 0.9
 
 

@@ -5,7 +5,7 @@ For the proxies of a stored run, RawGrid's return on 400 starts of the run's tra
 2000 random n-subsets of those starts whose best average return picks each proxy. (The run's own
 selection used the first ``training_sims`` starts of the same stream, which the script checks.)
 
-    python bench/selection_noise.py models/pendulum models/magman
+    python -m studies.selection_noise.selection_noise models/pendulum models/magman
 """
 
 from __future__ import annotations

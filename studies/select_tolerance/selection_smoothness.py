@@ -7,7 +7,7 @@ training-only stream ([seed, 1000004]); the evaluation streams are never simulat
 proxy the rule picks on the first stream (the least TV among those within τ of the best return), and
 on the second stream its return and TV against the pick of τ = 0 (the best return alone).
 
-    python bench/selection_smoothness.py models/pendulum models/magman models/pendulum-order [RUN ...]
+    python -m studies.select_tolerance.selection_smoothness models/pendulum models/magman models/pendulum-order [RUN ...]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """How SNGP settings change the proxy's fit (SPEC §4 fitness, coverage) on both benchmarks.
 
-Run:  python bench/proxy_settings.py [--proxies 6] [--settings paper,no-head,...]
+Run:  python -m studies.proxy_settings.proxy_settings [--proxies 6] [--settings paper,no-head,...]
 
 For each setting, evolves the same K proxy seeds (proxy_seed(0, k)) on the Table II value function
 and prints the median/best coverage and fitness over the K runs and the median seconds per run.
