@@ -603,7 +603,9 @@ def test_c_source_properties(tmp_path):
     expr = HAND["shared_dag"]
     src = to_c(expr, name="my_proxy")
     assert src.count("#include") == 1 and "#include <math.h>" in src
-    assert "double my_proxy(const double *x)" in src
+    assert "double my_proxy(const double *x)" in src and "static" not in src
+    # static=True: the same function with internal linkage, for a translation unit that calls it itself
+    assert to_c(expr, name="my_proxy", static=True) == src.replace("\ndouble my_proxy(", "\nstatic double my_proxy(")
     # one statement per reachable node: linear size despite 2^40 tree leaves
     assert src.count("const double t") <= len(expr.nodes)
     assert "sin(" in src

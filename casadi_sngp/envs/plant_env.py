@@ -28,6 +28,13 @@ class PlantEnv(gym.Env):
     truncates after ``max_steps`` steps (default: the plant's evaluation horizon
     ``plant.defaults["horizon"] / plant.ts``, the episode length of our evaluations). ``reset`` draws the
     state uniformly over the domain from the seeded ``np_random``, or starts at ``options["state"]``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to wrap.
+    max_steps : int, optional
+        Steps per episode before truncation; default the plant's evaluation horizon.
     """
 
     metadata = {"render_modes": []}
@@ -52,6 +59,20 @@ class PlantEnv(gym.Env):
         return None if self._state is None else self._state.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seeds ``np_random`` (Gymnasium's rule: only the first reset needs one).
+        options : dict, optional
+            ``{"state": x0}`` starts at x0 instead of a uniform draw over the domain.
+
+        Returns
+        -------
+        tuple
+            (observation, info): the first state and an empty dict.
+        """
         super().reset(seed=seed)
         if options and "state" in options:
             self._state = self.plant.check_states(options["state"], 'options["state"]')[0].copy()
@@ -61,6 +82,19 @@ class PlantEnv(gym.Env):
         return self._state.copy(), {}
 
     def step(self, action):
+        """One sampling period under ``action``.
+
+        Parameters
+        ----------
+        action : array_like
+            An action inside the action bounds, (n_u,).
+
+        Returns
+        -------
+        tuple
+            (observation, reward, terminated, truncated, info): the next state, r(x, u, x'), False,
+            whether ``max_steps`` steps have been taken, and an empty dict.
+        """
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         x = self._state[None]
@@ -73,12 +107,36 @@ class PlantEnv(gym.Env):
 
 
 def pendulum_env(*, max_steps: int | None = None, **overrides) -> PlantEnv:
-    """``casadi_sngp/Pendulum-v0``: the pendulum swing-up benchmark; ``overrides`` go to ``pendulum()``."""
+    """``casadi_sngp/Pendulum-v0``: the pendulum swing-up benchmark.
+
+    Parameters
+    ----------
+    max_steps : int, optional
+        As in :class:`PlantEnv`.
+    **overrides
+        Passed to :func:`~casadi_sngp.plants.pendulum`.
+
+    Returns
+    -------
+    PlantEnv
+    """
     return PlantEnv(pendulum(**overrides), max_steps=max_steps)
 
 
 def magman_env(*, max_steps: int | None = None, **overrides) -> PlantEnv:
-    """``casadi_sngp/Magman-v0``: the magnetic manipulation benchmark; ``overrides`` go to ``magman()``."""
+    """``casadi_sngp/Magman-v0``: the magnetic manipulation benchmark.
+
+    Parameters
+    ----------
+    max_steps : int, optional
+        As in :class:`PlantEnv`.
+    **overrides
+        Passed to :func:`~casadi_sngp.plants.magman`.
+
+    Returns
+    -------
+    PlantEnv
+    """
     return PlantEnv(magman(**overrides), max_steps=max_steps)
 
 

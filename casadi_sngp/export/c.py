@@ -32,7 +32,18 @@ __all__ = ["to_c", "C_OPS", "c_literal"]
 
 
 def c_literal(value: float) -> str:
-    """A C ``double`` literal of ``value`` (``%.17g``: round-trips exactly)."""
+    """A C ``double`` literal of ``value`` (``%.17g``: round-trips exactly).
+
+    Parameters
+    ----------
+    value : float
+        A finite number (``inf`` and ``nan`` print as ``inf`` / ``nan``, which are not C literals).
+
+    Returns
+    -------
+    str
+        The literal, with a ``.0`` where ``%.17g`` prints an integer.
+    """
     text = "%.17g" % float(value)
     if not any(ch in text for ch in ".eEn"):
         text += ".0"

@@ -74,10 +74,21 @@ def _like(value: float, elements: list):
 
 
 def casadi_expression(model, inputs):
-    """Build ``model``'s expression on CasADi ``inputs``: a vector (SX/MX/DM) of length
-    ``len(expr.variables)`` or a sequence of that many scalars (SX/MX/DM/numbers). Returns a 1x1
-    SX/MX/DM of the inputs' kind. ``model``: an :class:`Expression`, a fitted
-    :class:`~casadi_sngp.sngp.SNGPRegressor` or a :class:`~casadi_sngp.proxy.Proxy`."""
+    """Build ``model``'s expression on CasADi ``inputs``.
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    inputs : casadi.SX, casadi.MX, casadi.DM or sequence
+        A vector of length ``len(expr.variables)`` or a sequence of that many scalars (SX/MX/DM/numbers).
+
+    Returns
+    -------
+    casadi.SX, casadi.MX or casadi.DM
+        A 1x1 expression of the inputs' kind.
+    """
     expr = as_expression(model)
     elements = _split_inputs(inputs, len(expr.variables))
     result = build_graph(
@@ -94,8 +105,20 @@ _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 def to_casadi(model, *, kind: str = "SX", name: str = "proxy") -> casadi.Function:
     """``casadi.Function`` ``name(x) -> y``: input ``x`` a column of ``len(expr.variables)``, ``y`` scalar.
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    kind : str
+        "SX" or "MX", the symbols the function is built on.
+    name : str
+        The function's name.
+
+    Returns
+    -------
+    casadi.Function
+    """
     expr = as_expression(model)
     kinds = {"SX": casadi.SX, "MX": casadi.MX}
     if kind not in kinds:

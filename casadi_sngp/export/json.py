@@ -67,9 +67,22 @@ MAX_TEXT_BYTES = 64 * 2**20
 
 
 def expanded_size(nodes, root: int | None = None, limit: int | None = None) -> int:
-    """Nodes of the tree the graph ``nodes`` (ExprNodes or node dicts, operands lower) expands to at
-    ``root`` (default: the last node), counted once per node with memoisation; stops counting above
-    ``limit`` (returns ``limit + 1``) so no huge integer is built."""
+    """The size of the tree a node graph expands to, counted with memoisation.
+
+    Parameters
+    ----------
+    nodes : sequence
+        ExprNodes or node dicts, operands lower than the node that uses them.
+    root : int, optional
+        The root node (default: the last one).
+    limit : int, optional
+        Stop counting above it (and return ``limit + 1``), so no huge integer is built.
+
+    Returns
+    -------
+    int
+        The number of nodes of the expanded tree at ``root``.
+    """
     nodes = list(nodes)
     root = len(nodes) - 1 if root is None else root
     cap = None if limit is None else limit + 1
@@ -84,8 +97,17 @@ def expanded_size(nodes, root: int | None = None, limit: int | None = None) -> i
 def to_json(model) -> dict:
     """The JSON-ready dict of ``model``'s expression (all nodes, including ones the root does not use).
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy` (only its expression: ``Proxy.to_dict`` keeps the rest)."""
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+        Of a proxy only its expression is written: ``Proxy.to_dict`` keeps the rest.
+
+    Returns
+    -------
+    dict
+    """
     expr = as_expression(model)
     check_names(expr.variables, "variables")
     nodes = []
@@ -120,9 +142,25 @@ def _check_keys(obj: dict, keys: tuple[str, ...], where: str) -> None:
 
 
 def from_json(data: dict | str, *, max_expanded: int | None = None) -> Expression:
-    """Rebuild an :class:`Expression` from :func:`to_json` output (a dict or a JSON string), validating
-    every field and the limits of the module docstring (``max_expanded``: the expanded tree's size, None:
-    unlimited); raises ``ValueError`` naming the offending field and node."""
+    """Rebuild an :class:`Expression` from :func:`to_json` output, validating every field and the
+    limits of the module docstring.
+
+    Parameters
+    ----------
+    data : dict or str
+        A dict or a JSON string.
+    max_expanded : int, optional
+        A limit on the expanded tree's size (None: unlimited).
+
+    Returns
+    -------
+    Expression
+
+    Raises
+    ------
+    ValueError
+        Naming the offending field and node.
+    """
     if isinstance(data, (str, bytes, bytearray)):
         if len(data) > MAX_TEXT_BYTES:
             raise ValueError(f"expression JSON of {len(data)} characters is larger than {MAX_TEXT_BYTES}")
@@ -218,14 +256,35 @@ def _parse_node(i: int, raw: Any, n_vars: int) -> ExprNode:
 
 
 def save_json(model, path: str | os.PathLike) -> None:
-    """Write ``to_json(model)`` to ``path`` (UTF-8, indented)."""
+    """Write ``to_json(model)`` to ``path`` (UTF-8, indented).
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    path : str or os.PathLike
+        The file to write.
+    """
     text = json.dumps(to_json(model), indent=1, allow_nan=False)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text + "\n")
 
 
 def load_json(path: str | os.PathLike, *, max_expanded: int | None = None) -> Expression:
-    """Read and validate an expression written by :func:`save_json` (its size checked before reading)."""
+    """Read and validate an expression written by :func:`save_json` (its size checked before reading).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to read.
+    max_expanded : int, optional
+        A limit on the expanded tree's size (None: unlimited).
+
+    Returns
+    -------
+    Expression
+    """
     size = os.stat(path).st_size
     if size > MAX_TEXT_BYTES:
         raise ValueError(f"{os.fspath(path)}: {size} bytes is more than the {MAX_TEXT_BYTES} bytes an expression file may hold")

@@ -30,8 +30,20 @@ __all__ = ["to_latex"]
 def to_latex(model, *, fold_constants: bool = True, precision: int = 4) -> str:
     """LaTeX source of ``model`` with constants rounded to ``precision`` significant digits.
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    fold_constants : bool
+        Print constant sub-expressions as their values.
+    precision : int
+        Significant digits of the printed constants.
+
+    Returns
+    -------
+    str
+    """
     check_positive_int(precision, "precision")
     check_names(as_expression(model).variables, "variables")
     e = to_sympy(model, fold_constants=fold_constants)

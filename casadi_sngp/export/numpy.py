@@ -19,11 +19,20 @@ __all__ = ["to_numpy"]
 
 
 def to_numpy(model) -> Callable[[np.ndarray], np.ndarray]:
-    """Return ``f`` with ``f(X)`` of shape (n,) for ``X`` of shape (n, len(expr.variables)).
+    """A vectorised NumPy function of ``model``: ``f(X)`` of shape (n,) for ``X`` of shape (n, n_vars).
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy`. Vectorised over rows (no per-row Python); agrees bit-for-bit
-    with ``expr.evaluate(X)``.
+    Vectorised over rows (no per-row Python); agrees bit-for-bit with ``expr.evaluate(X)``.
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+
+    Returns
+    -------
+    callable
+        ``f(X) -> numpy.ndarray``.
     """
     expression = as_expression(model)
     evaluator = Evaluator(expression)

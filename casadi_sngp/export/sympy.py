@@ -98,7 +98,18 @@ def _clamp(v):
 
 
 def sympy_symbols(model) -> tuple[sympy.Symbol, ...]:
-    """The real SymPy symbols used for the expression's variables (in order)."""
+    """The real SymPy symbols used for the expression's variables (in order).
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+
+    Returns
+    -------
+    tuple of sympy.Symbol
+    """
     expr = as_expression(model)
     check_variable_names(expr.variables)
     return tuple(sympy.Symbol(name, real=True) for name in expr.variables)
@@ -107,8 +118,20 @@ def sympy_symbols(model) -> tuple[sympy.Symbol, ...]:
 def to_sympy(model, *, fold_constants: bool = True, simplify: bool = False) -> sympy.Expr:
     """Build the SymPy expression of ``model`` (see the module docstring for the exact semantics).
 
-    ``model``: an :class:`Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` or a
-    :class:`~casadi_sngp.proxy.Proxy` (its expression)."""
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        An :class:`~casadi_sngp.sngp.Expression`, a fitted :class:`~casadi_sngp.sngp.SNGPRegressor` (its
+        ``expression_``) or a :class:`~casadi_sngp.proxy.Proxy` (its ``expression``).
+    fold_constants : bool
+        Replace constant sub-expressions by their values.
+    simplify : bool
+        Run ``sympy.simplify`` on the result.
+
+    Returns
+    -------
+    sympy.Expr
+    """
     expr = as_expression(model)
     symbols = sympy_symbols(expr)
     result = build_graph(
@@ -125,10 +148,23 @@ def to_sympy(model, *, fold_constants: bool = True, simplify: bool = False) -> s
 
 
 def sympy_callable(e: sympy.Expr, symbols) -> Callable[[np.ndarray], np.ndarray]:
-    """NumPy callable ``f(X) -> (n,)`` of a SymPy expression over ``symbols`` (columns of X), safe for
-    heavily shared DAGs: common sub-expressions are extracted with ``sympy.cse(order='none')`` and
-    each piece is lambdified separately (``lambdify(..., cse=True)`` and tree printing are exponential
-    on such graphs)."""
+    """NumPy callable ``f(X) -> (n,)`` of a SymPy expression, safe for heavily shared DAGs.
+
+    Common sub-expressions are extracted with ``sympy.cse(order='none')`` and each piece is lambdified
+    separately (``lambdify(..., cse=True)`` and tree printing are exponential on such graphs).
+
+    Parameters
+    ----------
+    e : sympy.Expr
+        The expression.
+    symbols : sequence of sympy.Symbol
+        The symbols of the columns of X, in order.
+
+    Returns
+    -------
+    callable
+        ``f(X) -> numpy.ndarray`` of shape (n,).
+    """
     symbols = tuple(symbols)
     replacements, (reduced,) = sympy.cse(e, order="none")
     steps = []
@@ -192,9 +228,24 @@ MAX_EXPRESSION_CHARS = 2_000_000
 
 
 def check_expression_text(text: str, variables) -> None:
-    """``ValueError`` unless ``text`` consists only of numbers, the operators SymPy prints, the names of
-    ``variables`` and :data:`PARSE_NAMES` — so no attribute access, no call of anything else, no string:
-    nothing that ``eval`` (which ``sympy.parse_expr`` uses) could turn into code."""
+    """Refuse any text but an arithmetic expression over ``variables``.
+
+    ``text`` must consist only of numbers, the operators SymPy prints, the names of ``variables`` and
+    :data:`PARSE_NAMES` — so no attribute access, no call of anything else, no string: nothing that
+    ``eval`` (which ``sympy.parse_expr`` uses) could turn into code.
+
+    Parameters
+    ----------
+    text : str
+        The expression text.
+    variables : sequence of str
+        The variable names it may use.
+
+    Raises
+    ------
+    ValueError
+        Naming what is not allowed.
+    """
     if not isinstance(text, str):
         raise ValueError(f"an expression must be a string; got {type(text).__name__}")
     if len(text) > MAX_EXPRESSION_CHARS:
@@ -216,12 +267,25 @@ def check_expression_text(text: str, variables) -> None:
 
 
 def parse_expression(text: str, variables) -> sympy.Expr:
-    """The SymPy expression of an ``expression`` string of ``results.json`` (``str(to_sympy(...))``),
-    read safely: the text is checked first (:func:`check_expression_text`), then parsed by
-    ``sympy.parse_expr`` in a namespace of only the variables (real symbols) and :data:`PARSE_NAMES`,
-    with ``evaluate=False`` so no arithmetic runs while parsing (a crafted ``9**9**9**9`` costs
-    nothing). Numerically equal to the printed expression (whose numbers are rounded to 15 digits);
-    for the exact graph use ``Proxy.from_dict(record["expression_graph"])``."""
+    """The SymPy expression of an ``expression`` string of ``results.json`` (``str(to_sympy(...))``), read safely.
+
+    The text is checked first (:func:`check_expression_text`), then parsed by ``sympy.parse_expr`` in a
+    namespace of only the variables (real symbols) and :data:`PARSE_NAMES`, with ``evaluate=False`` so
+    no arithmetic runs while parsing (a crafted ``9**9**9**9`` costs nothing). Numerically equal to the
+    printed expression (whose numbers are rounded to 15 digits); for the exact graph use
+    ``Proxy.from_dict(record["expression_graph"])``.
+
+    Parameters
+    ----------
+    text : str
+        The expression string.
+    variables : sequence of str
+        The variable names.
+
+    Returns
+    -------
+    sympy.Expr
+    """
     from sympy.parsing.sympy_parser import parse_expr
 
     check_expression_text(text, variables)

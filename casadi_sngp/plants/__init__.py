@@ -29,12 +29,24 @@ __all__ = [
     "PLANTS",
 ]
 
-#: the built-in plants by name; "gym-pendulum" is Gymnasium's Pendulum-v1 (SPEC §8), not a paper benchmark
+#: the built-in plants by name; "gym-pendulum" is Gymnasium's Pendulum-v1, an external benchmark, not one of the paper's
 PLANTS = {"pendulum": pendulum, "magman": magman, "gym-pendulum": gym_pendulum}
 
 
 def get_plant(name: str, **overrides) -> Plant:
-    """A built-in plant by name ("pendulum", "magman" or "gym-pendulum")."""
+    """A built-in plant by name.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PLANTS`: "pendulum", "magman" or "gym-pendulum".
+    **overrides
+        Fields of the plant's parameter class (e.g. ``max_current=0.5`` for "magman").
+
+    Returns
+    -------
+    Plant
+    """
     if name not in PLANTS:
         raise ValueError(f"unknown benchmark {name!r}{did_you_mean(name, PLANTS)}")
     return PLANTS[name](**overrides)

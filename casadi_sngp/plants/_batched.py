@@ -138,8 +138,26 @@ _CACHE_LOCK = threading.Lock()
 def compile_batched(fn: ca.Function, flags=("-O2",), compiler: str | None = None) -> BatchedC:
     """``fn`` generated to C, compiled (cached per distinct function, compiler and flags) and loaded.
 
-    Raises ``ValueError`` for a function whose layout the driver does not handle (see :func:`supported`)
-    and ``RuntimeError`` if the compiler is missing or fails.
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function with dense column-vector inputs and output 0 (see :func:`supported`).
+    flags : sequence of str
+        Compiler flags.
+    compiler : str, optional
+        The C compiler; default ``$CC``, else ``cc``.
+
+    Returns
+    -------
+    BatchedC
+        The loaded call, shared by every caller in the process with the same function, compiler and flags.
+
+    Raises
+    ------
+    ValueError
+        For a function whose layout the driver does not handle.
+    RuntimeError
+        If the compiler is missing or fails (remembered: it is not tried again).
     """
     if not supported(fn):
         raise ValueError(f"{fn.name()!r}: batched C needs dense column-vector inputs and output")

@@ -164,11 +164,34 @@ class CompiledFunctions:
         return list(self._entries)
 
     def vm_rows(self, name: str) -> int:
-        """Rows of function ``name`` evaluated on CasADi's virtual machine so far (under "auto")."""
+        """Rows of a function evaluated on CasADi's virtual machine so far (what "auto" counts).
+
+        Parameters
+        ----------
+        name : str
+            The function's name, e.g. ``"transition"``.
+
+        Returns
+        -------
+        int
+        """
         return self._vm_rows.get(name, 0)
 
     def compiled_call(self, fn: ca.Function, n: int) -> _batched.BatchedC | None:
-        """The compiled C call of ``fn`` for ``n`` rows if one has been built, else None."""
+        """The compiled C call of ``fn`` for ``n`` rows if one has been built.
+
+        Parameters
+        ----------
+        fn : casadi.Function
+            A function of the plant.
+        n : int
+            The batch size.
+
+        Returns
+        -------
+        BatchedC or None
+            None where nothing was compiled (virtual machine, or compilation failed under "auto").
+        """
         entry = self._entries.get((fn.name(), n))
         return None if entry is None else entry.compiled
 
@@ -181,7 +204,20 @@ class CompiledFunctions:
         return self._entries.setdefault((fn.name(), n), _Entry())
 
     def mapped(self, fn: ca.Function, n: int) -> ca.Function:
-        """``fn`` mapped serially over ``n`` columns (``fn`` itself for n = 1)."""
+        """``fn`` mapped serially over ``n`` columns, built once per key.
+
+        Parameters
+        ----------
+        fn : casadi.Function
+            A function of the plant.
+        n : int
+            The batch size.
+
+        Returns
+        -------
+        casadi.Function
+            ``fn.map(n, "serial")``, or ``fn`` itself for n = 1.
+        """
         entry = self._entry(fn, n)
         if entry.mapped is None:
             entry.mapped = fn.map(n, "serial") if n > 1 else fn

@@ -1,4 +1,4 @@
-"""Gymnasium's ``Pendulum-v1`` as a plant (SPEC §8): the external benchmark with published deep-RL returns.
+"""Gymnasium's ``Pendulum-v1`` as a plant: the external benchmark with published deep-RL returns.
 
 State (θ, θ̇), θ = 0 upright, wrapped to [-π, π); one period is Gymnasium's update rule, not an ODE:
 semi-implicit Euler with the torque clipped to ±max_torque and the new velocity to ±max_speed,
@@ -26,6 +26,8 @@ __all__ = ["GymPendulumParams", "gym_pendulum"]
 
 @dataclass(frozen=True)
 class GymPendulumParams:
+    """The physical parameters and bounds of Gymnasium's ``Pendulum-v1`` (its defaults)."""
+
     g: float = 10.0  # gravity [m/s²] (Pendulum-v1's default ``g``)
     m: float = 1.0  # mass [kg]
     l: float = 1.0  # length [m]  # noqa: E741
@@ -49,6 +51,20 @@ def gym_pendulum(*, actions=None, **overrides) -> Plant:
     """Gymnasium's ``Pendulum-v1``; any field of :class:`GymPendulumParams` can be overridden (``g`` is
     also an argument of ``gymnasium.make("Pendulum-v1", g=...)``).
 
+    Parameters
+    ----------
+    actions : array_like, optional
+        The discrete action set U (torques), default :data:`GYM_PENDULUM_ACTIONS`.
+    **overrides
+        Fields of :class:`GymPendulumParams`.
+
+    Returns
+    -------
+    Plant
+        The plant "gym-pendulum".
+
+    Examples
+    --------
     >>> gym_pendulum()  # doctest: +ELLIPSIS
     Plant('gym-pendulum', ...)
     """

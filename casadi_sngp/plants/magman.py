@@ -1,4 +1,4 @@
-"""Magnetic manipulation (SPEC §2): a steel ball on a rail above two coils at 0 m and 0.025 m."""
+"""Magnetic manipulation, the paper's second benchmark: a steel ball on a rail above two coils at 0 m and 0.025 m."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ __all__ = ["MagmanParams", "magman"]
 
 @dataclass(frozen=True)
 class MagmanParams:
+    """The magnetic manipulation plant's physical parameters, bounds and reward weights."""
+
     m: float = 3.2e-2  # ball mass [kg]
     b: float = 1.613e-2  # viscous friction [N s/m]
     c1: float = 5.52e-10  # coil force constant
@@ -44,7 +46,20 @@ def _ode(p: MagmanParams):
 
 
 def magman(*, actions=None, **overrides) -> Plant:
-    """The magnetic-manipulation benchmark; any field of :class:`MagmanParams` can be overridden."""
+    """The magnetic-manipulation benchmark; any field of :class:`MagmanParams` can be overridden.
+
+    Parameters
+    ----------
+    actions : array_like, optional
+        The discrete action set U, shape (M, 2) (coil currents); default {(0, 0), (max, 0), (0, max)}.
+    **overrides
+        Fields of :class:`MagmanParams`.
+
+    Returns
+    -------
+    Plant
+        The plant "magman".
+    """
     check_kwargs(overrides, [f.name for f in fields(MagmanParams)], "magman()")
     p = replace(MagmanParams(), **overrides)
     imax = p.max_current

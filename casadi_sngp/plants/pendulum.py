@@ -1,4 +1,4 @@
-"""Pendulum swing-up driven by a DC motor (SPEC §2): α = 0 upright, angle wrapped to [-π, π)."""
+"""Pendulum swing-up driven by a DC motor, the paper's first benchmark: α = 0 upright, angle wrapped to [-π, π)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ __all__ = ["PendulumParams", "pendulum"]
 
 @dataclass(frozen=True)
 class PendulumParams:
+    """The pendulum's physical parameters, bounds and reward weights."""
+
     J: float = 1.91e-4  # inertia [kg m²]
     m: float = 0.055  # mass [kg]
     g: float = 9.81  # gravity [m/s²]
@@ -30,7 +32,7 @@ class PendulumParams:
     substeps: int = 5
 
 
-#: U of SPEC §2
+#: the paper's action set U [V]
 PENDULUM_ACTIONS = (-2.0, -1.0, -0.05, 0.0, 0.05, 1.0, 2.0)
 
 
@@ -46,6 +48,20 @@ def _ode(p: PendulumParams):
 def pendulum(*, actions=None, **overrides) -> Plant:
     """The pendulum swing-up benchmark; any field of :class:`PendulumParams` can be overridden.
 
+    Parameters
+    ----------
+    actions : array_like, optional
+        The discrete action set U (voltages), default :data:`PENDULUM_ACTIONS`.
+    **overrides
+        Fields of :class:`PendulumParams`.
+
+    Returns
+    -------
+    Plant
+        The plant "pendulum".
+
+    Examples
+    --------
     >>> pendulum(R=10.0, substeps=20)  # doctest: +ELLIPSIS
     Plant('pendulum', ...)
     """

@@ -41,8 +41,11 @@ BOUNDARY_RULES = ("wrap", "clip", "stop")
 _ACTION_TOL = 1e-9
 
 class NonFiniteError(ValueError):
-    """A plant's model (ODE, discrete map or reward) gave NaN or inf: the message names the state and
-    action (and, for a reward, the next state) of the first row where it happened."""
+    """A plant's model (ODE, discrete map or reward) gave NaN or inf.
+
+    The message names the state and action (and, for a reward, the next state) of the first row where
+    it happened.
+    """
 
 
 def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
@@ -50,6 +53,20 @@ def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
 
     Equivalent to ``casadi.integrator(..., 'rk', ...)`` with ``number_of_finite_elements=substeps``,
     written out so the result is a plain SX expression graph (fast to map, easy to differentiate).
+
+    Parameters
+    ----------
+    ode : casadi.Function
+        ẋ = F(x, u), inputs x (n_x) and u (n_u).
+    ts : float
+        The period integrated over.
+    substeps : int
+        The number of equal RK4 steps.
+
+    Returns
+    -------
+    casadi.Function
+        ``rk4(x, u) -> x_next``.
     """
     nx = ode.size1_in(0)
     nu = ode.size1_in(1)
@@ -68,8 +85,13 @@ def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
 
 @dataclass(frozen=True, eq=False)
 class Plant:
-    """A benchmark or user plant. Build one with :func:`make_plant` (or the factories ``pendulum()``,
-    ``magman()``)."""
+    """A benchmark or user plant: a frozen model plus the cache that evaluates it.
+
+    Build one with :func:`make_plant` (or the factories ``pendulum()``, ``magman()``,
+    ``gym_pendulum()``); the fields below are what it was built from. Plants compare and hash by
+    identity. ``compiled``, the :class:`~casadi_sngp.plants.compiled.CompiledFunctions` that holds the
+    mapped and compiled evaluators, is no part of the model: a pickled plant arrives with an empty one.
+    """
 
     name: str
     state_names: tuple[str, ...]
@@ -111,20 +133,52 @@ class Plant:
     # ----------------------------------------------------------------- sizes
     @property
     def n_states(self) -> int:
+        """n_x, the number of states."""
         return len(self.state_names)
 
     @property
     def n_actions(self) -> int:
+        """n_u, the number of action components."""
         return len(self.action_names)
 
     @property
     def span(self) -> np.ndarray:
+        """``state_upper - state_lower``, shape (n_x,)."""
         return self.state_upper - self.state_lower
 
     def check_states(self, X, name: str = "X") -> np.ndarray:
+        """States as a finite float batch of shape (n, n_x) (one state is a batch of one).
+
+        Parameters
+        ----------
+        X : array_like
+            One state (n_x,) or states (n, n_x).
+        name : str
+            The argument's name in the error message.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, n_x).
+        """
         return as_batch(X, self.n_states, name)
 
     def check_actions(self, U, name: str = "U") -> np.ndarray:
+        """Actions as a finite float batch of shape (n, n_u), inside the action bounds (a relative
+        slack of 1e-9).
+
+        Parameters
+        ----------
+        U : array_like
+            One action (n_u,) or actions (n, n_u).
+        name : str
+            The argument's name in the error message.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, n_u).
+        """
         U = as_batch(U, self.n_actions, name)
         slack = _ACTION_TOL * np.maximum(1.0, np.abs(self.action_upper - self.action_lower))
         below = U < self.action_lower - slack
@@ -152,8 +206,25 @@ class Plant:
         return self.compiled.evaluate(fn, n_out, *args)
 
     def step_unchecked(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``step`` without input validation, for inner loops that already hold valid arrays.
-        ``NonFiniteError`` if the model gives a NaN or inf for any row (the boundary rules never hide one)."""
+        """:meth:`step` without input validation, for inner loops that already hold valid arrays.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            States, shape (n, n_x).
+        U : numpy.ndarray
+            Actions, shape (n, n_u).
+
+        Returns
+        -------
+        numpy.ndarray
+            Next states, shape (n, n_x).
+
+        Raises
+        ------
+        NonFiniteError
+            If the model gives a NaN or inf for any row (the boundary rules never hide one).
+        """
         out = self._evaluate(self.transition, self.n_states, X, U)
         if not np.isfinite(out).all():  # one check per batch; rows are searched only on failure
             self._nonfinite("transition", "next state", out, X, U)
@@ -172,42 +243,139 @@ class Plant:
                              f"{self.describe(x, u)}{after}")
 
     def describe(self, x, u) -> str:
-        """``state {name: value, ...} under action {name: value, ...}`` of one state and action (for messages)."""
+        """``state {name: value, ...} under action {name: value, ...}`` of one state and action (for messages).
+
+        Parameters
+        ----------
+        x : array_like
+            One state, (n_x,).
+        u : array_like
+            One action, (n_u,).
+
+        Returns
+        -------
+        str
+            The values with 17 significant digits.
+        """
         return f"state {_named(self.state_names, x)} under action {_named(self.action_names, u)}"
 
     def step(self, X, U) -> np.ndarray:
-        """Next states f(X, U) (wrapped/clipped) for X of shape (n, n_x) and U of shape (n, n_u)."""
+        """Next states f(X, U), the boundary rules applied.
+
+        Parameters
+        ----------
+        X : array_like
+            States, (n, n_x) or one state (n_x,).
+        U : array_like
+            Actions, (n, n_u); one action row is used for every state.
+
+        Returns
+        -------
+        numpy.ndarray
+            Next states, shape (n, n_x).
+        """
         X, U = self._pair(X, U)
         return self.step_unchecked(X, U)
 
     def step_all_unchecked(self, X: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """``step_all`` without input validation, for inner loops (policies, training sets) that already
-        hold valid arrays."""
+        """:meth:`step_all` without input validation, for inner loops (policies, training sets) that
+        already hold valid arrays.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            States, shape (n, n_x).
+        actions : numpy.ndarray
+            Candidate actions, shape (M, n_u).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, M, n_x).
+        """
         n, M = X.shape[0], actions.shape[0]
         return self.step_unchecked(np.repeat(X, M, axis=0), np.tile(actions, (n, 1))).reshape(n, M, self.n_states)
 
     def step_all(self, X, actions) -> np.ndarray:
-        """f(x, u) for every state of X (n, n_x) under every candidate action (M, n_u): shape (n, M, n_x),
-        entry [i, j] = ``step(X[i], actions[j])``. One batched call of n·M rows."""
+        """f(x, u) for every state under every candidate action, in one batched call of n·M rows.
+
+        Parameters
+        ----------
+        X : array_like
+            States, (n, n_x).
+        actions : array_like
+            Candidate actions, (M, n_u).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, M, n_x); entry [i, j] is ``step(X[i], actions[j])``.
+        """
         X = self.check_states(X)
         actions = self.check_actions(actions, "actions")
         return self.step_all_unchecked(X, actions)
 
     def reward_unchecked(self, X: np.ndarray, U: np.ndarray, X_next: np.ndarray) -> np.ndarray:
+        """:meth:`reward` without input validation; ``X_next`` is required.
+
+        Parameters
+        ----------
+        X, U, X_next : numpy.ndarray
+            States (n, n_x), actions (n, n_u) and next states (n, n_x).
+
+        Returns
+        -------
+        numpy.ndarray
+            Rewards, shape (n,).
+
+        Raises
+        ------
+        NonFiniteError
+            If the reward is NaN or inf for any row.
+        """
         out = self._evaluate(self.reward_function, 1, X, U, X_next)
         if not np.isfinite(out).all():
             self._nonfinite("reward", "reward", out, X, U, X_next)
         return out.reshape(X.shape[0])
 
     def reward_all_unchecked(self, X: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> np.ndarray:
-        """``reward_all`` without input validation; ``next_states`` is required (shape (n, M, n_x))."""
+        """:meth:`reward_all` without input validation; ``next_states`` is required.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            States, shape (n, n_x).
+        actions : numpy.ndarray
+            Candidate actions, shape (M, n_u).
+        next_states : numpy.ndarray
+            Shape (n, M, n_x), as :meth:`step_all` gives them.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, M).
+        """
         n, M = X.shape[0], actions.shape[0]
         flat = next_states.reshape(n * M, self.n_states)
         return self.reward_unchecked(np.repeat(X, M, axis=0), np.tile(actions, (n, 1)), flat).reshape(n, M)
 
     def reward_all(self, X, actions, next_states=None) -> np.ndarray:
-        """r(x, u, f(x, u)) for every state of X (n, n_x) and candidate action (M, n_u): shape (n, M).
-        ``next_states`` (n, M, n_x), e.g. from :meth:`step_all`, saves the transitions when at hand."""
+        """r(x, u, f(x, u)) for every state and candidate action.
+
+        Parameters
+        ----------
+        X : array_like
+            States, (n, n_x).
+        actions : array_like
+            Candidate actions, (M, n_u).
+        next_states : array_like, optional
+            Shape (n, M, n_x), e.g. from :meth:`step_all`: saves the transitions when at hand.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, M).
+        """
         X = self.check_states(X)
         actions = self.check_actions(actions, "actions")
         if next_states is None:
@@ -217,7 +385,22 @@ class Plant:
         return self.reward_all_unchecked(X, actions, next_states)
 
     def check_next_states(self, next_states, n: int, M: int, name: str = "next_states") -> np.ndarray:
-        """``next_states`` as a finite float array of shape (n, M, n_x), the layout of :meth:`step_all`."""
+        """``next_states`` as a finite float array of shape (n, M, n_x), the layout of :meth:`step_all`.
+
+        Parameters
+        ----------
+        next_states : array_like
+            The array to check.
+        n, M : int
+            The expected numbers of states and of candidate actions.
+        name : str
+            The argument's name in the error message.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, M, n_x).
+        """
         arr = np.asarray(next_states, dtype=float)
         if arr.shape != (n, M, self.n_states):
             raise ValueError(f"{name} must have shape ({n}, {M}, {self.n_states}); got {np.shape(next_states)}")
@@ -225,7 +408,22 @@ class Plant:
         return arr
 
     def reward(self, X, U, X_next=None) -> np.ndarray:
-        """r(x, u, x') for a batch; x' = f(x, u) when not given."""
+        """r(x, u, x') for a batch.
+
+        Parameters
+        ----------
+        X : array_like
+            States, (n, n_x).
+        U : array_like
+            Actions, (n, n_u); one action row is used for every state.
+        X_next : array_like, optional
+            Next states, (n, n_x); f(X, U) when not given.
+
+        Returns
+        -------
+        numpy.ndarray
+            Rewards, shape (n,).
+        """
         X, U = self._pair(X, U)
         X_next = self.step_unchecked(X, U) if X_next is None else self.check_states(X_next, "X_next")
         if X_next.shape[0] != X.shape[0]:
@@ -233,7 +431,18 @@ class Plant:
         return self.reward_unchecked(X, U, X_next)
 
     def project(self, X) -> np.ndarray:
-        """Apply the boundary rules (wrap/clip/stop) to states, in NumPy (mirrors the CasADi transition)."""
+        """Apply the boundary rules (wrap/clip/stop) to states, in NumPy (mirrors the CasADi transition).
+
+        Parameters
+        ----------
+        X : array_like
+            States, (..., n_x).
+
+        Returns
+        -------
+        numpy.ndarray
+            A projected copy of the same shape.
+        """
         X = np.array(X, dtype=float, copy=True)
         for j, rule in enumerate(self.boundary):
             lo, hi = self.state_lower[j], self.state_upper[j]
@@ -323,6 +532,44 @@ def make_plant(
     set to 0 when the bound is hit (a ball at a rail end). ``smooth_reward(x, u, x_next, s)``, for a
     reward with kinks (|·|), rounds them off over a width proportional to the scalar ``s`` and equals
     the reward at s = 0; optimal control (:mod:`casadi_sngp.experiment.optimal_control`) uses it.
+
+    Parameters
+    ----------
+    name : str
+        The plant's name (saved with every artifact; a run is checked against it).
+    ode : callable or casadi.Function, optional
+        ẋ = ode(x, u), integrated by RK4; give this or ``transition``.
+    state_names, action_names : sequence of str
+        One identifier per state and per action component.
+    state_bounds, action_bounds : sequence of (float, float)
+        (lo, hi) per state and per action component, finite with lo < hi.
+    actions : array_like
+        The discrete action set U, shape (M, n_u), inside the action bounds.
+    goal : sequence of float
+        The goal state, (n_x,).
+    ts : float
+        The sampling period, > 0.
+    reward : callable or casadi.Function
+        r = reward(x, u, x_next), a scalar.
+    boundary : sequence of str, optional
+        "wrap", "clip" or "stop" per state; default "clip" everywhere.
+    stop_velocity : mapping of int to int, optional
+        For each "stop" dimension j, the state set to 0 when the bound is hit.
+    substeps : int, optional
+        RK4 steps per period (default 10); only with ``ode``.
+    params : mapping, optional
+        Physical parameters, for provenance.
+    defaults : mapping, optional
+        Defaults of later pipeline stages for this plant (V-iteration gamma, grid, horizon ...).
+    smooth_reward : callable, optional
+        The reward with its kinks rounded off over a width scaled by ``s``.
+    transition : callable or casadi.Function, optional
+        x' = transition(x, u), a discrete map over one period; give this or ``ode``.
+
+    Returns
+    -------
+    Plant
+        The frozen plant.
     """
     state_names, action_names = _check_plant_names(state_names, action_names)
     nx, nu = len(state_names), len(action_names)
