@@ -441,20 +441,28 @@ def test_restart_after_keeps_the_best_of_all_populations():
 
 
 def test_sngp_package_does_not_import_the_exports():
-    """The export targets build on sngp, never the other way round (not even lazily inside functions)."""
+    """The export targets build on sngp, never the other way round: no module of sngp imports them, except
+    the fitted regressor's PySR-style accessors, inside the method, when called."""
     import ast
     import pathlib
 
     import casadi_sngp.sngp as package
 
+    def imports_export(node) -> bool:
+        if isinstance(node, ast.ImportFrom):
+            return "export" in ("." * node.level) + (node.module or "")
+        return isinstance(node, ast.Import) and any("export" in alias.name for alias in node.names)
+
+    lazy = []
     for path in pathlib.Path(package.__file__).parent.glob("*.py"):
         tree = ast.parse(path.read_text())
+        functions = [f for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)]
+        inside = {id(n) for f in functions for n in ast.walk(f)}
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom):
-                module = ("." * node.level) + (node.module or "")
-                assert "export" not in module, (path.name, module)
-            elif isinstance(node, ast.Import):
-                assert not any("export" in alias.name for alias in node.names), path.name
+            if imports_export(node):
+                assert id(node) in inside, (path.name, node.lineno)  # never when the module loads
+        lazy += [(path.name, f.name) for f in functions if any(imports_export(n) for n in ast.walk(f))]
+    assert sorted(lazy) == [("regressor.py", name) for name in ("c", "casadi", "latex", "sympy")]
 
 
 def test_history_grows_as_the_run_goes():

@@ -115,11 +115,21 @@ class Expression:
         return len(self.nodes) - 1
 
     def evaluate(self, X, constants=None) -> np.ndarray:
-        """NumPy evaluation on X of shape (n, n_variables); returns shape (n,).
+        """NumPy evaluation (the reference semantics of :data:`~casadi_sngp.sngp.PRIMITIVES`).
 
-        ``constants`` (k, n_constants): evaluate for k vectors of values of the 'const' nodes at once
-        (in node order, see :func:`expression_constants`); returns shape (k, n), row r bitwise equal
-        to evaluating the expression with its constants set to ``constants[r]``.
+        Parameters
+        ----------
+        X : array-like of shape (n, n_variables)
+            Inputs, column j the variable j.
+        constants : array-like of shape (k, n_constants), optional
+            Evaluate for k vectors of values of the 'const' nodes at once (in node order, see
+            :func:`expression_constants`).
+
+        Returns
+        -------
+        numpy.ndarray of shape (n,), or (k, n) with ``constants``
+            Row r is bitwise equal to evaluating the expression with its constants set to
+            ``constants[r]``.
         """
         return Evaluator(self)(X, constants)
 

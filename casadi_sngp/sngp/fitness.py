@@ -58,6 +58,13 @@ class MSEFitness:
     recomputed from explicit residuals (:meth:`explicit`), so small fitness values keep their digits.
     Every sum is :mod:`.reductions`' (the same bits on every machine), not BLAS's.
     A row whose sum of squares overflows gets ``inf`` (it overflowed for any practical purpose).
+
+    Parameters
+    ----------
+    y : array-like of shape (n_samples,)
+        Finite targets.
+    linear_scaling : bool, default False
+        Score ``a + b·o`` with the least-squares ``a, b`` of each row ``o`` instead of ``o`` itself.
     """
 
     def __init__(self, y, *, linear_scaling: bool = False):
@@ -85,7 +92,18 @@ class MSEFitness:
         return o
 
     def scaling(self, outputs) -> tuple[np.ndarray, np.ndarray]:
-        """Least-squares ``(a, b)`` per row such that ``a + b·outputs[i] ≈ y`` (shape ``(k,)`` each)."""
+        """Least-squares ``(a, b)`` per row such that ``a + b·outputs[i] ≈ y``.
+
+        Parameters
+        ----------
+        outputs : array-like of shape (k, n_samples) or (n_samples,)
+            Rows of node outputs.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``a`` and ``b``, shape ``(k,)`` each (``b = 0, a = mean(y)`` for a constant row).
+        """
         o = self._rows(outputs)
         with np.errstate(all="ignore"):
             b, oc = self._slope(o)
