@@ -40,6 +40,7 @@ def _checkpoint(out, k):
     return evolved
 
 
+@pytest.mark.slow
 def test_jobs_1_jobs_2_and_dask_give_identical_results(cluster, tmp_path):
     runs = {"jobs1": {"jobs": 1}, "jobs2": {"jobs": 2},
             "dask": {"backend": "dask", "scheduler": cluster.scheduler_address}}
@@ -54,6 +55,7 @@ def test_jobs_1_jobs_2_and_dask_give_identical_results(cluster, tmp_path):
     assert json.loads((tmp_path / "dask" / "results.json").read_text())["config"]["backend"] == "dask"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", [{"jobs": 1}, {"jobs": 2}, {"backend": "dask"}])
 def test_results_in_task_order_and_every_result_reported_once(cluster, how):
     seen = []
@@ -65,6 +67,7 @@ def test_results_in_task_order_and_every_result_reported_once(cluster, how):
     assert sorted(seen) == [(k, k * k) for k in range(12)]
 
 
+@pytest.mark.slow
 def test_a_failing_task_raises_in_the_parent(cluster):
     with pytest.raises(ZeroDivisionError):
         run_tasks(divmod, [(1, 1), (1, 0), (2, 1)], jobs=2)
@@ -107,6 +110,7 @@ def test_cli_backend_options(capsys):
     assert "needs backend 'dask'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_backend_and_scheduler_stay_out_of_the_checkpoint_key(cluster, tmp_path, monkeypatch):
     reproduce("magman", out=str(tmp_path), **SMALL, jobs=1, write=False)
     calls = []

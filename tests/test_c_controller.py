@@ -241,6 +241,7 @@ def test_cli_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, args, match):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_cli_controller_of_a_state_action_run_takes_the_runs_own_training_set(tmp_path):
     """A state-action run fitted on a grid sample has another training set than the default (next-state
     over U): the controller's Hybrid flags must be the run's, not the default set's."""

@@ -40,6 +40,7 @@ def _count_evolutions(monkeypatch, fail_at=None):
     return calls
 
 
+@pytest.mark.slow
 def test_every_proxy_is_checkpointed(first_run):
     out, results = first_run
     assert results["resumed_proxies"] == 0
@@ -53,6 +54,7 @@ def test_every_proxy_is_checkpointed(first_run):
         assert "tune_constants" not in data["key"]
 
 
+@pytest.mark.slow
 def test_rerun_loads_the_checkpoints_and_gives_the_same_results(first_run, monkeypatch):
     out, results = first_run
     calls = _count_evolutions(monkeypatch)
@@ -61,6 +63,7 @@ def test_rerun_loads_the_checkpoints_and_gives_the_same_results(first_run, monke
     assert _comparable(again) == _comparable(results)
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_path, monkeypatch):
     _, results = first_run
     calls = _count_evolutions(monkeypatch, fail_at=1)
@@ -74,6 +77,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_pat
     assert _comparable(resumed) == _comparable(results)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change,expected",
     [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"move_best": "left"}, 2), ({"tune_constants": 20}, 2),
@@ -90,6 +94,7 @@ def test_other_settings_or_no_resume_evolve_anew(first_run, tmp_path, monkeypatc
     assert len(calls) == expected
 
 
+@pytest.mark.slow
 def test_damaged_or_stale_checkpoint_is_evolved_again_with_a_warning(first_run, tmp_path, monkeypatch):
     out, results = first_run
     copy = tmp_path / "run"
@@ -110,6 +115,7 @@ def test_damaged_or_stale_checkpoint_is_evolved_again_with_a_warning(first_run, 
     assert len(calls) == 2 and _comparable(again) == _comparable(results)
 
 
+@pytest.mark.slow
 def test_evolved_proxy_round_trip_is_exact(first_run):
     out, _ = first_run
     data = json.loads(checkpoint_path(out, 0).read_text())["evolved"]
@@ -134,6 +140,7 @@ def test_bad_history_steps_are_rejected(steps):
         _unsteps(steps)
 
 
+@pytest.mark.slow
 def test_cli_resumes_by_default_and_not_with_no_resume(first_run, monkeypatch, capsys):
     from casadi_sngp.cli import main
 

@@ -61,6 +61,7 @@ def test_design_runs_a_new_plant_end_to_end_without_the_papers_numbers(plant_mod
     assert len(key["plant_functions"]) == 64
 
 
+@pytest.mark.slow
 def test_design_from_python_is_a_pure_function_of_the_seed():
     plant = make_plant(
         name="double_integrator", ode=lambda x, u: ca.vertcat(x[1], u[0]),
@@ -98,6 +99,7 @@ def test_design_rejects_what_is_not_a_plant():
         design("pendulum")
 
 
+@pytest.mark.slow
 def test_a_plant_name_that_is_no_c_identifier_still_gets_its_c_export(tmp_path):
     # "gym-pendulum" has a hyphen: the report's C function is gym_pendulum_proxy
     design_out = tmp_path / "gym"

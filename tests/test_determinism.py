@@ -64,6 +64,7 @@ def _openblas() -> bool:
     return "openblas" in str(blas.get("name", "")).lower()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64") or not _openblas(),
                     reason="OPENBLAS_CORETYPE's x86 core names need NumPy's OpenBLAS on x86-64")
 def test_a_seeded_evolution_is_the_same_with_other_blas_kernels():

@@ -688,6 +688,7 @@ def test_exports_take_a_proxy_like_object():
 
 
 # ------------------------------------------------------------------------------------------ random graphs
+@pytest.mark.slow
 def test_random_all_targets_agree(tmp_path):
     assert len(RANDOM) == 300
     sources = {}

@@ -53,6 +53,7 @@ def test_nguyen_definitions_and_data():
     assert mod.r2_score([1.0, 2.0], [np.nan, 1.0]) == -np.inf
 
 
+@pytest.mark.slow
 def test_harness_with_stand_in():
     pytest.importorskip("gplearn")
     mod = _load()

@@ -50,6 +50,7 @@ def test_stored_without_outputs(path):
             assert cell["outputs"] == [] and cell["execution_count"] is None, f"{path.name}: cell {k} has stored output"
 
 
+@pytest.mark.slow
 def test_pendulum_walkthrough_runs_and_its_numbers_hold(monkeypatch):
     ns = run_notebook(NOTEBOOKS / "pendulum_walkthrough.ipynb", monkeypatch, CASADI_SNGP_NOTEBOOK_ITERATIONS=150)
     plant, vf, evolved = ns["plant"], ns["vf"], ns["evolved"]
@@ -96,6 +97,7 @@ def test_magman_notebook_runs_and_its_numbers_hold(monkeypatch):
     assert "y" in ns["latex"] and "v" in ns["latex"]
 
 
+@pytest.mark.slow
 def test_your_own_plant_notebook_designs_and_its_c_controller_acts_like_python(monkeypatch, tmp_path):
     import ctypes
     import shutil

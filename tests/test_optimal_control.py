@@ -112,6 +112,7 @@ def test_bad_input():
     assert isinstance(short, Trajectories)
 
 
+@pytest.mark.slow
 def test_same_result_on_any_number_of_workers():
     plant = get_plant("magman")
     rng = np.random.default_rng(5)

@@ -162,6 +162,7 @@ def auto_run(tmp_path_factory):
     return reproduce("magman", out=str(out), jobs=1, **SMALL), out
 
 
+@pytest.mark.slow
 def test_every_method_of_every_proxy_and_ablation_records_its_choice(auto_run):
     run, out = auto_run
     plant, vf, training = run.plant, run.value_function, run.training_set
@@ -196,6 +197,7 @@ def test_every_method_of_every_proxy_and_ablation_records_its_choice(auto_run):
     assert "λ chosen per proxy and method on the training stream" in table and "rate penalty λ, best proxy" in table
 
 
+@pytest.mark.slow
 def test_auto_results_round_trip_and_are_checked(auto_run):
     run, out = auto_run
     data = json.loads((out / "results.json").read_text())
@@ -219,6 +221,7 @@ def test_auto_results_round_trip_and_are_checked(auto_run):
         validate_results(broken)
 
 
+@pytest.mark.slow
 def test_auto_is_a_pure_function_of_the_seed_whatever_the_jobs(auto_run, tmp_path):
     run, out = auto_run
     again = reproduce("magman", out=str(tmp_path), jobs=2, **SMALL)
@@ -230,6 +233,7 @@ def test_auto_is_a_pure_function_of_the_seed_whatever_the_jobs(auto_run, tmp_pat
     assert again.results.to_dict()["ablations"] == run.results.to_dict()["ablations"]
 
 
+@pytest.mark.slow
 def test_the_controller_takes_the_chosen_lambda_of_its_policy(auto_run, tmp_path):
     from casadi_sngp.cli import main
     from casadi_sngp.policy.c_controller import DECLARATION, DECLARATION_RATE
@@ -245,6 +249,7 @@ def test_the_controller_takes_the_chosen_lambda_of_its_policy(auto_run, tmp_path
             assert f"{lam:.17g}"[:8] in (tmp_path / kind / "csngp_controller.c").read_text()
 
 
+@pytest.mark.slow
 def test_rate_max_sets_the_candidates_a_run_tries(auto_run):
     run, _ = auto_run
     training, proxy = run.training_set, run.evolved[0].proxy
@@ -276,6 +281,7 @@ def test_the_ablations_scales_fall_back_without_a_warning_in_every_run(pendulum_
         assert reproduce_module._ablation_rates(cfg, training, proxies) == expected
 
 
+@pytest.mark.slow
 def test_a_run_records_what_computed_it(auto_run):
     from casadi_sngp.experiment.results import load_results, run_environment
 

@@ -248,6 +248,7 @@ def test_value_fitness_like_proxy_gets_scale_one(pendulum):
     assert proxy_scale(training, proxy) == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_rate_penalty_reuses_the_checkpoints_and_is_recorded(tmp_path, monkeypatch, tiny_budget):
     first = reproduce("magman", out=str(tmp_path), **tiny_budget)
     assert first.results.resumed_proxies == 0 and first.results.config["rate_penalty"] == 0.0

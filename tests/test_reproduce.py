@@ -26,6 +26,7 @@ def quick_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_quick_run_writes_valid_results(quick_run):
     data = json.loads((quick_run / "results.json").read_text())
     validate_results(data)
@@ -55,6 +56,7 @@ def test_quick_run_writes_valid_results(quick_run):
     assert "117.64 %" in table and "HybridGrid" in table and "reward as proxy: return ratio" in table
 
 
+@pytest.mark.slow
 def test_best_expression_string_reproduces_coverage(quick_run):
     data = json.loads((quick_run / "results.json").read_text())
     plant = get_plant("pendulum")
@@ -69,6 +71,7 @@ def test_best_expression_string_reproduces_coverage(quick_run):
         assert fitted_flags(P, ts.best).mean() == pytest.approx(p["coverage"], abs=1.5 / ts.n_samples)
 
 
+@pytest.mark.slow
 def test_same_seed_same_results_any_number_of_workers():
     kw = dict(quick=True, sims=3, iterations=60, progress=False, write=False)
     a = reproduce("magman", jobs=1, **kw).results.to_dict()
@@ -118,6 +121,7 @@ def test_bad_arguments_fail_before_any_work(monkeypatch, kwargs, match):
         reproduce(kwargs.pop("benchmark"), progress=False, **kwargs)
 
 
+@pytest.mark.slow
 def test_training_selection_scores_are_the_standalone_controllers_returns_on_the_training_stream():
     from casadi_sngp.experiment.reproduce import evaluation_states, training_starts
     from casadi_sngp.experiment.simulate import simulate
@@ -179,6 +183,7 @@ def test_quick_budget_and_explicit_override():
     assert paper.sngp == SNGPConfig()
 
 
+@pytest.mark.slow
 def test_stored_fitness_uses_the_configured_weighting(quick_run):
     from casadi_sngp.proxy import OrderClassFitness
     from casadi_sngp.proxy.proxy import Proxy
@@ -195,6 +200,7 @@ def test_stored_fitness_uses_the_configured_weighting(quick_run):
         assert fits["inverse"] != pytest.approx(fits["inverse_square"], rel=1e-3)
 
 
+@pytest.mark.slow
 def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
     run = reproduce("pendulum", proxies=1, iterations=100, sims=3, jobs=1, ceiling=True, out=str(tmp_path), progress=False)
     data = validate_results(json.loads((tmp_path / "results.json").read_text()))
@@ -211,6 +217,7 @@ def test_ceiling_is_never_worse_than_its_guesses(tmp_path):
         validate_results(broken)
 
 
+@pytest.mark.slow
 def test_tuned_run_records_the_untuned_fit_and_never_fits_worse():
     kw = dict(proxies=2, iterations=120, sims=2, jobs=1, progress=False, write=False)
     plain = reproduce("magman", **kw).results.to_dict()

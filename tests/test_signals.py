@@ -15,6 +15,9 @@ import pytest
 from casadi_sngp.experiment.checkpoint import checkpoint_path
 from casadi_sngp.experiment.reproduce import reproduce
 
+# every test interrupts a parallel run of several seconds (and the fixture runs it uninterrupted)
+pytestmark = pytest.mark.slow
+
 psutil = pytest.importorskip("psutil")  # installed with distributed (the test extra)
 
 PROXIES = 6

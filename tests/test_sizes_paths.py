@@ -119,6 +119,7 @@ def _copy(src: Path, dst: Path) -> Path:
     return dst
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change, match",
     [
@@ -133,6 +134,7 @@ def test_a_run_with_other_settings_is_refused_before_any_work(earlier, tmp_path,
         reproduce("magman", out=str(run), **{**SMALL, **change})
 
 
+@pytest.mark.slow
 def test_another_plant_or_unreadable_results_are_refused(earlier, tmp_path, no_work):
     run = _copy(earlier, tmp_path / "run")
     with pytest.raises(ValueError, match=r"other settings \(plant, "):
@@ -142,6 +144,7 @@ def test_another_plant_or_unreadable_results_are_refused(earlier, tmp_path, no_w
         reproduce("magman", out=str(run), **SMALL)
 
 
+@pytest.mark.slow
 def test_same_settings_resume_whatever_the_execution_settings(earlier, tmp_path, monkeypatch):
     run = _copy(earlier, tmp_path / "run")
     monkeypatch.setattr(reproduce_module, "evolve_proxy", lambda *a, **k: pytest.fail("evolved again"))
@@ -149,6 +152,7 @@ def test_same_settings_resume_whatever_the_execution_settings(earlier, tmp_path,
     assert again.results.resumed_proxies == 3
 
 
+@pytest.mark.slow
 def test_overwrite_replaces_the_run_and_deletes_the_checkpoints_it_cannot_reuse(earlier, tmp_path, capsys):
     run = _copy(earlier, tmp_path / "run")
     (run / "checkpoints" / ".proxy_002.json.x.tmp").write_text("left over")

@@ -310,6 +310,7 @@ def test_cli_refuses_unknown_proxy_kind_and_parses_the_penalty(capsys):
     assert isinstance(parser, argparse.ArgumentParser)
 
 
+@pytest.mark.slow
 def test_grid_fitted_state_action_run_is_a_pure_function_of_its_seed():
     kwargs = dict(proxy="state-action", fit_actions="grid", fit_coarse=2, fit_top=2, fit_others=3, input_penalty=0.1, proxies=2,
                   iterations=60, sims=3, training_sims=3, progress=False, write=False)

@@ -55,6 +55,7 @@ def test_value_proxy_fits_the_rhs_values_and_reports_order_class_scores(training
     assert order.proxy.expression != ev.proxy.expression
 
 
+@pytest.mark.slow
 def test_value_run_is_a_pure_function_of_its_seed():
     one = reproduce("pendulum", jobs=1, write=False, **SMALL)
     two = reproduce("pendulum", jobs=2, write=False, **SMALL)
@@ -68,6 +69,7 @@ def test_value_run_is_a_pure_function_of_its_seed():
     assert [p.expression for p in other.results.proxies] != [p.expression for p in one.results.proxies]
 
 
+@pytest.mark.slow
 def test_value_run_resumes_from_its_checkpoints(tmp_path, monkeypatch):
     first = reproduce("pendulum", jobs=1, out=str(tmp_path), **SMALL).results.to_dict()
     calls = []
