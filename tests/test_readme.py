@@ -98,6 +98,7 @@ def test_glossary_names_every_term():
         assert f"| {term} |" in glossary, term
 
 
+@pytest.mark.slow
 def test_your_own_plant_example_runs_and_prints_what_it_says(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (source,) = _blocks("Your own plant", "python")
