@@ -107,6 +107,19 @@ def options_page() -> str:
            "(`reproduce(\"pendulum\", proxies=4)`, `design(plant, iterations=2000)`). Defaults are the generic "
            "ones; a benchmark or a proxy fitness can bring its own (see [Reproducing the paper](guide/paper.md)). "
            "The last column links the studies that decided an option's default.", ""]
+    own = []
+    flag_of = {f.name: _flag(f) for cls, _ in classes for f in _settings.cli_fields(cls)}
+    flag_of.update({alias: flag_of.get(name, "--" + alias) for alias, name in getattr(run_config, "SNGP_ALIASES", {}).items()})
+
+    def pairs(settings: dict) -> str:
+        return ", ".join(f"`{flag_of.get(k, '--' + k.replace('_', '-'))} {v}`" for k, v in settings.items())
+
+    for name, settings in getattr(run_config, "BENCHMARK_DEFAULTS", {}).items():
+        own.append(f"- `reproduce {name}`: {pairs(settings)}")
+    for name, settings in getattr(run_config, "FITNESS_DEFAULTS", {}).items():
+        own.append(f"- `--proxy-fitness {name}` comes with {pairs(settings)} unless they are given")
+    if own:
+        out += ["Defaults of a benchmark or a fitness over the generic ones:", "", *own, ""]
     for key, title, description in order:
         out += [f"## {title}", ""]
         if description:
@@ -185,7 +198,7 @@ def api_index(subs: list[str]) -> str:
         mod = importlib.import_module(f"{PACKAGE}.{sub}")
         first = (mod.__doc__ or "").strip().splitlines()
         out.append(f"| [`{PACKAGE}.{sub}`]({sub}.md) | {_escape(first[0]) if first else ''} |")
-    out += ["", "The top-level package re-exports the names of a first session:", "",
+    out += ["", "The top-level package `casadi_sngp` re-exports the names most sessions start with:", "",
             ", ".join(f"`{n}`" for n in pkg.__all__), ""]
     return "\n".join(out)
 

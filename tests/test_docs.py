@@ -6,6 +6,7 @@ metadata, the API reference from the docstrings, the shipped runs' reports); the
 at the small budgets the hook sets.
 """
 
+import ast
 import dataclasses
 import importlib
 import importlib.util
@@ -13,6 +14,7 @@ import inspect
 import json
 import os
 import pkgutil
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -175,6 +177,29 @@ def test_shipped_run_pages_are_their_tables():
         page = hooks.run_page(run)
         body = [line for line in (run / "table.md").read_text().splitlines() if line.startswith("|")]
         assert all(line in page.splitlines() for line in body)
+
+
+# --------------------------------------------------------------------------------- guide examples
+def _python_blocks(page: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "guide" / page).read_text(), re.S)
+
+
+def test_how_it_works_example_prints_its_comment(monkeypatch, capsys):
+    (code,) = _python_blocks("how-it-works.md")
+    monkeypatch.chdir(ROOT)
+    exec(compile(code, "how-it-works.md", "exec"), {})
+    # the Baseline's average return on 50 seeded initial states, as the comment says (to its printed digits)
+    expected = re.search(r"print\(.*\)\s+# (\S+)", code).group(1)
+    assert capsys.readouterr().out.strip() == expected
+
+
+def test_reading_results_safely_example_runs(monkeypatch, capsys):
+    (code,) = _python_blocks("reading-results.md")
+    monkeypatch.chdir(ROOT)
+    exec(compile(code, "reading-results.md", "exec"), {})
+    names, variables = capsys.readouterr().out.strip().split("] ")
+    # the parsed string uses exactly the graph's variables (magman: y, v)
+    assert ast.literal_eval(names + "]") == sorted(ast.literal_eval(variables)) == ["v", "y"]
 
 
 # ------------------------------------------------------------------------------------ the build

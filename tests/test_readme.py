@@ -131,17 +131,3 @@ def test_quick_start_prints_what_the_readme_shows(tmp_path, monkeypatch, capsys)
         assert _matches(line, printed), line
     assert (tmp_path / "runs" / "pendulum" / "results.json").exists()
 
-
-def test_reading_a_shipped_proxy_safely(monkeypatch):
-    """The example the docs' "Reading results safely" page gives: parse_expression on results.json."""
-    import json
-
-    from casadi_sngp.export.sympy import parse_expression
-    from casadi_sngp.proxy import Proxy
-
-    monkeypatch.chdir(ROOT)
-    results = json.loads(Path("models/magman/results.json").read_text())
-    record = results["proxies"][results["best"]]
-    proxy = Proxy.from_dict(record["expression_graph"])
-    P = parse_expression(record["expression"], proxy.expression.variables)
-    assert sorted(str(s) for s in P.free_symbols) == sorted(proxy.expression.variables) == ["v", "y"]
