@@ -164,9 +164,13 @@ def test_api_pages_cover_every_subpackage_and_name():
     assert {"plants", "value", "sngp", "proxy", "policy", "experiment", "export", "envs"} <= set(subs)
     for sub in subs:
         page = hooks.api_page(sub)
-        for module in hooks._modules(f"{PACKAGE}.{sub}")[1:]:
+        modules = hooks._modules(f"{PACKAGE}.{sub}")
+        for module in modules[1:]:
             for name in getattr(module, "__all__", []):
                 assert f"::: {module.__name__}\n" in page and f"        - {name}\n" in page, (module.__name__, name)
+        # a name the subpackage exports is rendered once: where it is defined, or on the package itself
+        rendered = re.findall(r"^        - (\S+)$", page, re.M)
+        assert set(getattr(modules[0], "__all__", [])) <= set(rendered), sub
 
 
 def test_shipped_run_pages_are_their_tables():

@@ -2,7 +2,10 @@
 
 Runs are seeded and deterministic (the search adds its sums in a fixed order, `casadi_sngp.sngp.reductions`),
 so the README's figures are compared exactly as printed: what the quick start prints, what the "Your own
-plant" example prints, and the results tables against the shipped reports in models/.
+plant" example prints, and the results tables against the shipped reports in models/. The same holds on
+any x86-64 CPU and for any number of workers; across versions of NumPy, CasADi or SciPy bit-identity is not
+promised (models/README.md), so a version bump that moves a printed digit fails here and the README is
+updated with the new output.
 """
 
 import re
