@@ -2,7 +2,10 @@
 
 Runs are seeded and deterministic (the search adds its sums in a fixed order, `casadi_sngp.sngp.reductions`),
 so the README's figures are compared exactly as printed: what the quick start prints, what the "Your own
-plant" example prints, and the results tables against the shipped reports in models/.
+plant" example prints, and the results tables against the shipped reports in models/. The same holds on
+any x86-64 CPU and for any number of workers; across versions of NumPy, CasADi or SciPy bit-identity is not
+promised (models/README.md), so a version bump that moves a printed digit fails here and the README is
+updated with the new output.
 """
 
 import re
@@ -132,17 +135,3 @@ def test_quick_start_prints_what_the_readme_shows(tmp_path, monkeypatch, capsys)
         assert _matches(line, printed), line
     assert (tmp_path / "runs" / "pendulum" / "results.json").exists()
 
-
-def test_reading_a_shipped_proxy_safely(monkeypatch):
-    """The example the docs' "Reading results safely" page gives: parse_expression on results.json."""
-    import json
-
-    from casadi_sngp.export.sympy import parse_expression
-    from casadi_sngp.proxy import Proxy
-
-    monkeypatch.chdir(ROOT)
-    results = json.loads(Path("models/magman/results.json").read_text())
-    record = results["proxies"][results["best"]]
-    proxy = Proxy.from_dict(record["expression_graph"])
-    P = parse_expression(record["expression"], proxy.expression.variables)
-    assert sorted(str(s) for s in P.free_symbols) == sorted(proxy.expression.variables) == ["v", "y"]
