@@ -116,3 +116,55 @@ def test_gym_pendulum():
     assert {r["policy"] for r in rows if r["source"].endswith("published")} == {"TD3", "DDPG", "SAC", "A2C", "PPO"}
     ratio = re.search(r"return ratio RawGrid vs Baseline \(same episodes\): ([\d.]+)%", out)
     assert ratio and float(ratio.group(1)) > 0
+
+
+# ----------------------------------------------------------------------------- studies and the index
+STUDIES = sorted(p.parent for p in (ROOT / "studies").glob("*/README.md"))
+SECTIONS = ["## Question", "## Command", "## Machine", "## Figures", "## Decision"]
+
+
+def cli_flags() -> set[str]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    done = subprocess.run([sys.executable, "-m", "casadi_sngp.cli", "reproduce", "--help"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, check=True)
+    return set(re.findall(r"(?<![\w-])(--[a-z0-9][a-z0-9-]*)", done.stdout))
+
+
+def test_every_study_follows_the_format_the_docs_read():
+    """studies/<topic>/README.md: title, Settings: line (real options or none), Decision: line, the five
+    sections in order; a script it names exists; the index lists it."""
+    assert len(STUDIES) >= 20
+    flags = cli_flags()
+    index = (ROOT / "studies" / "README.md").read_text(encoding="utf-8")
+    for study in STUDIES:
+        lines = (study / "README.md").read_text(encoding="utf-8").splitlines()
+        assert lines[0].startswith("# ") and len(lines[0]) > 4, study
+        assert lines[1].startswith("Settings: "), study
+        named = re.findall(r"`(--[a-z0-9-]+)", lines[1])
+        assert named or lines[1].startswith("Settings: none"), study
+        assert set(named) <= flags, (study.name, set(named) - flags)
+        assert lines[2].startswith("Decision: ") and len(lines[2]) > 30, study
+        where = [lines.index(s) for s in SECTIONS]
+        assert where == sorted(where), study
+        for script in re.findall(r"\[`(\w+\.py)`\]\((\w+\.py)\)", "\n".join(lines)):
+            assert (study / script[1]).is_file() and (study / "__init__.py").is_file(), (study, script)
+        assert f"[{study.name}]({study.name}/README.md)" in index, study
+
+
+def test_bench_readme_is_a_short_index_whose_links_resolve():
+    text = (ROOT / "bench" / "README.md").read_text(encoding="utf-8")
+    assert len(text) <= 10_000
+    for name in ("value_iteration", "sngp", "nguyen", "parallel_backends", "gym_pendulum"):
+        assert f"python -m bench.{name}" in text and (ROOT / "bench" / f"{name}.py").is_file()
+    for target in re.findall(r"\]\(([^)#]+)", text):
+        assert (ROOT / "bench" / target).resolve().exists(), target
+
+
+def test_benchmarks_import_only_public_names():
+    """No private casadi_sngp name and no sys.path edit in bench/ (the frozen studies may keep theirs)."""
+    for path in (ROOT / "bench").glob("*.py"):
+        source = path.read_text(encoding="utf-8")
+        assert "sys.path" not in source, path
+        for module, names in re.findall(r"^\s*from (casadi_sngp[\w.]*) import \(?([^)\n]+)", source, re.M):
+            assert not any(part.startswith("_") for part in module.split(".")), (path, module)
+            assert not any(n.strip().startswith("_") for n in names.split(",")), (path, names)
