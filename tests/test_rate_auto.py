@@ -13,12 +13,13 @@ import casadi_sngp.experiment.reproduce as reproduce_module
 from casadi_sngp import _json
 from casadi_sngp.experiment.config import ReproduceConfig
 from casadi_sngp.experiment.evaluate import evaluate_policy
-from casadi_sngp.experiment.reproduce import _policies, reproduce, run_training_set, training_starts
+from casadi_sngp.experiment.run import build_policies
+from casadi_sngp.experiment.reproduce import reproduce, run_training_set, training_starts
 from casadi_sngp.experiment.results import METHODS, ExperimentResults, validate_results
 from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.policy import BaselinePolicy, action_grid, rate_penalised
-from casadi_sngp.policy.rate_penalty import (AUTO_RATE_FACTORS, RateChoice, auto_rate_factors, choose_rate,
-                                             rate_candidates, smoothest_within)
+from casadi_sngp.experiment.selection import (AUTO_RATE_FACTORS, RateChoice, auto_rate_factors, choose_rate,
+                                              rate_candidates, smoothest_within)
 from casadi_sngp.proxy.calibration import proxy_scale, rate_scale
 
 
@@ -171,7 +172,7 @@ def test_every_method_of_every_proxy_and_ablation_records_its_choice(auto_run):
     chosen = set()
     for ev, record in zip(run.evolved, run.results.proxies):
         assert set(record.rate_choices) == set(METHODS)
-        plain = _policies(plant, vf, training.states, ev.proxy, ev.fitted, fine)
+        plain = build_policies(plant, vf, training, ev.proxy, fitted=ev.fitted)
         a = proxy_scale(training, ev.proxy)
         for m, choice in record.rate_choices.items():
             assert choice.lambdas == lambdas and choice.tolerance == 0.05
@@ -284,3 +285,17 @@ def test_a_run_records_what_computed_it(auto_run):
     run, out = auto_run
     assert run.results.environment == run_environment()
     assert load_results(out / "results.json").environment == run_environment()
+
+
+def test_the_selection_rules_live_in_the_experiment_layer():
+    """choose_rate and the proxy choice are one rule (smoothest_of); the old policy-layer names still
+    resolve, with a DeprecationWarning."""
+    import casadi_sngp.experiment.selection as selection
+    import casadi_sngp.policy.rate_penalty as rate_penalty
+
+    lambdas, returns, tv = [0.0, 0.5, 1.0], [-100.0, -103.0, -104.0], [9.0, 4.0, 2.0]
+    for tolerance in (0.0, 0.02, 0.035, 0.05):
+        assert choose_rate(lambdas, returns, tv, tolerance).chosen == selection.smoothest_of(returns, tv, tolerance)
+    assert "RateChoice" not in rate_penalty.__all__
+    with pytest.warns(DeprecationWarning, match="moved to casadi_sngp.experiment.selection"):
+        assert rate_penalty.RateChoice is RateChoice
