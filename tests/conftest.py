@@ -21,8 +21,9 @@ settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
-#: the smallest search that still runs every stage of `reproduce` (V-iteration, proxies, selection,
-#: evaluation); pass it as ``reproduce(plant, **tiny_budget)`` or extend it with ``{**tiny_budget, ...}``
+#: one proxy of 60 SNGP iterations, 3 evaluation and 3 training runs: a few seconds, yet every stage of
+#: `reproduce` runs (V-iteration, evolution, λ and proxy choice, evaluation, files); pass it as
+#: ``reproduce(plant, **tiny_budget)`` or extend it with ``{**tiny_budget, ...}``
 TINY_BUDGET = MappingProxyType({"proxies": 1, "iterations": 60, "sims": 3, "training_sims": 3, "jobs": 1,
                                 "progress": False})
 
