@@ -182,3 +182,22 @@ def test_evaluate_policy_returns_the_results_summary_type():
     assert summary.to_dict()["returns"] == run.results.baseline.evaluation.returns[:2].tolist()
     with pytest.warns(DeprecationWarning, match="MethodEvaluation is RunSummary"):
         assert evaluate.MethodEvaluation is RunSummary
+
+
+@pytest.mark.parametrize("folder", ["pendulum", "magman", "magman-smooth", "pendulum-order", "gym-pendulum"])
+def test_shipped_results_read_and_write_byte_for_byte(folder):
+    """from_dict (which checks) and to_dict are inverse on every shipped file: the schema reads and
+    writes exactly what the runs wrote."""
+    from casadi_sngp import _json
+
+    path = Path(__file__).resolve().parent.parent / "models" / folder / "results.json"
+    assert _json.dumps(load_results(path).to_dict(), indent=1) == path.read_text()
+
+
+def test_validate_results_is_the_from_dict_check():
+    data = json.loads(json.dumps(_small_results().to_dict()))
+    assert validate_results(data) is data
+    data["proxies"][1]["seed"] = "one"
+    for check in (validate_results, ExperimentResults.from_dict):
+        with pytest.raises(ValueError, match=r"^results.json: proxies\[1\]\.seed must be int, got str$"):
+            check(data)

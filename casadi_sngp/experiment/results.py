@@ -2,8 +2,8 @@
 
 :class:`ExperimentResults` is what :func:`~casadi_sngp.experiment.reproduce` computes; ``to_dict`` is
 the ``results.json`` document and :func:`load_results` / :meth:`ExperimentResults.from_dict` read one
-back, checking every field first (:func:`validate_results`: a ``ValueError`` naming the first field
-that is missing or of the wrong type).
+back, checking every field as it is read (the one schema check: a ``ValueError`` naming the first field
+that is missing or of the wrong type; :func:`validate_results` runs it on a plain document).
 
 Schema history: version 1 had a flat ``config`` (the SNGP settings beside the run's) and the methods
 Raw, Hybrid, HybridGrid; version 2 nests the SNGP settings under ``config.sngp`` and adds the method
@@ -113,7 +113,17 @@ class RunSummary:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "RunSummary":
+    def from_dict(cls, data: dict, where: str = "", runs: int | None = None) -> "RunSummary":
+        """From :meth:`to_dict`'s form, checked: ``where`` prefixes the field names in an error,
+        ``runs`` is the number of runs it must hold (None: any)."""
+        for key, kind in _SUMMARY_FIELDS.items():
+            _need(data, key, kind, where)
+        for key in ("returns", "pr"):
+            values = _need(data, key, list, where)
+            if runs is not None and len(values) != runs:
+                raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
+            for k, v in enumerate(values):
+                _json.number(v, f"results.json: {where}{key}[{k}]")
         tv = data.get("input_tv")
         return cls(returns=np.asarray(data["returns"], dtype=float), pr=np.asarray(data["pr"], dtype=float),
                    input_tv=None if tv is None else np.asarray(tv, dtype=float),
@@ -145,8 +155,11 @@ class SplitSummary:
         return {**self.evaluation.to_dict(), "heldout": self.heldout.to_dict()}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "SplitSummary":
-        return cls(RunSummary.from_dict(data), RunSummary.from_dict(data["heldout"]))
+    def from_dict(cls, data: dict, where: str = "", runs: int | None = None) -> "SplitSummary":
+        """From :meth:`to_dict`'s form, checked (``where``, ``runs``: as :meth:`RunSummary.from_dict`;
+        the held-out set may hold any number of runs)."""
+        evaluation = RunSummary.from_dict(data, where, runs)
+        return cls(evaluation, RunSummary.from_dict(_need(data, "heldout", dict, where), f"{where}heldout."))
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,9 +174,13 @@ class CeilingSummary(SplitSummary):
         return {**super().to_dict(), "improved": self.improved, "method": self.method}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "CeilingSummary":
-        base = SplitSummary.from_dict(data)
-        return cls(base.evaluation, base.heldout, improved=float(data["improved"]), method=str(data["method"]))
+    def from_dict(cls, data: dict, where: str = "ceiling.") -> "CeilingSummary":
+        """From :meth:`to_dict`'s form, checked."""
+        base = SplitSummary.from_dict(data, where)
+        improved = _need(data, "improved", numbers.Real, where)
+        method = _need(data, "method", str, where)
+        return cls(base.evaluation, base.heldout, improved=float(_json.number(improved, f"results.json: {where}improved")),
+                   method=method)
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,13 +208,31 @@ class ProxyRecord:
                 "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ProxyRecord":
-        return cls(seed=int(data["seed"]), expression=str(data["expression"]),
-                   expression_graph=data["expression_graph"], coverage=float(data["coverage"]),
-                   fitness=float(data["fitness"]), iterations=int(data["iterations"]),
-                   stopped_by=str(data["stopped_by"]), seconds=float(data["seconds"]),
-                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()},
-                   rate_choices=_rate_choices(data))
+    def from_dict(cls, data: dict, where: str = "", *, methods: tuple[str, ...] = METHODS, runs: int | None = None,
+                  auto: bool | None = None) -> "ProxyRecord":
+        """From :meth:`to_dict`'s form, every field checked: the expression graph
+        (:meth:`~casadi_sngp.proxy.Proxy.from_dict`), the expression a formula of its variables only,
+        ``methods`` present with ``runs`` runs each; ``auto`` (None: not checked) whether the run chose
+        λ by ``auto`` and so must record ``rate_choices``."""
+        from ..export.sympy import check_expression_text
+        from ..proxy.proxy import Proxy
+
+        seed = _need(data, "seed", int, where)
+        expression = _need(data, "expression", str, where)
+        try:
+            graph = Proxy.from_dict(_need(data, "expression_graph", dict, where))
+            check_expression_text(expression, graph.expression.variables)
+        except ValueError as exc:
+            raise ValueError(f"results.json: {where}expression: {exc}") from None
+        number = {k: _json.number(_need(data, k, numbers.Real, where), f"results.json: {where}{k}")
+                  for k in ("coverage", "fitness")}
+        iterations = _need(data, "iterations", int, where)
+        stopped_by = _need(data, "stopped_by", str, where)
+        seconds = _json.number(_need(data, "seconds", numbers.Real, where), f"results.json: {where}seconds")
+        return cls(seed=seed, expression=expression, expression_graph=data["expression_graph"],
+                   coverage=number["coverage"], fitness=number["fitness"], iterations=iterations, stopped_by=stopped_by,
+                   seconds=seconds, methods=_methods(data, where, methods, runs),
+                   rate_choices=_rate_choices(data, where, methods, auto))
 
     def rate_penalty(self, method: str, config: dict | None) -> float:
         """The λ ``method`` ran with: chosen by ``auto`` (:attr:`rate_choices`), else the run's ``config``'s."""
@@ -209,9 +244,35 @@ def _rate_choices_dict(choices) -> dict[str, Any]:
     return {} if choices is None else {"rate_choices": {m: c.to_dict() for m, c in choices.items()}}
 
 
-def _rate_choices(data: dict) -> dict[str, RateChoice] | None:
-    raw = data.get("rate_choices")
-    return None if raw is None else {str(m): RateChoice.from_dict(c) for m, c in raw.items()}
+def _methods(record: dict, where: str, methods: tuple[str, ...], runs: int | None) -> dict[str, SplitSummary]:
+    """The ``methods`` of a record, each checked; ``methods`` (the version's) must be present."""
+    found = _need(record, "methods", dict, where)
+    for m in methods:
+        _need(found, m, dict, where + "methods.")
+    return {str(m): SplitSummary.from_dict(_need(found, m, dict, where + "methods."), f"{where}methods.{m}.", runs)
+            for m in found}
+
+
+def _rate_choices(record: dict, where: str, methods, auto: bool | None) -> dict[str, RateChoice] | None:
+    """A run with ``rate_penalty`` "auto" records, for every method, how its λ was chosen (and the stored
+    index must be the one the rule gives for the stored figures); other runs record none. ``auto`` None:
+    whatever the record holds."""
+    if auto is None:
+        auto = record.get("rate_choices") is not None
+    if not auto:
+        if record.get("rate_choices") is not None:
+            raise ValueError(f"results.json: {where}rate_choices is recorded by a run with rate_penalty 'auto' only")
+        return None
+    choices = _need(record, "rate_choices", dict, where)
+    for m in methods:
+        _need(choices, m, dict, f"{where}rate_choices.")
+    out = {}
+    for m, entry in choices.items():
+        try:
+            out[str(m)] = RateChoice.from_dict(entry)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"results.json: {where}rate_choices.{m}: {exc}") from None
+    return out
 
 
 def _rate_penalty(choices, method: str, config: dict | None) -> float:
@@ -240,10 +301,22 @@ class AblationRecord:
                 "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "AblationRecord":
-        return cls(name=str(data["name"]), expression=data.get("expression"), coverage=float(data["coverage"]),
-                   methods={m: SplitSummary.from_dict(s) for m, s in data["methods"].items()},
-                   rate_choices=_rate_choices(data))
+    def from_dict(cls, data: dict, where: str = "", *, methods: tuple[str, ...] = METHODS, runs: int | None = None,
+                  auto: bool | None = None, state_names=None) -> "AblationRecord":
+        """From :meth:`to_dict`'s form, checked as :meth:`ProxyRecord.from_dict` (an expression must be
+        a formula of ``state_names``, when given)."""
+        from ..export.sympy import check_expression_text
+
+        coverage = _json.number(_need(data, "coverage", numbers.Real, where), f"results.json: {where}coverage")
+        expression = data.get("expression")
+        if isinstance(expression, str) and state_names is not None:
+            try:
+                check_expression_text(expression, state_names)
+            except ValueError as exc:
+                raise ValueError(f"results.json: {where}expression: {exc}") from None
+        methods_found = _methods(data, where, methods, runs)
+        return cls(name=_need(data, "name", str, where), expression=expression,
+                   coverage=coverage, methods=methods_found, rate_choices=_rate_choices(data, where, methods, auto))
 
     def rate_penalty(self, method: str, config: dict | None) -> float:
         """As :meth:`ProxyRecord.rate_penalty`."""
@@ -334,28 +407,76 @@ class ExperimentResults:
 
     @classmethod
     def from_dict(cls, data: dict) -> "ExperimentResults":
-        validate_results(data)
+        """The results of a ``results.json`` document (any of :data:`SUPPORTED_VERSIONS`), every field
+        checked first: a one-line ``ValueError`` naming the first field that is missing or of the wrong
+        type (the one schema check; :func:`validate_results` is this check alone)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"results.json must be a JSON object, got {type(data).__name__}")
+        if _need(data, "format", str, "") != RESULTS_FORMAT:
+            raise ValueError(f"results.json: format must be {RESULTS_FORMAT!r}")
+        version = _need(data, "version", int, "")
+        if version not in SUPPORTED_VERSIONS:
+            raise ValueError(f"results.json: unsupported version {version!r} (this version reads {SUPPORTED_VERSIONS})")
+        benchmark = _need(data, "benchmark", str, "")
+        names = _need(data, "state_names", list, "")
+        check_names(names, "results.json: state_names")
+        action_names = data.get("action_names", [])
+        check_names(action_names, "results.json: action_names")
+        n = _need(data, "n_sims", int, "")
+        states = _need(data, "initial_states", list, "")
+        if len(states) != n or any(not isinstance(s, list) or len(s) != len(names) for s in states):
+            raise ValueError(f"results.json: initial_states must be {n} rows of {len(names)} numbers")
+        baseline = SplitSummary.from_dict(_need(data, "baseline", dict, ""), "baseline.", n)
+        methods = METHODS if version >= 2 else VERSION_1_METHODS
+        auto = (data.get("config") or {}).get("rate_penalty") == "auto"
+        listed = _need(data, "proxies", list, "")
+        if not listed:
+            raise ValueError("results.json: proxies is empty")
+        proxies = tuple(ProxyRecord.from_dict(p, f"proxies[{k}].", methods=methods, runs=n, auto=auto)
+                        for k, p in enumerate(listed))
+        best = _need(data, "best", int, "")
+        if not 0 <= best < len(proxies):
+            raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
+        timings = _need(data, "timings", dict, "")
+        ablations, selection = {}, None
+        if version >= 2:
+            ablations = {k: AblationRecord.from_dict(a, f"ablations.{k}.", methods=methods, runs=n, auto=auto,
+                                                     state_names=names)
+                         for k, a in _need(data, "ablations", dict, "").items()}
+            if data.get("selection") is not None:
+                selection = _need(data, "selection", dict, "")
+                _need(selection, "rule", str, "selection.")
+        if data.get("paper") is not None:
+            _need(data, "paper", dict, "")
+        environment = None
+        if "environment" in data:  # optional: what computed the run
+            environment = _need(data, "environment", dict, "")
+            bad = [k for k, v in environment.items() if not isinstance(k, str) or not isinstance(v, str)]
+            if bad:
+                raise ValueError(f"results.json: environment must map names to strings; not {bad[0]!r}")
+        # optional: the optimal-control ceiling of `--ceiling`
+        ceiling = CeilingSummary.from_dict(_need(data, "ceiling", dict, "")) if "ceiling" in data else None
         return cls(
-            benchmark=data["benchmark"],
-            state_names=tuple(data["state_names"]),
-            action_names=tuple(data.get("action_names", ())),
-            n_sims=int(data["n_sims"]),
+            benchmark=benchmark,
+            state_names=tuple(names),
+            action_names=tuple(action_names),
+            n_sims=n,
             config=data.get("config", {}),
             plant_params=data.get("plant_params", {}),
             value_function=data.get("value_function", {}),
-            initial_states=np.asarray(data["initial_states"], dtype=float),
+            initial_states=np.asarray(states, dtype=float),
             heldout_initial_states=np.asarray(data.get("heldout_initial_states", []), dtype=float),
-            baseline=SplitSummary.from_dict(data["baseline"]),
-            proxies=tuple(ProxyRecord.from_dict(p) for p in data["proxies"]),
-            best=int(data["best"]),
-            timings=data["timings"],
+            baseline=baseline,
+            proxies=proxies,
+            best=best,
+            timings=timings,
             resumed_proxies=int(data.get("resumed_proxies", 0)),
             paper=data.get("paper"),
-            ceiling=CeilingSummary.from_dict(data["ceiling"]) if "ceiling" in data else None,
-            ablations={k: AblationRecord.from_dict(a) for k, a in data.get("ablations", {}).items()},
-            selection=data.get("selection"),
-            environment=data.get("environment"),
-            version=int(data["version"]),
+            ceiling=ceiling,
+            ablations=ablations,
+            selection=selection,
+            environment=environment,
+            version=version,
         )
 
     def save(self, path) -> Path:
@@ -375,11 +496,12 @@ def load_results(path) -> ExperimentResults:
     return ExperimentResults.from_dict(data)
 
 
-# ----------------------------------------------------------------------------- the schema check
+# ----------------------------------------------------------------------------- the checks of from_dict
 _SUMMARY_FIELDS = {"average_return": numbers.Real, "average_pr": numbers.Real}
 
 
 def _need(obj, key, kind, where):
+    """``obj[key]``, which must be of ``kind`` (numbers.Real: a number or a non-finite string)."""
     if not isinstance(obj, dict) or key not in obj:
         raise ValueError(f"results.json: missing field {where}{key}")
     value = obj[key]
@@ -392,40 +514,17 @@ def _need(obj, key, kind, where):
     return value
 
 
-def _need_summary(rec, where: str, runs: int | None = None) -> None:
-    for key, kind in _SUMMARY_FIELDS.items():
-        _need(rec, key, kind, where)
-    for key in ("returns", "pr"):
-        values = _need(rec, key, list, where)
-        if runs is not None and len(values) != runs:
-            raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
-        for k, v in enumerate(values):
-            _json.number(v, f"results.json: {where}{key}[{k}]")
+def validate_results(data: dict) -> dict:
+    """Check a ``results.json`` document (:meth:`ExperimentResults.from_dict`, the one schema check) and
+    return it unchanged.
 
-
-def _need_methods(rec: dict, where: str, methods: tuple[str, ...], runs: int) -> None:
-    found = _need(rec, "methods", dict, where)
-    for m in methods:
-        summary = _need(found, m, dict, where + "methods.")
-        _need_summary(summary, f"{where}methods.{m}.", runs)
-        _need_summary(_need(summary, "heldout", dict, f"{where}methods.{m}."), f"{where}methods.{m}.heldout.")
-
-
-def _need_rate_choices(record: dict, where: str, methods, data: dict) -> None:
-    """A run with ``rate_penalty`` "auto" records, for every method, how its λ was chosen (and the stored
-    index must be the one the rule gives for the stored figures); other runs record none."""
-    auto = (data.get("config") or {}).get("rate_penalty") == "auto"
-    if not auto:
-        if record.get("rate_choices") is not None:
-            raise ValueError(f"results.json: {where}rate_choices is recorded by a run with rate_penalty 'auto' only")
-        return
-    choices = _need(record, "rate_choices", dict, where)
-    for m in methods:
-        entry = _need(choices, m, dict, f"{where}rate_choices.")
-        try:
-            RateChoice.from_dict(entry)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"results.json: {where}rate_choices.{m}: {exc}") from None
+    Raises
+    ------
+    ValueError
+        One line naming the first field that is missing or of the wrong type.
+    """
+    ExperimentResults.from_dict(data)
+    return data
 
 
 def run_environment() -> dict[str, str]:
@@ -449,78 +548,3 @@ def run_environment() -> dict[str, str]:
     except (KeyError, TypeError, ValueError):  # a NumPy without the dict form of its build configuration
         pass
     return env
-
-
-def validate_results(data: dict) -> dict:
-    """Raise ``ValueError`` naming the first field that is missing or of the wrong type; return ``data``."""
-    if not isinstance(data, dict):
-        raise ValueError(f"results.json must be a JSON object, got {type(data).__name__}")
-    if _need(data, "format", str, "") != RESULTS_FORMAT:
-        raise ValueError(f"results.json: format must be {RESULTS_FORMAT!r}")
-    if _need(data, "version", int, "") not in SUPPORTED_VERSIONS:
-        raise ValueError(f"results.json: unsupported version {data['version']!r} (this version reads {SUPPORTED_VERSIONS})")
-    from ..export.sympy import check_expression_text
-    from ..proxy.proxy import Proxy
-
-    _need(data, "benchmark", str, "")
-    names = _need(data, "state_names", list, "")
-    check_names(names, "results.json: state_names")
-    check_names(data.get("action_names", []), "results.json: action_names")
-    n = _need(data, "n_sims", int, "")
-    states = _need(data, "initial_states", list, "")
-    if len(states) != n or any(not isinstance(s, list) or len(s) != len(names) for s in states):
-        raise ValueError(f"results.json: initial_states must be {n} rows of {len(names)} numbers")
-    baseline = _need(data, "baseline", dict, "")
-    _need_summary(baseline, "baseline.", n)
-    _need_summary(_need(baseline, "heldout", dict, "baseline."), "baseline.heldout.")
-    methods_needed = METHODS if data["version"] >= 2 else VERSION_1_METHODS
-    proxies = _need(data, "proxies", list, "")
-    if not proxies:
-        raise ValueError("results.json: proxies is empty")
-    for k, p in enumerate(proxies):
-        where = f"proxies[{k}]."
-        _need(p, "seed", int, where)
-        expression = _need(p, "expression", str, where)
-        try:
-            graph = Proxy.from_dict(_need(p, "expression_graph", dict, where))
-            check_expression_text(expression, graph.expression.variables)
-        except ValueError as exc:
-            raise ValueError(f"results.json: {where}expression: {exc}") from None
-        _need(p, "coverage", numbers.Real, where)
-        _need(p, "fitness", numbers.Real, where)
-        _need(p, "iterations", int, where)
-        _need(p, "stopped_by", str, where)
-        _need(p, "seconds", numbers.Real, where)
-        _need_methods(p, where, methods_needed, n)
-        _need_rate_choices(p, where, methods_needed, data)
-    best = _need(data, "best", int, "")
-    if not 0 <= best < len(proxies):
-        raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
-    _need(data, "timings", dict, "")
-    if data["version"] >= 2:
-        for name, a in _need(data, "ablations", dict, "").items():
-            _need(a, "coverage", numbers.Real, f"ablations.{name}.")
-            if isinstance(a.get("expression"), str):
-                try:
-                    check_expression_text(a["expression"], names)
-                except ValueError as exc:
-                    raise ValueError(f"results.json: ablations.{name}.expression: {exc}") from None
-            _need_methods(a, f"ablations.{name}.", methods_needed, n)
-            _need_rate_choices(a, f"ablations.{name}.", methods_needed, data)
-        if data.get("selection") is not None:
-            selection = _need(data, "selection", dict, "")
-            _need(selection, "rule", str, "selection.")
-    if data.get("paper") is not None:
-        _need(data, "paper", dict, "")
-    if "environment" in data:  # optional: what computed the run
-        env = _need(data, "environment", dict, "")
-        bad = [k for k, v in env.items() if not isinstance(k, str) or not isinstance(v, str)]
-        if bad:
-            raise ValueError(f"results.json: environment must map names to strings; not {bad[0]!r}")
-    if "ceiling" in data:  # optional: the optimal-control ceiling of `--ceiling`
-        ceiling = _need(data, "ceiling", dict, "")
-        _need_summary(ceiling, "ceiling.")
-        _need_summary(_need(ceiling, "heldout", dict, "ceiling."), "ceiling.heldout.")
-        _need(ceiling, "improved", numbers.Real, "ceiling.")
-        _need(ceiling, "method", str, "ceiling.")
-    return data
