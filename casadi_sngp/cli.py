@@ -13,7 +13,7 @@ EXPORT_TARGETS = ("sympy", "latex", "c", "casadi")
 
 def _parser() -> argparse.ArgumentParser:
     from ._settings import add_arguments
-    from .experiment.config import BENCHMARK_DEFAULTS, FITNESS_DEFAULTS, REPRODUCTION_SNGP, ReproduceConfig
+    from .experiment.config import BENCHMARK_DEFAULTS, FITNESS_DEFAULTS, PAPER_PROTOCOL, REPRODUCTION_SNGP, ReproduceConfig
     from .plants import PLANTS
     from .sngp.config import SNGPConfig
 
@@ -31,9 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     # the help shows the generic defaults; say where a benchmark or a fitness has its own
     own = "; ".join(f"{name}: {pairs(d)}" for name, d in BENCHMARK_DEFAULTS.items())
     coming = "; ".join(f"--proxy-fitness {name} comes with {pairs(d)} unless given" for name, d in FITNESS_DEFAULTS.items())
+    paper = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in PAPER_PROTOCOL.items())
     r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)",
-                       epilog=f"Benchmark defaults over those shown: {own}. {coming}. The paper's settings: "
-                       "--proxy-fitness order --head-fraction 0.5 --iterations 5000 --select paper.")
+                       epilog=f"Benchmark defaults over those shown: {own}. {coming}. The paper's settings: {paper}.")
     r.add_argument("benchmark", choices=sorted(PLANTS))
     run_options(r)
     d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory")

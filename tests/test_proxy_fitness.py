@@ -52,11 +52,17 @@ def test_penalties_by_hand(P, best, expected):
 def test_goal_weights_by_hand():
     plant = pendulum()
     X = np.array([[0.0, 0.0], [np.pi / 2, 0.0], [0.0, 15.0], [np.pi, 30.0], [-np.pi + 0.5, 0.0]])
-    w = goal_weights(plant, X)
+    w = goal_weights(plant, X, "inverse_square")
     # scaled distances: 0.25, 0.25, sqrt(0.5² + 0.5²), wrapped angle (π - 0.5) / 2π
     d_last = (np.pi - 0.5) / (2 * np.pi)
     assert w == pytest.approx([16.0, 16.0, 16.0, 1 / 0.5, 1 / d_last**2])
     assert goal_weights(plant, X, "inverse") == pytest.approx([4.0, 4.0, 4.0, 1 / np.sqrt(0.5), 1 / d_last])
+    # the library's one default is a run's default
+    from casadi_sngp.experiment.config import ReproduceConfig
+    from casadi_sngp.proxy.training import DEFAULT_WEIGHTING
+
+    assert DEFAULT_WEIGHTING == "inverse" == ReproduceConfig("magman").weighting
+    assert goal_weights(plant, X).tolist() == goal_weights(plant, X, DEFAULT_WEIGHTING).tolist()
     assert goal_weights(plant, X, "uniform") == pytest.approx(np.ones(5))
     with pytest.raises(ValueError, match="weighting must be one of"):
         goal_weights(plant, X, "gaussian")

@@ -249,3 +249,22 @@ def test_runs_from_before_the_select_tolerance_read_as_the_best_return_alone():
     del old["select_tolerance"]
     assert ReproduceConfig.from_dict(old).select_tolerance == 0.0
     assert ReproduceConfig.from_dict(cfg.to_dict()).select_tolerance == 0.02
+
+
+def test_the_papers_protocol_is_one_set_of_settings_beside_our_defaults():
+    """PAPER_PROTOCOL gives the paper's experiment on either plant (order-class proxies, 1/d², a head of
+    half the nodes, 5000 iterations, selection by HybridGrid's P_r); the help names the same options."""
+    from casadi_sngp.cli import _parser
+    from casadi_sngp.experiment.config import PAPER_PROTOCOL
+    from casadi_sngp.proxy.training import DEFAULT_WEIGHTING
+
+    for name in ("pendulum", "magman"):
+        cfg = ReproduceConfig.make(name, **PAPER_PROTOCOL)
+        assert (cfg.proxy_fitness, cfg.weighting, cfg.select) == ("order", "inverse_square", "paper")
+        assert (cfg.sngp.head_fraction, cfg.sngp.max_iterations, cfg.sngp.genes) == (0.5, 5000, 1)
+        ours = ReproduceConfig.make(name)
+        assert ours.weighting == DEFAULT_WEIGHTING and ours.sngp.head_fraction == 0.0
+    sub = next(a for a in _parser()._actions if a.dest == "command")
+    epilog = " ".join(sub.choices["reproduce"].epilog.split())
+    assert ("The paper's settings: --proxy-fitness order --weighting inverse_square --head-fraction 0.5 "
+            "--iterations 5000 --select paper.") in epilog

@@ -14,13 +14,13 @@ from .._checks import check_choice, check_kwargs, check_number, check_positive_i
 from .._settings import int_at_least, nonnegative_int, number, positive_int, rate_value, setting, settings_to_dict
 from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
-from ..proxy.training import WEIGHTINGS
+from ..proxy.training import DEFAULT_WEIGHTING, WEIGHTINGS
 from ..sngp.config import SNGPConfig
 from ._parallel import BACKENDS, DASK_EXTRA
 from .selection import AUTO_RATE_LARGEST, RATE_AUTO
 
 __all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "BENCHMARK_DEFAULTS", "FITNESS_DEFAULTS", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
-           "FIT_ACTIONS", "EXECUTION_SETTINGS"]
+           "FIT_ACTIONS", "EXECUTION_SETTINGS", "PAPER_PROTOCOL"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
 #: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
@@ -40,6 +40,15 @@ SELECTION_RULES = ("training", "paper")
 #: the terminal constants and what the tail builds from them. ``--head-fraction 0.5 --iterations 5000``
 #: gives the paper's settings.
 REPRODUCTION_SNGP = SNGPConfig(max_iterations=20000, head_fraction=0.0)
+#: the paper's own protocol, where it differs from our defaults (``reproduce(name, **PAPER_PROTOCOL)``, or
+#: the options the command line's help lists): order-class proxies, 1/d² weights, a head of half the
+#: nodes, 5000 iterations, and the best proxy chosen by HybridGrid's P_r on the evaluation set itself.
+#: Our defaults differ where a study measured better (each comment at its field says which); the SNGP
+#: library's own defaults (``SNGPConfig()``: head_fraction 0.5, genes 1) stay the paper's algorithm, and
+#: a benchmark plant's integrator keeps its declared ``substeps`` (5; ``make_plant``'s 10 is for an ODE
+#: of unknown stiffness): both are the settings of their own layer, not a second default of a run's.
+PAPER_PROTOCOL: dict[str, Any] = {"proxy_fitness": "order", "weighting": "inverse_square", "head_fraction": 0.5,
+                                  "iterations": 5000, "select": "paper"}
 #: `--quick`: first contact and smoke tests, well under a minute
 QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
 #: defaults of one built-in benchmark over the generic ones (``reproduce`` only, not ``design``), each
@@ -75,7 +84,7 @@ class ReproduceConfig:
     #: 1/d² leaves the states far from the goal almost out of the fitness (a corner state weighs ~1/200 of
     #: a goal neighbour) and the proxies cover only ~81–84 % of the training states; 1/d raises that to
     #: ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
-    weighting: str = setting("inverse", "sample weights of the fitness: 1/d² (inverse_square, the paper), "
+    weighting: str = setting(DEFAULT_WEIGHTING, "sample weights of the fitness: 1/d² (inverse_square, the paper), "
                              "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS))
     proxy: str = setting("next-state", "what the proxies take: the next state f(x, u) (next-state, the paper's) or "
                          "the state and the action (state-action)", choices=tuple(PROXY_KINDS))

@@ -24,7 +24,7 @@ from ..value.value_function import ValueFunction
 from .proxy import PROXY_INPUTS
 
 __all__ = ["ProxyTrainingSet", "make_training_set", "sample_actions", "order_classes", "goal_weights", "action_penalty",
-           "TIE_RTOL", "WEIGHTINGS", "PROXY_INPUTS"]
+           "TIE_RTOL", "WEIGHTINGS", "DEFAULT_WEIGHTING", "PROXY_INPUTS"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
 #: floating-point computation, so only genuinely equal outcomes (e.g. two actions that drive the state
@@ -61,13 +61,26 @@ def scaled_goal_distance(plant: Plant, X: np.ndarray) -> np.ndarray:
 
 #: sample weightings of the fitness: w = 1/d^p for p = 2 (SPEC §4, the paper), 1, 0 (all equal)
 WEIGHTINGS = {"inverse_square": 2.0, "inverse": 1.0, "uniform": 0.0}
+#: the library's one default weighting, 1/d (every default of the package: ``make_training_set``, a run's
+#: ``--weighting``): 1/d² leaves the states far from the goal almost out of the fitness, and its proxies
+#: cover ~81–84 % of the training states against ~87–90 % with 1/d (README, "Proxy fitness weights");
+#: the paper's 1/d² is ``weighting="inverse_square"`` (:data:`casadi_sngp.experiment.config.PAPER_PROTOCOL`)
+DEFAULT_WEIGHTING = "inverse"
 
 
-def goal_weights(plant: Plant, X: np.ndarray, weighting: str = "inverse_square") -> np.ndarray:
-    """w(x) = 1 / d(x, x*)² (SPEC §4); a sample at the goal gets the weight of the nearest non-goal sample.
+def goal_weights(plant: Plant, X: np.ndarray, weighting: str = DEFAULT_WEIGHTING) -> np.ndarray:
+    """The fitness's sample weights w(x) = 1 / d(x, x*)^p, d the scaled distance to the goal; a sample at
+    the goal gets the weight of the nearest non-goal sample.
 
-    ``weighting="inverse"`` uses 1/d and ``"uniform"`` weighs every sample alike (then the fitness
-    counts the unfitted samples, i.e. it targets coverage itself).
+    Parameters
+    ----------
+    plant : Plant
+        Its goal and state scales define d.
+    X : ndarray, shape (n, n_x)
+        The samples.
+    weighting : {"inverse", "inverse_square", "uniform"}
+        p = 1 (1/d, :data:`DEFAULT_WEIGHTING`), p = 2 (1/d², the paper's) or p = 0 (every sample alike:
+        then the fitness counts the unfitted samples, i.e. it targets coverage itself).
     """
     check_choice(weighting, WEIGHTINGS, "weighting")
     power = WEIGHTINGS[weighting]
@@ -220,7 +233,7 @@ def make_training_set(
     value_function: ValueFunction,
     states: np.ndarray | None = None,
     *,
-    weighting: str = "inverse_square",
+    weighting: str = DEFAULT_WEIGHTING,
     proxy_inputs: str = "next_state",
     input_penalty: float = 0.0,
     actions: np.ndarray | None = None,
