@@ -158,6 +158,21 @@ def test_non_finite_state_is_refused_and_u_untouched(run, tmp_path):
         assert not hasattr(lib, internal), internal
 
 
+@needs_cc
+@pytest.mark.skipif(shutil.which("nm") is None, reason="no nm on PATH")
+@pytest.mark.parametrize("kind", ["raw", "hybridgrid"])
+def test_the_object_file_defines_only_the_controller(run, kind, tmp_path):
+    """Statically linked (a firmware image), the controller adds one global symbol: CasADi's code is
+    included whole, its entry points and runtime helpers all made static."""
+    source, _ = controller_for(run["plant"], run["proxy"], kind, run["vf"], weighting=run["cfg"].weighting)
+    (tmp_path / "c.c").write_text(source)
+    subprocess.run([CC, *FLAGS, "-c", "-o", str(tmp_path / "c.o"), str(tmp_path / "c.c")], check=True)
+    listing = subprocess.run(["nm", "-g", "--defined-only", str(tmp_path / "c.o")], capture_output=True, text=True,
+                             check=True).stdout
+    assert [line.split()[-1] for line in listing.splitlines() if line.strip()] == ["csngp_controller"]
+    assert "CASADI_SYMBOL_EXPORT int csngp_transition(" in source  # CasADi's entry point, kept as it wrote it
+
+
 def test_header_declares_exactly_the_controller(run):
     _, header = controller_for(run["plant"], run["proxy"], "raw")
     code = [line for line in header.splitlines() if line.strip() and not line.lstrip().startswith(("/*", "*", "#"))]

@@ -27,8 +27,8 @@ tables of numbers, switches (``#define CSNGP_HYBRID 1`` ...) and two generated p
 * the proxy P (:func:`casadi_sngp.export.c.to_c`, ``static``).
 
 The file needs only ``<math.h>`` (link with ``-lm``); only ``csngp_controller`` is visible to the linker
-(CasADi's small math helpers, such as ``csngp__fmin``, have its own ``csngp__`` prefix and, under GCC
-and Clang, hidden visibility). The template holds
+(CasADi's runtime helpers, such as ``casadi_fmin``, are the one thing changed in its output: they are
+made ``static`` too). The template holds
 
 * the candidate actions and the argmax over them (first maximum wins; a NaN score wins where it first
   occurs, both like ``numpy.argmax``);
@@ -105,17 +105,27 @@ def template(name: str) -> Template:
 
 
 # ----------------------------------------------------------------------------- CasADi code generation
+#: the first line of a definition (or prototype) of one of CasADi's runtime helpers, which CasADi
+#: emits with external linkage: a type at column 0, then a ``casadi_``-named function
+_HELPER = re.compile(r"^(?=(?:const )?(?:casadi_real|casadi_int|int|void)\b[^;{(=]*\bcasadi_\w+\()", re.M)
+
+
 def _casadi_code(functions: dict[str, ca.Function]) -> tuple[str, dict[str, ca.Function]]:
     """CasADi's C for ``functions`` (name -> Function), entry points named ``csngp_<name>`` and internal
-    symbols prefixed ``csngp__``; returned unmodified, with the Functions the entry points evaluate
-    (their work sizes size the call's arrays)."""
+    symbols prefixed ``csngp__``, with the Functions the entry points evaluate (their work sizes size
+    the call's arrays).
+
+    The code is kept whole; the one change is ``static`` before CasADi's runtime helpers (``casadi_fabs``
+    and the like, renamed ``csngp__fabs`` by CasADi's own prefix macro). Should a CasADi version write
+    them otherwise, the rule finds nothing and the controller is the same, those helpers only keeping
+    external linkage (``tests/test_c_controller.py`` checks the symbols of the object file)."""
     gen = ca.CodeGenerator(_PREFIX + "casadi", {"with_header": False, "with_export": True, "prefix": _PREFIX})
     entries = {}
     for name, fn in functions.items():
         ins = fn.sx_in()
         entries[name] = ca.Function(_PREFIX + name, ins, fn.call(ins))
         gen.add(entries[name])
-    return gen.dump().strip() + "\n", entries
+    return _HELPER.sub("static ", gen.dump().strip()) + "\n", entries
 
 
 def _work_sizes(name: str, fn: ca.Function) -> dict[str, int]:
