@@ -96,7 +96,11 @@ def options_page() -> str:
             rows.setdefault(key, []).append(f"| `{flag}` | {default} | {text} | {links} |")
 
     if groups:
-        order = [(k, v[0], v[1]) for k, v in groups.items() if k in rows]
+        # {key: (title, description)}; a bare title is taken too
+        def title_of(v):
+            return (v, "") if isinstance(v, str) else (v[0], v[1] if len(v) > 1 else "")
+
+        order = [(k, *title_of(v)) for k, v in groups.items() if k in rows]
         order += [(k, k, "") for k in rows if k not in groups]
     else:
         order = [("all", "All options", "")]
