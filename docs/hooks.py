@@ -285,8 +285,7 @@ def on_page_markdown(markdown, page, config, files):
     """In pages that come from outside docs/ (studies, the changelog), a relative link to a file the site does
     not hold (a source file, another folder's README) becomes its text: the site stays free of dead links."""
     uri = page.file.src_uri
-    if not (uri.startswith("studies/") or uri == "changelog.md"):
-        return markdown
+    mirrored = uri.startswith("studies/") or uri == "changelog.md"
     known = {f.src_uri for f in files}
 
     def fix(m: re.Match) -> str:
@@ -294,7 +293,8 @@ def on_page_markdown(markdown, page, config, files):
         if re.match(r"[a-z]+:", target) or target.startswith("#"):
             return m.group(0)
         path = posixpath.normpath(posixpath.join(posixpath.dirname(uri), target.split("#")[0]))
-        if path in known:
+        # the guide links the studies by topic; without studies/ (or that topic) the link is its text
+        if path in known or not (mirrored or path.startswith("studies/")):
             return m.group(0)
         return text if not bang else f"`{target}`"
 
