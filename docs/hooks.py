@@ -96,7 +96,11 @@ def options_page() -> str:
             rows.setdefault(key, []).append(f"| `{flag}` | {default} | {text} | {links} |")
 
     if groups:
-        order = [(k, v[0], v[1]) for k, v in groups.items() if k in rows]
+        # {key: (title, description)}; a bare title is taken too
+        def title_of(v):
+            return (v, "") if isinstance(v, str) else (v[0], v[1] if len(v) > 1 else "")
+
+        order = [(k, *title_of(v)) for k, v in groups.items() if k in rows]
         order += [(k, k, "") for k in rows if k not in groups]
     else:
         order = [("all", "All options", "")]
@@ -281,8 +285,7 @@ def on_page_markdown(markdown, page, config, files):
     """In pages that come from outside docs/ (studies, the changelog), a relative link to a file the site does
     not hold (a source file, another folder's README) becomes its text: the site stays free of dead links."""
     uri = page.file.src_uri
-    if not (uri.startswith("studies/") or uri == "changelog.md"):
-        return markdown
+    mirrored = uri.startswith("studies/") or uri == "changelog.md"
     known = {f.src_uri for f in files}
 
     def fix(m: re.Match) -> str:
@@ -290,7 +293,8 @@ def on_page_markdown(markdown, page, config, files):
         if re.match(r"[a-z]+:", target) or target.startswith("#"):
             return m.group(0)
         path = posixpath.normpath(posixpath.join(posixpath.dirname(uri), target.split("#")[0]))
-        if path in known:
+        # the guide links the studies by topic; without studies/ (or that topic) the link is its text
+        if path in known or not (mirrored or path.startswith("studies/")):
             return m.group(0)
         return text if not bang else f"`{target}`"
 
