@@ -13,17 +13,14 @@ on the second stream its return and TV against the pick of τ = 0 (the best retu
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
+from casadi_sngp.experiment import Run, sample_initial_states, simulate
 from casadi_sngp.experiment.reproduce import training_starts
-from casadi_sngp.experiment.simulate import sample_initial_states, simulate
-from casadi_sngp.plants import get_plant
+from casadi_sngp.experiment.selection import smoothest_of
 from casadi_sngp.policy import RawPolicy, action_grid
-from casadi_sngp.policy.rate_penalty import smoothest_of
-from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.proxy.training import action_span
 
 CHECK_STREAM = 1_000_004
@@ -32,25 +29,24 @@ CHECK_STREAM = 1_000_004
 def measure(run_dir: Path) -> dict:
     """Per proxy: average return and TV on the run's training stream (as many starts as it used) and on
     the check stream (as many)."""
-    data = json.loads((run_dir / "results.json").read_text())
-    cfg = data["config"]
-    if cfg.get("rate_penalty", 0) not in (0, 0.0):
+    run = Run.load(run_dir)  # (ported from reading results.json by hand; same proxies, plant and settings)
+    cfg, selection, plant = run.config, run.results.selection, run.plant
+    if cfg.rate_penalty not in (0, 0.0):
         raise SystemExit(f"{run_dir}: a run with a rate penalty chooses its proxy by --rate-tolerance")
-    plant = get_plant(data["benchmark"])
-    grid = action_grid(plant, cfg["grid_points"])
-    n = len(data["selection"]["initial_states"])
-    streams = {"train": training_starts(plant, n, cfg["seed"]),
-               "check": sample_initial_states(plant, n, seed=[cfg["seed"], CHECK_STREAM])}
+    grid = action_grid(plant, cfg.grid_points)
+    n = len(selection["initial_states"])
+    streams = {"train": training_starts(plant, n, cfg.seed),
+               "check": sample_initial_states(plant, n, seed=[cfg.seed, CHECK_STREAM])}
     out = {name: {"returns": [], "tv": []} for name in streams}
-    for p in data["proxies"]:
-        policy = RawPolicy(plant, Proxy.from_dict(p["expression_graph"]), actions=grid)
+    for k in range(len(run.results.proxies)):
+        policy = RawPolicy(plant, run.proxy(k), actions=grid)
         for name, X in streams.items():
             runs = simulate(plant, policy, X)
             out[name]["returns"].append(float(np.mean(runs.returns)))
             out[name]["tv"].append(runs.scaled_input_tv(action_span(plant)))
-    if not np.allclose(out["train"]["returns"], data["selection"]["scores"], rtol=1e-12, atol=0):
+    if not np.allclose(out["train"]["returns"], selection["scores"], rtol=1e-12, atol=0):
         raise SystemExit(f"{run_dir}: the run's selection scores are not RawGrid's returns on its training stream")
-    return {"label": f"{run_dir} ({data['benchmark']}, seed {cfg['seed']}, {len(data['proxies'])} proxies)", **out}
+    return {"label": f"{run_dir} ({run.results.benchmark}, seed {cfg.seed}, {len(run.results.proxies)} proxies)", **out}
 
 
 def main() -> None:

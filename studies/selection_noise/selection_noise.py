@@ -10,17 +10,13 @@ selection used the first ``training_sims`` starts of the same stream, which the 
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
+from casadi_sngp.experiment import Run, simulate
 from casadi_sngp.experiment.reproduce import training_starts
-from casadi_sngp.experiment.simulate import simulate
-from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import RawPolicy, action_grid
-from casadi_sngp.proxy.proxy import Proxy
 
 STARTS = 400
 SUBSETS = 2000
@@ -28,14 +24,14 @@ SUBSETS = 2000
 
 def main(run_dirs: list[str]) -> None:
     for run_dir in run_dirs:
-        data = json.loads((Path(run_dir) / "results.json").read_text())
-        plant = get_plant(data["benchmark"])
-        grid = action_grid(plant, data["config"]["grid_points"])
-        X = training_starts(plant, STARTS, data["config"]["seed"])
-        R = np.array([simulate(plant, RawPolicy(plant, Proxy.from_dict(p["expression_graph"]), actions=grid), X).returns
-                      for p in data["proxies"]])
-        used = len(data["selection"]["initial_states"])
-        if not np.allclose(R[:, :used].mean(axis=1), data["selection"]["scores"]):
+        run = Run.load(run_dir)  # (ported from reading results.json by hand; same proxies, plant and settings)
+        plant, selection = run.plant, run.results.selection
+        grid = action_grid(plant, run.config.grid_points)
+        X = training_starts(plant, STARTS, run.config.seed)
+        R = np.array([simulate(plant, RawPolicy(plant, run.proxy(k), actions=grid), X).returns
+                      for k in range(len(run.results.proxies))])
+        used = len(selection["initial_states"])
+        if not np.allclose(R[:, :used].mean(axis=1), selection["scores"]):
             raise SystemExit(f"{run_dir}: the run's selection scores are not the first {used} starts of its stream")
         print(f"{run_dir}: RawGrid average return per proxy on {STARTS} training starts:",
               np.round(R.mean(axis=1), 1).tolist(), f"-> proxy {int(np.argmax(R.mean(axis=1)))}")
