@@ -17,6 +17,8 @@ import sys
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+# each benchmark's smoke run is a fresh process of several seconds: out of the fast lane (-m "not slow")
+slow = pytest.mark.slow
 
 
 def run_bench(name: str, *args: str, timeout: float = 300) -> str:
@@ -49,6 +51,7 @@ def positive(cell: str) -> float:
     return value
 
 
+@slow
 def test_value_iteration():
     out = run_bench("value_iteration")
     vi, tp = tables(out)
@@ -67,6 +70,7 @@ def test_value_iteration():
     assert "# targets:" in out
 
 
+@slow
 def test_sngp():
     out = run_bench("sngp")
     (rows,) = tables(out)
@@ -79,6 +83,7 @@ def test_sngp():
     assert re.search(r"median: wall [\d.]+ s, CPU [\d.]+ s, \d+ node evaluations per CPU s, overhead [\d.]+", out)
 
 
+@slow
 def test_nguyen():
     out = run_bench("nguyen")
     (rows,) = tables(out)
@@ -93,6 +98,7 @@ def test_nguyen():
     assert rows[-1]["SNGP exact"].endswith("/2")
 
 
+@slow
 def test_parallel_backends():
     out = run_bench("parallel_backends")
     assert "identical results across settings and repeats: yes" in out
@@ -104,6 +110,7 @@ def test_parallel_backends():
         positive(r["ratio to --jobs 1"])
 
 
+@slow
 def test_gym_pendulum():
     pytest.importorskip("gymnasium")
     out = run_bench("gym_pendulum")
