@@ -45,7 +45,8 @@ import numpy as np
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-__all__ = ["NGUYEN", "ENGINES", "run_nguyen_comparison", "run_sngp", "run_operon", "run_gplearn", "r2_score"]
+__all__ = ["NGUYEN", "ENGINES", "run_nguyen_comparison", "run_sngp", "run_operon", "run_gplearn", "r2_score", "installed_engines",
+           "format_table", "make_data"]
 
 NGUYEN: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
     "Nguyen-1": (lambda x: x**3 + x**2 + x, -1.0, 1.0),
@@ -68,6 +69,7 @@ ENGINES = ("sngp", "operon", "gplearn")
 
 
 def make_data(problem: str, seed: int):
+    """The 20 training and 100 held-out points of ``problem`` for ``seed``: (X_train, y_train, X_test, y_test)."""
     f, lo, hi = NGUYEN[problem]
     index = list(NGUYEN).index(problem)
     train = np.random.default_rng([seed, index, 0]).uniform(lo, hi, size=(N_TRAIN, 1))
@@ -76,6 +78,7 @@ def make_data(problem: str, seed: int):
 
 
 def r2_score(y, p) -> float:
+    """Coefficient of determination of predictions ``p`` for ``y`` (-inf if any prediction is not finite)."""
     y = np.asarray(y, dtype=float)
     p = np.asarray(p, dtype=float).reshape(y.shape)
     if not np.all(np.isfinite(p)):

@@ -1,4 +1,4 @@
-"""How SNGP settings change the proxy's fit (SPEC §4 fitness, coverage) on both benchmarks.
+"""How SNGP settings change the proxy's fit (order-class fitness, coverage) on both benchmarks.
 
 Run:  python -m studies.proxy_settings.proxy_settings [--proxies 6] [--settings paper,no-head,...]
 
