@@ -145,7 +145,9 @@ def throughput_in_child(jit, batches, reps):
     env = {**os.environ, "CASADI_SNGP_JIT": jit}
     cmd = [sys.executable, "-m", "bench.value_iteration", "--throughput-json",
            "--batches", ",".join(map(str, batches)), "--reps", str(reps)]
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if done.returncode != 0:  # e.g. no C compiler under CASADI_SNGP_JIT=1: say why, not only that it failed
+        raise SystemExit(f"the throughput run with CASADI_SNGP_JIT={jit} failed:\n{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 

@@ -11,6 +11,7 @@ import importlib.util
 import os
 import pathlib
 import re
+import shutil
 import subprocess
 import sys
 
@@ -52,6 +53,7 @@ def positive(cell: str) -> float:
 
 
 @slow
+@pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler for the compiled transition")
 def test_value_iteration():
     out = run_bench("value_iteration")
     vi, tp = tables(out)
