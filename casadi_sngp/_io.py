@@ -11,12 +11,14 @@ and leaves the old file as it was.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import socket
 import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["FileError", "read_bounded", "read_text_bounded", "write_atomic"]
+__all__ = ["FileError", "FolderInUseError", "LOCK_NAME", "folder_lock", "read_bounded", "read_text_bounded", "write_atomic"]
 
 _CHUNK = 1 << 20
 
@@ -156,3 +158,74 @@ def _sync_folder(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+#: the lock file of an output folder while a run writes into it
+LOCK_NAME = ".casadi_sngp.lock"
+
+
+class FolderInUseError(FileError):
+    """Another live process holds the folder's lock: a second writer is refused."""
+
+
+@contextlib.contextmanager
+def folder_lock(folder):
+    """Hold ``folder``'s lock (a file :data:`LOCK_NAME` in it) for the ``with`` block.
+
+    The lock is an exclusive ``flock`` on that file, which the operating system releases when the
+    holder ends, however it ends (``kill -9`` included): a lock left by a dead process is stale and is
+    taken over without asking. The file holds the holder's process id and host, for the message that
+    refuses a second writer.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The output folder; it must exist.
+
+    Raises
+    ------
+    FolderInUseError
+        Another live process holds the lock; the message names it.
+    FileError
+        The lock file cannot be created.
+    """
+    path = Path(folder) / LOCK_NAME
+    while True:
+        fd = _locked(path, folder)
+        # a holder unlinks the file before it lets go: if ours was unlinked meanwhile, lock the new one
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        try:
+            yield path
+        finally:
+            # unlink while still holding the lock, so no waiting process locks a file that is going away
+            with contextlib.suppress(OSError):
+                path.unlink()
+    finally:
+        os.close(fd)
+
+
+def _locked(path: Path, folder) -> int:
+    """A descriptor of ``path`` holding its exclusive lock; :class:`FolderInUseError` if it is held."""
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise FileError(f"cannot lock {str(Path(folder))!r}: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+        os.close(fd)
+        raise FolderInUseError(f"{str(Path(folder))!r} is in use by {holder}: wait for it to finish, "
+                               "or use another --out") from None
+    return fd

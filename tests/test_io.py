@@ -110,3 +110,47 @@ def test_a_read_only_folder_is_a_one_line_error(tmp_path):
 def test_a_missing_folder_is_a_one_line_error(tmp_path):
     with pytest.raises(FileError, match=r"cannot write .*No such file"):
         write_atomic(tmp_path / "no" / "a.txt", "x")
+
+
+def test_a_second_writer_is_refused_naming_the_first(tmp_path):
+    from casadi_sngp._io import LOCK_NAME, FolderInUseError, folder_lock
+
+    child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys, time
+        from casadi_sngp._io import folder_lock
+        with folder_lock({str(tmp_path)!r}):
+            print("locked", flush=True)
+            sys.stdin.readline()
+    """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "locked"
+        with pytest.raises(FolderInUseError, match=rf"in use by process {child.pid} on "):
+            with folder_lock(tmp_path):
+                pass
+    finally:
+        child.stdin.close()
+        child.wait(timeout=30)
+    # released on exit: the folder can be locked again, and the lock file is gone afterwards
+    with folder_lock(tmp_path) as lock:
+        assert lock.read_text().startswith(f"process {os.getpid()} ")
+    assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_the_lock_of_a_killed_process_is_stale_and_taken_over(tmp_path):
+    import signal
+
+    from casadi_sngp._io import LOCK_NAME, folder_lock
+
+    child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import time
+        from casadi_sngp._io import folder_lock
+        with folder_lock({str(tmp_path)!r}):
+            print("locked", flush=True)
+            time.sleep(60)
+    """)], stdout=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "locked"
+    child.send_signal(signal.SIGKILL)
+    child.wait(timeout=30)
+    assert (tmp_path / LOCK_NAME).exists()  # left behind by kill -9 ...
+    with folder_lock(tmp_path):  # ... but no longer held
+        pass
