@@ -54,7 +54,6 @@ flag, and with it the action, may be the other neighbour's.
 from __future__ import annotations
 
 import re
-from functools import lru_cache
 from importlib import resources
 from string import Template
 
@@ -85,8 +84,10 @@ TEMPLATES = ("controller.c.in", "controller.h.in")
 
 _PREFIX = "csngp_"
 
+#: the templates' text, read once per process
+_TEMPLATE_TEXT: dict[str, str] = {}
 
-@lru_cache(maxsize=None)
+
 def template(name: str) -> Template:
     """One of the controller's :data:`TEMPLATES`, read from the installed package.
 
@@ -101,7 +102,9 @@ def template(name: str) -> Template:
         The file's text; its ``$name`` placeholders are what :func:`generate_controller` fills in.
     """
     check_choice(name, TEMPLATES, "template")
-    return Template(resources.files(__package__).joinpath("templates", name).read_text(encoding="utf-8"))
+    if name not in _TEMPLATE_TEXT:
+        _TEMPLATE_TEXT[name] = resources.files(__package__).joinpath("templates", name).read_text(encoding="utf-8")
+    return Template(_TEMPLATE_TEXT[name])
 
 
 # ----------------------------------------------------------------------------- CasADi code generation
