@@ -158,6 +158,21 @@ def test_options_page_links_the_studies_that_name_a_flag(tmp_path, monkeypatch):
     assert "studies/" not in hooks.options_page()
 
 
+def test_links_to_missing_studies_become_text():
+    from types import SimpleNamespace as NS
+
+    hooks = _hooks()
+    files = [NS(src_uri="guide/paper.md"), NS(src_uri="studies/rate_auto/README.md")]
+    page = NS(file=NS(src_uri="guide/paper.md"))
+    text = ("see [A](../studies/select_tolerance/README.md), [B](../studies/rate_auto/README.md), "
+            "[C](settings.md) and [D](https://example.org)")
+    assert hooks.on_page_markdown(text, page, None, files) == (
+        "see A, [B](../studies/rate_auto/README.md), [C](settings.md) and [D](https://example.org)")
+    # in a mirrored study, a link to a file the site does not hold (a script elsewhere) is its text
+    study = NS(file=NS(src_uri="studies/rate_auto/README.md"))
+    assert hooks.on_page_markdown("[x](../../bench/rate.py) ![f](fig.png)", study, None, files) == "x `fig.png`"
+
+
 def test_api_pages_cover_every_subpackage_and_name():
     hooks = _hooks()
     subs = hooks.subpackages()
