@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_sngp.plants import _batched, get_plant
-from casadi_sngp.plants import plant as plant_module
+from casadi_sngp.plants import compiled
 
 BATCHES = (3087, 30000)
 
@@ -73,7 +73,7 @@ def bench_variants(name, reps):
     compile_o3 = time.perf_counter() - t0
     t0 = time.perf_counter()
     # an extra -D makes a cache miss, so this times generating + compiling, as a fresh process would
-    driver = _batched.compile_batched(plant.transition, (*plant_module.JIT_FLAGS, "-DCASADI_SNGP_BENCH"))
+    driver = _batched.compile_batched(plant.transition, (*compiled.JIT.flags, "-DCASADI_SNGP_BENCH"))
     compile_driver = time.perf_counter() - t0
     res = {"compile -O2 [s]": compile_o2, "compile -O3 -march=native [s]": compile_o3,
            "compile C driver (codegen + cc) [s]": compile_driver}
