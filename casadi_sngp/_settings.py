@@ -1,9 +1,10 @@
 """Typed settings objects: one frozen dataclass field per option, its help text in the field's metadata.
 
 A settings class declares every option once, with :func:`setting`; from those declarations come the
-command-line options (:func:`add_arguments`, :func:`given_arguments`), the plain-JSON form
-(:func:`settings_to_dict`) and the "did you mean" check of keyword arguments (:func:`build`).
-Adding an option to a command is adding one field.
+command-line options (:func:`add_arguments`, :func:`given_arguments`, grouped by purpose in the order
+of :data:`OPTION_GROUPS`), the docstrings that list them (:func:`document_settings`,
+:func:`settings_parameters`), the plain-JSON form (:func:`settings_to_dict`) and the "did you mean"
+check of keyword arguments (:func:`build`). Adding an option to a command is adding one field.
 """
 
 from __future__ import annotations
@@ -11,11 +12,35 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import textwrap
 from typing import Any, Callable, Sequence
 
 from ._checks import check_kwargs
 
-__all__ = ["setting", "add_arguments", "given_arguments", "settings_to_dict", "build", "cli_fields"]
+__all__ = ["setting", "add_arguments", "given_arguments", "settings_to_dict", "build", "cli_fields", "OPTION_GROUPS",
+           "FIELD_GROUPS", "FIRST_OPTIONS", "option_group", "option_groups", "option_flag", "document_settings",
+           "settings_parameters"]
+
+#: the groups of command-line options, in the order ``--help`` shows them: key -> (title, description).
+#: The essentials a user needs come first; "advanced" holds the research knobs, kept for reproducing the
+#: studies that measured them (none of them is needed for a first run).
+OPTION_GROUPS: dict[str, tuple[str, str]] = {
+    "essentials": ("essentials", "what to run, how much of it, and where the results go"),
+    "evaluation": ("evaluation", "how the policies are evaluated and the best proxy is chosen"),
+    "proxies": ("proxies", "what the proxies are fitted to"),
+    "search": ("SNGP search", "the symbolic search that evolves each proxy"),
+    "execution": ("parallel execution", "where the work runs (results do not depend on it)"),
+    "advanced": ("advanced", "research knobs: input-rate and input penalties, state-action proxies, fitted "
+                 "actions, search features and operators; each kept for the study that measured it"),
+}
+#: the group of a field that declares none (the SNGP search settings of casadi_sngp.sngp.config, whose
+#: declarations stay free of command-line layout); any other field without one is "advanced"
+FIELD_GROUPS: dict[str, str] = {
+    "max_iterations": "essentials",
+    "population_size": "search", "head_fraction": "search", "genes": "search", "time_limit": "search",
+}
+#: options listed first within their group, in this order (the rest follow in declaration order)
+FIRST_OPTIONS = ("quick", "proxies", "max_iterations", "seed", "out", "jobs", "progress", "resume", "overwrite")
 
 
 def setting(
@@ -28,12 +53,36 @@ def setting(
     metavar: str | None = None,
     cli: bool = True,
     default_factory: Callable[[], Any] | None = None,
+    group: str | None = None,
 ) -> Any:
-    """A dataclass field carrying what the CLI and the docs need: ``help``, the ``flag`` (default
-    ``--name-with-dashes``), how to ``parse`` its text, its ``choices``; ``cli=False`` keeps it off
-    the command line."""
+    """A dataclass field carrying what the CLI and the docs need.
+
+    Parameters
+    ----------
+    default
+        The field's default.
+    help : str
+        One sentence for ``--help`` and the docs.
+    flag : str, optional
+        The option's flag (default ``--name-with-dashes``; ``--no-name`` for a switch that is on by default).
+    parse : callable, optional
+        How to parse the option's text (``bool``: a switch).
+    choices : sequence, optional
+        The values it takes.
+    metavar : str, optional
+        The placeholder shown in ``--help``.
+    cli : bool
+        False keeps it off the command line.
+    default_factory : callable, optional
+        As :func:`dataclasses.field`'s.
+    group : str, optional
+        A key of :data:`OPTION_GROUPS`: the ``--help`` section the option is listed in (default
+        :data:`FIELD_GROUPS`'s entry, else "advanced").
+    """
+    if group is not None and group not in OPTION_GROUPS:
+        raise ValueError(f"unknown option group {group!r}; the groups are {', '.join(OPTION_GROUPS)}")
     meta = {"help": help, "flag": flag, "parse": parse, "choices": tuple(choices) if choices else None,
-            "metavar": metavar, "cli": cli}
+            "metavar": metavar, "cli": cli, "group": group}
     if default_factory is not None:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -49,6 +98,16 @@ def _negated(f: dataclasses.Field) -> bool:
     return f.metadata.get("parse") is bool and f.default is True
 
 
+def option_group(f: dataclasses.Field) -> str:
+    """The :data:`OPTION_GROUPS` key of field ``f``: its own ``group``, else :data:`FIELD_GROUPS`'s, else "advanced"."""
+    return f.metadata.get("group") or FIELD_GROUPS.get(f.name, "advanced")
+
+
+def option_flag(f: dataclasses.Field) -> str:
+    """The command-line flag of field ``f`` (``--name``, ``--no-name`` for a switch on by default)."""
+    return _flag(f)
+
+
 def _flag(f: dataclasses.Field) -> str:
     if f.metadata.get("flag"):
         return f.metadata["flag"]
@@ -61,12 +120,48 @@ def _default_text(value) -> str:
     return "off" if value is None else str(value)
 
 
-def add_arguments(parser: argparse.ArgumentParser, cls, *, defaults=None, title: str | None = None) -> None:
-    """Add one option per CLI field of ``cls``. Every option defaults to None ("not given"), so the
-    settings object's own default (or ``defaults``, an instance, for the help text) applies."""
-    group = parser.add_argument_group(title) if title else parser
-    shown = defaults if defaults is not None else None
-    for f in cli_fields(cls):
+def option_groups(parser: argparse.ArgumentParser, *classes) -> dict[str, Any]:
+    """One argparse group per :data:`OPTION_GROUPS` entry that a CLI field of ``classes`` belongs to
+    (and "essentials" always), created in that order, by key: pass it to :func:`add_arguments`, and add
+    a command's own arguments (a positional) to one of them first."""
+    used = {"essentials", *(option_group(f) for cls in classes for f in cli_fields(cls))}
+    return {key: parser.add_argument_group(title, description)
+            for key, (title, description) in OPTION_GROUPS.items() if key in used}
+
+
+def _rank(f: dataclasses.Field) -> int:
+    return FIRST_OPTIONS.index(f.name) if f.name in FIRST_OPTIONS else len(FIRST_OPTIONS)
+
+
+def add_arguments(parser: argparse.ArgumentParser, cls, *, defaults=None, title: str | None = None,
+                  groups: dict[str, Any] | None = None) -> None:
+    """Add one option per CLI field of ``cls``.
+
+    Every option defaults to None ("not given"), so the settings object's own default applies; the
+    help text shows ``defaults``' value.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    cls : type or sequence of types
+        Settings classes (their fields' options are listed in this order within a group, after
+        :data:`FIRST_OPTIONS`).
+    defaults : object or sequence, optional
+        An instance of each class, for the defaults the help shows.
+    title : str, optional
+        Without ``groups``: put the options into one argparse group of this title.
+    groups : dict, optional
+        :func:`option_groups`' groups: every option goes into its field's group (:func:`option_group`).
+    """
+    classes = list(cls) if isinstance(cls, (list, tuple)) else [cls]
+    shown = list(defaults) if isinstance(defaults, (list, tuple)) else [defaults] * len(classes)
+    if len(shown) != len(classes):
+        raise ValueError(f"one defaults instance per settings class; got {len(shown)} for {len(classes)}")
+    fields = [(f, instance) for c, instance in zip(classes, shown) for f in cli_fields(c)]
+    if groups is not None:
+        fields.sort(key=lambda item: _rank(item[0]))  # stable: declaration order after the first options
+    single = parser.add_argument_group(title) if title and groups is None else parser
+    for f, instance in fields:
         meta = f.metadata
         kwargs: dict[str, Any] = {"dest": f.name, "default": None}
         if meta.get("parse") is bool:
@@ -79,10 +174,11 @@ def add_arguments(parser: argparse.ArgumentParser, cls, *, defaults=None, title:
             if not meta.get("choices"):
                 kwargs["metavar"] = meta.get("metavar") or _flag(f).lstrip("-").replace("-", "_").upper()
         text = meta.get("help", "")
-        if shown is not None and meta.get("parse") is not bool and "default" not in text:
-            text += f" (default {_default_text(getattr(shown, f.name))})"
+        if instance is not None and meta.get("parse") is not bool and "default" not in text:
+            text += f" (default {_default_text(getattr(instance, f.name))})"
         kwargs["help"] = text.replace("%", "%%")
-        group.add_argument(_flag(f), **kwargs)
+        target = groups[option_group(f)] if groups is not None else single
+        target.add_argument(_flag(f), **kwargs)
 
 
 def given_arguments(namespace: argparse.Namespace, cls) -> dict[str, Any]:
@@ -113,6 +209,78 @@ def build(cls, where: str, kwargs: dict[str, Any]):
     """``cls(**kwargs)`` with unknown names rejected by a "did you mean" hint."""
     check_kwargs(kwargs, [f.name for f in dataclasses.fields(cls)], where)
     return cls(**kwargs)
+
+
+# ----------------------------------------------------------------------------- docstrings from the declarations
+def _field_default(f: dataclasses.Field, instance=None):
+    if instance is not None:
+        return getattr(instance, f.name)
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
+
+
+def _type_text(f: dataclasses.Field) -> str:
+    kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    choices = f.metadata.get("choices")
+    if choices:
+        return "{" + ", ".join(repr(c) for c in choices) + "}"
+    return kind
+
+
+def settings_parameters(cls, *, defaults=None, skip=(), names: dict[str, str] | None = None, width: int = 100) -> list[str]:
+    """numpydoc "Parameters" entries (lines) of every field of ``cls``, from its help metadata.
+
+    Parameters
+    ----------
+    cls : type
+        A settings dataclass.
+    defaults : object, optional
+        An instance whose values are shown as the defaults (default: the fields' own).
+    skip : sequence of str
+        Fields left out.
+    names : dict, optional
+        Field name -> the name to document it under (e.g. ``max_iterations`` -> ``iterations``).
+    width : int
+        The lines' width.
+    """
+    lines = []
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        meta = f.metadata
+        text = meta.get("help") or f.name.replace("_", " ")
+        default = _field_default(f, defaults)
+        if dataclasses.is_dataclass(default):
+            default = type(default).__name__ + "(...)"
+        if meta.get("cli", False):
+            flag = _flag(f)
+            if _negated(f):
+                # the help of a switch on by default describes its --no- flag
+                text = f"Default True; ``{flag}`` (False): {text}"
+            elif default is not dataclasses.MISSING:
+                # a help text that states its default itself keeps it
+                text = f"{text} ({'' if 'default' in text else f'default {default!r}; '}``{flag}``)"
+        elif default is not dataclasses.MISSING:
+            text = f"{text} (default {default!r})"
+        if text[:1].isascii():
+            text = text[:1].upper() + text[1:]
+        lines.append(f"{(names or {}).get(f.name, f.name)} : {_type_text(f)}")
+        lines.extend(textwrap.wrap(text, width, initial_indent="    ", subsequent_indent="    ",
+                                   break_on_hyphens=False))
+    return lines
+
+
+def document_settings(cls, *, defaults=None):
+    """Give settings class ``cls`` a numpydoc docstring: its own first paragraph, then a "Parameters"
+    section generated from the fields' help metadata (:func:`settings_parameters`). Returns ``cls``, so
+    it can decorate the class."""
+    head = (cls.__doc__ or cls.__name__).strip()
+    body = "\n".join(settings_parameters(cls, defaults=defaults))
+    cls.__doc__ = f"{head}\n\nParameters\n----------\n{body}\n"
+    return cls
 
 
 # ----------------------------------------------------------------------------- parsers of option text

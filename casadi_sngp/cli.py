@@ -1,18 +1,29 @@
-"""Command line: ``casadi-sngp reproduce {pendulum,magman} [...]``, ``casadi-sngp export PROXY.json --to ...``
-and ``casadi-sngp value ...``."""
+"""The ``casadi-sngp`` command line, five commands:
+
+* ``casadi-sngp reproduce {pendulum,magman,gym-pendulum} [...]``: the paper's experiment on a built-in plant;
+* ``casadi-sngp design PLANT [...]``: the same pipeline for any plant (a built-in name or ``MODULE:FACTORY``);
+* ``casadi-sngp export PROXY.json --to {sympy,latex,c,casadi}``: a stored proxy as an expression or code;
+* ``casadi-sngp controller RUN_DIR --policy KIND``: a run's policy as a standalone C controller;
+* ``casadi-sngp value BENCHMARK``: a value function by fuzzy V-iteration, saved as NPZ.
+
+The options of ``reproduce`` and ``design`` come from the settings' declarations
+(:class:`~casadi_sngp.experiment.config.ReproduceConfig`, :class:`~casadi_sngp.sngp.config.SNGPConfig`),
+grouped as :data:`casadi_sngp._settings.OPTION_GROUPS` orders them: the essentials first.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-__all__ = ["main", "EXPORT_TARGETS", "load_proxy_file"]
+__all__ = ["main", "EXPORT_TARGETS", "load_proxy_file", "load_plant"]
 
+#: the formats ``casadi-sngp export --to`` writes
 EXPORT_TARGETS = ("sympy", "latex", "c", "casadi")
 
 
 def _parser() -> argparse.ArgumentParser:
-    from ._settings import add_arguments
+    from ._settings import add_arguments, option_groups
     from .experiment.config import BENCHMARK_DEFAULTS, FITNESS_DEFAULTS, PAPER_PROTOCOL, REPRODUCTION_SNGP, ReproduceConfig
     from .plants import PLANTS
     from .sngp.config import SNGPConfig
@@ -20,10 +31,14 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="casadi-sngp", description="Symbolic proxies of value functions (CDC 2016 method).")
     sub = p.add_subparsers(dest="command", required=True)
 
-    # every option of reproduce and design comes from a field of the settings objects: adding a setting adds its option
-    def run_options(sub_parser) -> None:
-        add_arguments(sub_parser, ReproduceConfig, defaults=ReproduceConfig("pendulum"), title="run")
-        add_arguments(sub_parser, SNGPConfig, defaults=REPRODUCTION_SNGP, title="SNGP search")
+    # every option of reproduce and design comes from a field of the settings objects: adding a setting adds its
+    # option, in its group; the command's positional and -h go first, into the essentials
+    def run_options(sub_parser, positional: str, **kwargs) -> None:
+        groups = option_groups(sub_parser, ReproduceConfig, SNGPConfig)
+        groups["essentials"].add_argument(positional, **kwargs)
+        groups["essentials"].add_argument("-h", "--help", action="help", help="show this help message and exit")
+        add_arguments(sub_parser, [ReproduceConfig, SNGPConfig], defaults=[ReproduceConfig("pendulum"), REPRODUCTION_SNGP],
+                      groups=groups)
 
     def pairs(settings: dict) -> str:
         return ", ".join(f"--{k.replace('max_', '').replace('_', '-')} {v}" for k, v in settings.items())
@@ -32,14 +47,15 @@ def _parser() -> argparse.ArgumentParser:
     own = "; ".join(f"{name}: {pairs(d)}" for name, d in BENCHMARK_DEFAULTS.items())
     coming = "; ".join(f"--proxy-fitness {name} comes with {pairs(d)} unless given" for name, d in FITNESS_DEFAULTS.items())
     paper = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in PAPER_PROTOCOL.items())
-    r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)",
+    # the usage line names the positional only: the groups below list the options, essentials first
+    r = sub.add_parser("reproduce", help="reproduce the paper's Table III (pendulum) or IV (magman)", add_help=False,
+                       usage="%(prog)s {" + ",".join(sorted(PLANTS)) + "} [options]",
                        epilog=f"Benchmark defaults over those shown: {own}. {coming}. The paper's settings: {paper}.")
-    r.add_argument("benchmark", choices=sorted(PLANTS))
-    run_options(r)
-    d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory")
-    d.add_argument("plant", help="a built-in plant (" + ", ".join(sorted(PLANTS)) + ") or MODULE:FACTORY, a Python "
-                   "callable (importable from the current directory) that returns a casadi_sngp Plant")
-    run_options(d)
+    run_options(r, "benchmark", choices=sorted(PLANTS), help="the built-in plant")
+    d = sub.add_parser("design", help="the whole pipeline for any plant: a built-in name or module:factory", add_help=False,
+                       usage="%(prog)s PLANT [options]")
+    run_options(d, "plant", help="a built-in plant (" + ", ".join(sorted(PLANTS)) + ") or MODULE:FACTORY, a Python "
+                "callable (importable from the current directory) that returns a casadi_sngp Plant")
     e = sub.add_parser("export", help="write a stored proxy (best_proxy.json or a checkpoint) as SymPy, LaTeX, C or CasADi")
     e.add_argument("proxy", help="a proxy file (a run's best_proxy.json) or a proxy checkpoint (checkpoints/proxy_<k>.json)")
     e.add_argument("--to", required=True, choices=EXPORT_TARGETS, help="export target")

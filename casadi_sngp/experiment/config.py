@@ -11,7 +11,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
-from .._settings import int_at_least, nonnegative_int, number, positive_int, rate_value, setting, settings_to_dict
+from .._settings import (document_settings, int_at_least, nonnegative_int, number, positive_int, rate_value, setting,
+                         settings_to_dict)
 from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import DEFAULT_WEIGHTING, WEIGHTINGS
@@ -70,28 +71,31 @@ EXECUTION_SETTINGS = ("jobs", "backend", "scheduler", "out", "progress", "resume
 
 @dataclass(frozen=True)
 class ReproduceConfig:
-    """Settings of a run (validated on construction, before any work)."""
+    """Settings of a run (validated on construction, before any work; a one-line ``ValueError`` names the
+    bad field). Build one with :meth:`make` (benchmark and fitness defaults, ``quick``, flat SNGP
+    settings); ``to_dict`` is results.json's ``config``. Every field below is also a command-line option
+    of ``casadi-sngp reproduce`` and ``design`` (except ``benchmark`` and ``sngp``)."""
 
     #: the plant's name: a built-in benchmark for ``reproduce``, any plant's ``name`` for ``design``
     benchmark: str = setting(help="plant name", cli=False)
-    proxies: int = setting(10, "number of proxies to evolve", parse=positive_int)
-    sims: int = setting(50, "initial states per evaluation set", parse=positive_int)
-    seed: int = setting(0, "master seed: proxies and evaluation states come from its streams", parse=nonnegative_int)
+    proxies: int = setting(10, "number of proxies to evolve", parse=positive_int, group="essentials")
+    sims: int = setting(50, "initial states per evaluation set", parse=positive_int, group="evaluation")
+    seed: int = setting(0, "master seed: proxies and evaluation states come from its streams", parse=nonnegative_int, group="essentials")
     #: what SNGP searches on: "affine" (every state scaled to [-1, 1]) or "periodic" (wrapped states as
     #: sin/cos of their phase); the stored proxy is an expression of the physical next state either way
     features: str = setting("affine", "what SNGP searches on: every state scaled to [-1, 1] (affine), or "
-                            "angles as sin/cos (periodic)", choices=SEARCH_FEATURES)
+                            "angles as sin/cos (periodic)", choices=SEARCH_FEATURES, group="advanced")
     #: 1/d² leaves the states far from the goal almost out of the fitness (a corner state weighs ~1/200 of
     #: a goal neighbour) and the proxies cover only ~81–84 % of the training states; 1/d raises that to
     #: ~87–90 %; its closed-loop effect is mixed (README, "Proxy fitness weights").
     weighting: str = setting(DEFAULT_WEIGHTING, "sample weights of the fitness: 1/d² (inverse_square, the paper), "
-                             "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS))
+                             "1/d (inverse) or uniform", choices=tuple(WEIGHTINGS), group="proxies")
     proxy: str = setting("next-state", "what the proxies take: the next state f(x, u) (next-state, the paper's) or "
-                         "the state and the action (state-action)", choices=tuple(PROXY_KINDS))
+                         "the state and the action (state-action)", choices=tuple(PROXY_KINDS), group="advanced")
     #: subtracted from the reward inside the fitness's RHS only: λ‖u/span‖², the magnitude (a training
     #: state has no previous action for a rate penalty); never in V̂, the Baseline or a reported return
     input_penalty: float = setting(0.0, "λ >= 0: fit the proxies to RHS with the reward minus λ·||u/span||² "
-                                   "(reported returns keep the plant's reward)", parse=number)
+                                   "(reported returns keep the plant's reward)", parse=number, group="advanced")
     #: applied when the policies choose, never in the fitting (proxies and checkpoints do not change with it):
     #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README,
     #: "Input-rate penalty"); "auto" chooses λ per proxy and policy on the training stream
@@ -102,63 +106,63 @@ class ReproduceConfig:
                                         "Baseline; reported returns keep the plant's reward. auto: per proxy and policy, "
                                         "the λ (of 0 and 1/64 … --rate-max, default 1/2, of the run's median RHS range over a state's actions) "
                                         "with the least input TV on the training stream whose average return there is "
-                                        "within --rate-tolerance of the best of them", parse=rate_value, metavar="λ|auto")
+                                        "within --rate-tolerance of the best of them", parse=rate_value, metavar="λ|auto", group="advanced")
     #: 5 %: what the issue that asked for the penalty accepts for a smoother input
     rate_tolerance: float = setting(0.05, "with --rate-penalty auto: the largest relative loss of average return on "
                                     "the training stream accepted for a smoother input (0: the best-returning λ)",
-                                    parse=number)
+                                    parse=number, group="advanced")
     #: 1/2: beyond it a full-span step costs more than half of what separates a typical state's best and
     #: worst action; on the pendulum auto still took it on 3 of 4 seeds (bench/README, "--rate-penalty auto")
     rate_max: float = setting(AUTO_RATE_LARGEST, "with --rate-penalty auto: the largest candidate λ, as a multiple "
                               "of the run's median RHS range over a state's actions (the candidates are 0 and it, "
-                              "halved down to 1/64)", parse=number)
+                              "halved down to 1/64)", parse=number, group="advanced")
     #: l1 charges exactly what input TV adds up; l2 lets a step be taken in cheap small pieces (README,
     #: "Input-rate penalty")
     rate_norm: str = setting("l2", "the rate penalty's norm: ||Δu/span||² (l2) or ||Δu/span||₁ (l1)",
-                             choices=RATE_NORMS)
+                             choices=RATE_NORMS, group="advanced")
     #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
     #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
                                  "order-class fitness), the RHS values by least squares (value; with --genes > 1 a "
                                  "multi-gene model) or, for state-action proxies, RHS minus each state's mean over "
-                                 "its actions (advantage); default order, on the pendulum value)", choices=PROXY_FITNESSES)
+                                 "its actions (advantage); default order, on the pendulum value)", choices=PROXY_FITNESSES, group="proxies")
     grid_points: int = setting(11, "points per action dimension of HybridGrid's action grid",
-                               parse=int_at_least(2))
+                               parse=int_at_least(2), group="evaluation")
     select: str = setting("training", "how the best proxy is chosen: by RawGrid's average return on a training "
                           "stream of initial states (training; with --rate-penalty auto, the least RawGrid input TV "
                           "among the proxies within --rate-tolerance of the best return there), or by HybridGrid's "
-                          "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES)
+                          "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES, group="evaluation")
     #: 2 %: of controllers that close in return the smoother one is the one to deploy; on a second training
     #: stream the pick lost at most 1.3 % against the best-returning proxy while its input TV fell by up to
     #: 74 % (bench/README, "The smoothest of the best"); 0 gives the best return alone
     select_tolerance: float = setting(0.02, "with --select training: of the proxies whose RawGrid average return on the "
                                       "training stream is within this fraction of the best one's, the one with the least "
                                       "RawGrid input TV there (0: the best return alone; with --rate-penalty auto, "
-                                      "--rate-tolerance takes its place)", parse=number)
+                                      "--rate-tolerance takes its place)", parse=number, group="advanced")
     #: 200, not 50: on the shipped runs' training stream, 50 starts picked another proxy than 400 starts
     #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (bench/README,
     #: "Selection on the training stream")
     training_sims: int = setting(200, "initial states of the training stream that --select training compares the "
-                                 "proxies on", parse=positive_int)
+                                 "proxies on", parse=positive_int, group="evaluation")
     jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling (default one per "
                                "core; with --scheduler the cluster's workers instead; results do not depend on it)",
-                               parse=positive_int)
+                               parse=positive_int, group="essentials")
     #: execution only, like ``jobs``: neither enters the checkpoint key nor changes a result
     backend: str = setting("joblib", "where the parallel work runs: joblib worker processes on this machine, or "
                            "a Dask cluster (dask: the one at --scheduler, else a local cluster of --jobs worker "
                            f"processes started for the run; needs {DASK_EXTRA}); results do not depend on it",
-                           choices=BACKENDS)
+                           choices=BACKENDS, group="execution")
     scheduler: str | None = setting(None, "address of a running Dask scheduler, e.g. tcp://host:8786 "
-                                    "(with --backend dask)", metavar="ADDRESS")
+                                    "(with --backend dask)", metavar="ADDRESS", group="execution")
     overwrite: bool = setting(False, "replace the results of a run with other settings in --out (refused "
-                              "otherwise); its checkpoints that this run cannot reuse are deleted", parse=bool)
-    out: str | None = setting(None, "output directory (default runs/<benchmark>)")
+                              "otherwise); its checkpoints that this run cannot reuse are deleted", parse=bool, group="essentials")
+    out: str | None = setting(None, "output directory (default runs/<benchmark>)", group="essentials")
     ceiling: bool = setting(False, "also compute the optimal-control ceiling by direct multiple shooting (minutes)",
-                            parse=bool)
+                            parse=bool, group="evaluation")
     resume: bool = setting(True, "evolve every proxy anew instead of loading those checkpointed in --out by "
-                           "an earlier run with the same settings (which it does by default)", parse=bool)
-    quick: bool = setting(False, "small budget for a first look (2 proxies, 300 iterations)", parse=bool)
-    progress: bool = setting(True, "no progress output (by default it goes to stderr)", parse=bool)
+                           "an earlier run with the same settings (which it does by default)", parse=bool, group="essentials")
+    quick: bool = setting(False, "small budget for a first look (2 proxies, 300 iterations)", parse=bool, group="essentials")
+    progress: bool = setting(True, "no progress output (by default it goes to stderr)", parse=bool, group="essentials")
     sngp: SNGPConfig = setting(help="SNGP search settings", cli=False, default_factory=lambda: REPRODUCTION_SNGP)
 
     def __post_init__(self) -> None:
@@ -278,15 +282,15 @@ class ReproduceConfig:
     # ---- what the proxies are fitted on (issue #11): HybridGrid asks a state-action proxy about its grid,
     # so fitting it on U alone leaves it extrapolating to actions it never saw (bench/README, "State-action")
     fit_actions: str = setting("U", "the actions every training state's order classes are over: the plant's own "
-                               "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS)
+                               "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS, group="advanced")
     fit_top: int = setting(0, "fit each training state on only its fit-top best actions by RHS, its fit-others random "
-                           "ones and the fit-coarse subgrid (all 0: on every action)", parse=nonnegative_int)
+                           "ones and the fit-coarse subgrid (all 0: on every action)", parse=nonnegative_int, group="advanced")
     fit_others: int = setting(0, "random actions per training state besides its fit-top best (see --fit-top)",
-                              parse=nonnegative_int)
+                              parse=nonnegative_int, group="advanced")
     #: a sample of the grid must hold its corners, or the proxy ranks the never-fitted ones first
     fit_coarse: int = setting(0, "with --fit-actions grid: points per action dimension of a coarse subgrid (through "
                               "the corners) that every training state is also fitted on (0: none)",
-                              parse=nonnegative_int)
+                              parse=nonnegative_int, group="advanced")
 
     def _check_fit(self) -> None:
         check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")
@@ -304,3 +308,7 @@ class ReproduceConfig:
         return {"actions": action_grid(plant, self.grid_points) if self.fit_actions == "grid" else None,
                 "sample": (self.fit_top, self.fit_others) if sampled else None,
                 "always": subgrid_indices(plant, self.grid_points, self.fit_coarse) if self.fit_coarse else None}
+
+
+# the class docstring lists every field with its help text (help(ReproduceConfig), the API reference)
+document_settings(ReproduceConfig)

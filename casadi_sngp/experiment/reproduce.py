@@ -34,7 +34,7 @@ from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from ._parallel import Workers, run_tasks, sigterm_raises
 from ._sizes import check_run_size
 from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
-from .config import ReproduceConfig
+from .config import QUICK, ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
@@ -241,27 +241,89 @@ class ReproduceRun:
         return self.evolved[self.results.best]
 
 
-def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=None, **kwargs) -> ReproduceRun:
-    """Run the paper's experiment for one of its benchmarks (``"pendulum"``, ``"magman"``): :func:`design`
-    on the built-in plant, with the paper's Tables III/IV beside the results. See
-    :class:`ReproduceConfig` for the arguments (SNGP settings flat, e.g. ``iterations=…``, or as
-    ``sngp=SNGPConfig(...)``)."""
+def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=None, **settings) -> ReproduceRun:
+    """Run the paper's experiment on one of the built-in plants.
+
+    :func:`design` on the built-in plant ``benchmark`` with its own defaults
+    (:data:`~casadi_sngp.experiment.config.BENCHMARK_DEFAULTS`), the paper's Tables III/IV beside the
+    results (``"pendulum"``, ``"magman"``).
+
+    Parameters
+    ----------
+    benchmark : str
+        A built-in plant: ``pendulum``, ``magman`` or ``gym-pendulum``.
+{common}
+    """
     if benchmark not in PLANTS:
         get_plant(benchmark)  # raises ValueError with a did-you-mean hint
-    cfg = ReproduceConfig.make(benchmark, quick=quick, sngp=sngp, **kwargs)
+    cfg = ReproduceConfig.make(benchmark, quick=quick, sngp=sngp, **settings)
     return run_experiment(get_plant(benchmark), cfg, paper=paper_results(benchmark), write=write)
 
 
-def design(plant: Plant, *, quick: bool = False, write: bool = True, sngp=None, **kwargs) -> ReproduceRun:
-    """The whole pipeline for any :class:`~casadi_sngp.plants.Plant`: V-iteration (the plant's
-    ``defaults``: gamma, grid, epsilon; evaluation horizon ``horizon``) → K proxies → Raw, RawGrid,
-    Hybrid, HybridGrid → evaluation against the Baseline → report (with ``out``). Same arguments as
-    :func:`reproduce`; the paper's numbers appear only there."""
+def design(plant: Plant, *, quick: bool = False, write: bool = True, sngp=None, **settings) -> ReproduceRun:
+    """The whole pipeline for any :class:`~casadi_sngp.plants.Plant`.
+
+    V-iteration (the plant's ``defaults``: gamma, grid, epsilon; evaluation horizon ``horizon``) → K
+    proxies → Raw, RawGrid, Hybrid, HybridGrid → evaluation against the Baseline → report (with
+    ``out``). The same settings as :func:`reproduce`; the paper's numbers appear only there.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (e.g. from :func:`~casadi_sngp.plants.make_plant`).
+{common}
+    """
     if not isinstance(plant, Plant):
         raise ValueError(f"design needs a casadi_sngp Plant (e.g. from make_plant); got {type(plant).__name__}")
     # a plant of the user's may share a benchmark's name: only reproduce applies a benchmark's defaults
-    cfg = ReproduceConfig.make(plant.name, quick=quick, sngp=sngp, builtin=False, **kwargs)
+    cfg = ReproduceConfig.make(plant.name, quick=quick, sngp=sngp, builtin=False, **settings)
     return run_experiment(plant, cfg, paper=None, write=write)
+
+
+def _settings_doc() -> str:
+    """The common part of :func:`reproduce`'s and :func:`design`'s docstrings: every setting, from the
+    settings' own help metadata (so the docstrings cannot drift from the options)."""
+    from .._settings import settings_parameters
+    from .config import REPRODUCTION_SNGP, SNGP_ALIASES
+    from ..sngp.config import SNGPConfig
+
+    def indented(lines: list[str]) -> str:
+        return "\n".join(f"        {line}" if line else "" for line in lines)
+
+    aliases = {v: k for k, v in SNGP_ALIASES.items()}
+    run = settings_parameters(ReproduceConfig, skip=("benchmark", "quick", "sngp"), width=92)
+    search = settings_parameters(SNGPConfig, defaults=REPRODUCTION_SNGP, names=aliases, width=92)
+    return f"""    quick : bool
+        A small budget for a first look ({', '.join(f'{k} {v}' for k, v in QUICK.items())}; ``--quick``).
+    write : bool
+        Write the report (results.json, tables, figures, best proxy) to ``out`` when it is given.
+    sngp : SNGPConfig, optional
+        All SNGP search settings at once (default :data:`~casadi_sngp.experiment.config.REPRODUCTION_SNGP`
+        with the proxy fitness's own, :data:`~casadi_sngp.experiment.config.FITNESS_DEFAULTS`).
+    **settings
+        Any field of :class:`ReproduceConfig` and, flat, of :class:`~casadi_sngp.sngp.config.SNGPConfig`
+        (None: not given). The run's settings:
+
+{indented(run)}
+
+        The SNGP search's (defaults of a reproduction):
+
+{indented(search)}
+
+    Returns
+    -------
+    ReproduceRun
+        The typed results and what they were computed from.
+
+    Raises
+    ------
+    ValueError
+        A bad or unknown setting (with a "did you mean" hint), before any work."""
+
+
+if reproduce.__doc__ is not None:  # None under python -OO
+    reproduce.__doc__ = reproduce.__doc__.replace("{common}", _settings_doc())
+    design.__doc__ = design.__doc__.replace("{common}", _settings_doc())
 
 
 def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = None, write: bool = True) -> ReproduceRun:
