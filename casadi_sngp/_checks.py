@@ -50,12 +50,14 @@ def as_batch(a, width: int, name: str, *, allow_single: bool = True) -> np.ndarr
 
 
 def check_finite(arr: np.ndarray, name: str) -> None:
+    """Raise a one-line ``ValueError`` naming ``name`` and the first index where ``arr`` is NaN or inf."""
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(np.atleast_1d(arr)))[0]
         raise ValueError(f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad)})")
 
 
 def check_positive_int(value, name: str, *, minimum: int = 1) -> int:
+    """``value`` as an int, which must be an integer (not a bool) >= ``minimum``; else a ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
     return int(value)

@@ -76,6 +76,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``casadi-sngp`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for a user error (one line on stderr, no traceback), 128 + the signal's
+        number after Ctrl-C or SIGTERM (the finished proxies are kept for a resume).
+    """
     from .experiment._parallel import Terminated, sigterm_raises
 
     args = _parser().parse_args(argv)
@@ -121,7 +134,18 @@ def _reproduce(args) -> int:
 
 
 def load_plant(spec: str):
-    """A built-in plant by name, or ``module:factory`` called with no arguments; it must return a Plant."""
+    """A built-in plant by name, or ``module:factory`` called with no arguments; it must return a Plant.
+
+    Parameters
+    ----------
+    spec : str
+        ``"pendulum"``, ``"magman"``, ``"gym-pendulum"`` or ``"MODULE:FACTORY"`` (a module importable from
+        the current directory).
+
+    Returns
+    -------
+    Plant
+    """
     import importlib
 
     from .plants import PLANTS, get_plant

@@ -153,3 +153,18 @@ def test_bad_input_is_a_one_line_value_error(tmp_path, case):
     with pytest.raises(ValueError, match=match) as info:
         Run.load(*args)
     assert "\n" not in str(info.value)
+
+
+def test_a_finished_run_gives_the_same_policies_as_its_stored_directory(tmp_path):
+    from casadi_sngp.experiment.reproduce import reproduce
+
+    done = reproduce("magman", proxies=2, iterations=60, sims=2, training_sims=3, jobs=1, progress=False,
+                     out=str(tmp_path / "run"), rate_penalty=0.25)
+    stored = Run.load(tmp_path / "run")
+    assert stored.config == done.config and stored.best_proxy.to_dict() == done.best.proxy.to_dict()
+    fresh, loaded = done.policies(), stored.policies()
+    for m in METHODS:
+        assert isinstance(fresh[m], RatePenaltyPolicy) and fresh[m].weight == loaded[m].weight == 0.25
+        got = evaluate_policy(done.plant, loaded[m], done.evaluation_states).returns
+        assert got.tolist() == evaluate_policy(done.plant, fresh[m], done.evaluation_states).returns.tolist()
+        assert got.tolist() == done.results.best_proxy.methods[m].evaluation.returns.tolist()

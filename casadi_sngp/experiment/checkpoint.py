@@ -118,6 +118,7 @@ def plant_fingerprint(plant) -> str:
 
 
 def checkpoint_path(out: Path, index: int) -> Path:
+    """The checkpoint file of proxy ``index`` in the run directory ``out``: ``checkpoints/proxy_<index:03d>.json``."""
     return Path(out) / "checkpoints" / f"proxy_{index:03d}.json"
 
 
@@ -130,6 +131,11 @@ def checkpoint_digest(data: dict) -> str:
 
 
 def save_checkpoint(path: Path, key: dict, evolved: EvolvedProxy) -> None:
+    """Write ``evolved`` to ``path`` under the run's ``key`` (:func:`checkpoint_key`) with its SHA-256.
+
+    The file is written to a temporary file beside it and renamed, so an interrupted write never
+    leaves a half-written checkpoint; :func:`load_checkpoint` reads it back.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = _json.encode({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "key": key, "evolved": evolved.to_dict()})

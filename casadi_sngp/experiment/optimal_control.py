@@ -1,4 +1,4 @@
-"""The optimal-control ceiling (SPEC §8): the best return reachable from an initial state over the
+"""The optimal-control ceiling (beyond the paper): the best return reachable from an initial state over the
 evaluation horizon, by direct multiple shooting in CasADi (IPOPT).
 
 Decision variables are the actions u_0..u_{T-1} within the action bounds and the states x_1..x_T
@@ -35,17 +35,28 @@ SMOOTHING = (1.0, 0.1, 0.01)
 
 @dataclass(frozen=True, eq=False)
 class OptimalControlResult:
-    #: the best trajectory found per initial state (states wrapped into the domain)
+    """What :func:`optimal_control` found from every initial state.
+
+    Parameters
+    ----------
+    trajectories : Trajectories
+        The best trajectory found per initial state (states wrapped into the domain).
+    converged : ndarray of bool, shape (n,)
+        True where IPOPT reported success for the kept solution.
+    defect : ndarray, shape (n,)
+        Largest |x_{k+1} − f(x_k, u_k)| of the kept solution, in scaled units (share of the domain span).
+    start : ndarray of int, shape (n,)
+        Index of the initial guess the kept solution started from (-1: a guess itself was kept).
+    """
+
     trajectories: Trajectories
-    #: True where IPOPT reported success for the kept solution
     converged: np.ndarray
-    #: largest |x_{k+1} − f(x_k, u_k)| of the kept solution, in scaled units (share of the domain span)
     defect: np.ndarray
-    #: index of the initial guess the kept solution started from (-1: a guess itself was kept)
     start: np.ndarray
 
     @property
     def returns(self) -> np.ndarray:
+        """The return of every kept trajectory, shape (n,)."""
         return self.trajectories.returns
 
 

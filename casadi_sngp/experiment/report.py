@@ -21,7 +21,7 @@ def _pct(x: float) -> str:
 
 
 def _ratio(baseline: RunSummary, method: RunSummary) -> str:
-    # return ratio (SPEC §9): Baseline's average return over the method's; > 100 % is better
+    # return ratio: Baseline's average return over the method's; > 100 % is better
     return _pct(baseline.average_return / method.average_return) if method.average_return != 0 else "—"
 
 

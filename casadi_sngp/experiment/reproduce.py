@@ -222,7 +222,29 @@ def _evaluate_proxy(plant, vf, training, proxy, fitted, X_all, baseline_returns,
 
 @dataclass
 class ReproduceRun:
-    """A finished run: the typed results and what they were computed from (for reports and notebooks)."""
+    """A finished run (what :func:`reproduce` and :func:`design` return): the typed results and what they
+    were computed from, for reports and notebooks. A run written to disk loads back as a
+    :class:`~casadi_sngp.experiment.run.Run`.
+
+    Attributes
+    ----------
+    config : ReproduceConfig
+        The run's settings.
+    results : ExperimentResults
+        Everything it measured (``results.json``).
+    plant : Plant
+    value_function : ValueFunction
+        V̂ of fuzzy V-iteration.
+    training_set : ProxyTrainingSet
+        What the proxies were fitted on.
+    evolved : list of EvolvedProxy
+        The K proxies, in seed order.
+    evaluation_states, heldout_states : ndarray, shape (sims, n_x)
+        The two evaluation sets' initial states.
+    showcase : dict of str to Trajectories
+        Closed-loop runs from the evaluation state where the best proxy's HybridGrid gains most over the
+        Baseline (the figures' example), by method.
+    """
 
     config: ReproduceConfig
     results: ExperimentResults
@@ -238,7 +260,16 @@ class ReproduceRun:
 
     @property
     def best(self) -> EvolvedProxy:
+        """The chosen proxy (``results.best``)."""
         return self.evolved[self.results.best]
+
+    def policies(self, proxy=None) -> dict:
+        """The Baseline and the four policies of ``proxy`` (a proxy of the run or its index; default the best)
+        as the run evaluated them; as :meth:`casadi_sngp.experiment.run.Run.policies`."""
+        from .run import run_policies
+
+        return run_policies(self.results, self.config, self.plant, self.value_function, self.training_set,
+                            self.best.proxy if proxy is None else proxy)
 
 
 def reproduce(benchmark: str, *, quick: bool = False, write: bool = True, sngp=None, **settings) -> ReproduceRun:

@@ -89,22 +89,26 @@ class RunSummary:
 
     @property
     def average_switches(self) -> float | None:
+        """Mean over the runs of the input changes (None without chattering figures)."""
         return None if self.switches is None else float(np.mean(self.switches))
 
     @property
     def average_return(self) -> float:
+        """Mean return over the runs."""
         return float(np.mean(self.returns))
 
     @property
     def average_pr(self) -> float:
+        """Mean P_r over the runs (the paper's figure)."""
         return float(np.mean(self.pr))
 
     @property
     def median_pr(self) -> float:
-        # beside the paper's average: a few runs near the goal dominate the average
+        """Median P_r over the runs (beside the paper's average: a few runs near the goal dominate the average)."""
         return float(np.median(self.pr))
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON, as results.json stores one set of a method (the trajectories left out)."""
         out = {"average_return": self.average_return, "average_pr": self.average_pr, "median_pr": self.median_pr,
                "returns": np.asarray(self.returns).tolist(), "pr": np.asarray(self.pr).tolist()}
         if self.input_tv is not None:
@@ -152,6 +156,7 @@ class SplitSummary:
         return cls.split(evaluation.returns, evaluation.pr, at, evaluation.input_tv, evaluation.switches)
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON: the evaluation set's summary with the held-out set's under ``heldout``."""
         return {**self.evaluation.to_dict(), "heldout": self.heldout.to_dict()}
 
     @classmethod
@@ -171,6 +176,7 @@ class CeilingSummary(SplitSummary):
     method: str = ""
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON, as results.json's ``ceiling``."""
         return {**super().to_dict(), "improved": self.improved, "method": self.method}
 
     @classmethod
@@ -185,12 +191,35 @@ class CeilingSummary(SplitSummary):
 
 @dataclass(frozen=True, eq=False)
 class ProxyRecord:
-    """One evolved proxy: its expression, fit and the closed loop of every method derived from it."""
+    """One evolved proxy: its expression, fit and the closed loop of every method derived from it.
+
+    Parameters
+    ----------
+    seed : int
+        The proxy's seed (:func:`~casadi_sngp.proxy.evolve.proxy_seed` of the run's seed and its index).
+    expression : str
+        SymPy's string of the expression (parse it with
+        :func:`casadi_sngp.export.sympy.parse_expression`).
+    expression_graph : dict
+        The versioned expression graph (:meth:`casadi_sngp.proxy.Proxy.from_dict`).
+    coverage : float
+        Share of the training states where the proxy's best action class is RHS's.
+    fitness : float
+        The search's final fitness (lower is better).
+    iterations : int
+        SNGP iterations run.
+    stopped_by : str
+        What ended the search: "iterations", "time", "target" or "callback".
+    seconds : float
+        Wall time of the search.
+    methods : dict of str to SplitSummary
+        Raw, RawGrid, Hybrid and HybridGrid on both evaluation sets.
+    rate_choices : dict of str to RateChoice, optional
+        With ``--rate-penalty auto``: how each method's λ was chosen on the training stream, else None.
+    """
 
     seed: int
-    #: SymPy's string of the expression (parse it with ``sympy.parse_expr`` and a symbol table)
     expression: str
-    #: the versioned expression graph (``casadi_sngp.proxy.Proxy.from_dict``)
     expression_graph: dict
     coverage: float
     fitness: float
@@ -198,10 +227,10 @@ class ProxyRecord:
     stopped_by: str
     seconds: float
     methods: dict[str, SplitSummary]
-    #: with ``--rate-penalty auto``: how each method's λ was chosen on the training stream, else None
     rate_choices: dict[str, RateChoice] | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON, as an entry of results.json's ``proxies``."""
         return {"seed": self.seed, "expression": self.expression, "expression_graph": self.expression_graph,
                 "coverage": self.coverage, "fitness": self.fitness, "iterations": self.iterations,
                 "stopped_by": self.stopped_by, "seconds": self.seconds,
@@ -297,6 +326,7 @@ class AblationRecord:
     rate_choices: dict[str, RateChoice] | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON, as an entry of results.json's ``ablations``."""
         return {"name": self.name, "expression": self.expression, "coverage": self.coverage,
                 "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
 
@@ -325,40 +355,73 @@ class AblationRecord:
 
 @dataclass(frozen=True, eq=False)
 class ExperimentResults:
-    """Everything a run measured; ``to_dict()`` is ``results.json``."""
+    """Everything a run measured; :meth:`to_dict` is ``results.json``, :func:`load_results` reads one.
+
+    Parameters
+    ----------
+    benchmark : str
+        The plant's name.
+    state_names, action_names : tuple of str
+        The plant's state and action names.
+    n_sims : int
+        Initial states per evaluation set.
+    config : dict
+        The run's settings as plain JSON (:meth:`~casadi_sngp.experiment.config.ReproduceConfig.to_dict`).
+    plant_params : dict
+        The plant's parameters.
+    value_function : dict
+        V-iteration: iterations, converged, gamma, epsilon, grid.
+    initial_states, heldout_initial_states : ndarray, shape (n_sims, n_x)
+        The evaluation set and the held-out set.
+    baseline : SplitSummary
+        The Baseline (argmax of RHS with V̂) on both sets.
+    proxies : tuple of ProxyRecord
+        Every evolved proxy, in seed order.
+    best : int
+        Index of the chosen proxy (how: ``selection``).
+    timings : dict
+        Seconds per stage.
+    resumed_proxies : int
+        Proxies loaded from checkpoints of an earlier run instead of evolved (timings then exclude them).
+    paper : dict, optional
+        The paper's table for its benchmarks, None for any other plant.
+    ceiling : CeilingSummary, optional
+        The optimal-control ceiling (``--ceiling``).
+    ablations : dict of str to AblationRecord
+        Trivial proxies evaluated like the evolved ones, by name (version 2).
+    selection : dict, optional
+        How the best proxy was chosen: rule, method, the score of every proxy (version 2).
+    environment : dict, optional
+        What computed the run (:func:`run_environment`): package versions and the machine, so that a
+        rerun elsewhere can tell library drift from a change of code (older files lack it).
+    version : int
+        The results.json format version (:data:`RESULTS_VERSION` when written).
+    """
 
     benchmark: str
     state_names: tuple[str, ...]
     action_names: tuple[str, ...]
     n_sims: int
-    #: the run's settings as plain JSON (:meth:`ReproduceConfig.to_dict`)
     config: dict
     plant_params: dict
-    #: V-iteration: iterations, converged, gamma, epsilon, grid
     value_function: dict
     initial_states: np.ndarray
     heldout_initial_states: np.ndarray
     baseline: SplitSummary
     proxies: tuple[ProxyRecord, ...]
-    #: index of the chosen proxy
     best: int
     timings: dict
-    #: proxies loaded from checkpoints of an earlier run instead of evolved (timings then exclude them)
     resumed_proxies: int = 0
-    #: the paper's table for its benchmarks, None for any other plant
     paper: dict | None = None
     ceiling: CeilingSummary | None = None
-    #: trivial proxies evaluated like the evolved ones, by name (version 2)
     ablations: dict[str, AblationRecord] = field(default_factory=dict)
-    #: how the best proxy was chosen: rule, method, the score of every proxy (version 2)
     selection: dict | None = None
-    #: what computed the run (:func:`run_environment`): package versions and the machine, so that a rerun
-    #: elsewhere can tell library drift from a change of code (optional; older files lack it)
     environment: dict | None = None
     version: int = field(default=RESULTS_VERSION)
 
     @property
     def best_proxy(self) -> ProxyRecord:
+        """The chosen proxy's record."""
         return self.proxies[self.best]
 
     @property
@@ -376,6 +439,7 @@ class ExperimentResults:
         return out
 
     def to_dict(self) -> dict[str, Any]:
+        """The ``results.json`` document (with the derived ``median``)."""
         out = {
             "format": RESULTS_FORMAT,
             "version": self.version,

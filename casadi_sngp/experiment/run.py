@@ -198,13 +198,10 @@ class Run:
 
     def proxy(self, index: int) -> Proxy:
         """The run's proxy ``index`` (of ``results.proxies``)."""
-        return Proxy.from_dict(self._record(index).expression_graph)
-
-    def _record(self, index: int) -> ProxyRecord:
         n = len(self.results.proxies)
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
             raise ValueError(f"proxy index must be an integer in [0, {n}); got {index!r}")
-        return self.results.proxies[int(index)]
+        return Proxy.from_dict(self.results.proxies[int(index)].expression_graph)
 
     def policies(self, proxy: Proxy | int | None = None) -> dict[str, Policy]:
         """The Baseline and the four policies of ``proxy`` as the run evaluated them (:func:`build_policies`
@@ -217,25 +214,34 @@ class Run:
             one of the run's gets the run's fixed λ (a run with ``rate_penalty="auto"`` chose λ per proxy:
             it has none for another one).
         """
-        record: ProxyRecord | None
         if proxy is None:
-            proxy, record = self.best_proxy, self.results.best_proxy
-        elif isinstance(proxy, Proxy):
-            graph = proxy.to_dict()
-            record = next((r for r in self.results.proxies if r.expression_graph == graph), None)
-        else:
-            record = self._record(proxy)
-            proxy = Proxy.from_dict(record.expression_graph)
-        cfg = self.config
-        rate = None
-        if cfg.rated:
-            if record is None and cfg.rate_auto:
-                raise ValueError("the run chose λ per proxy (rate_penalty 'auto'): a proxy that is not one of "
-                                 "its own has no λ; give one of the run's proxies or its index")
-            rate = {m: (record.rate_penalty(m, self.results.config) if record is not None else cfg.rate_penalty)
-                    for m in METHODS}
-        return build_policies(self.plant, self.value_function, self.training_set, proxy, grid_points=cfg.grid_points,
-                              rate=rate, rate_norm=cfg.rate_norm)
+            proxy = self.best_proxy
+        return run_policies(self.results, self.config, self.plant, self.value_function, self.training_set, proxy)
+
+
+def run_policies(results: ExperimentResults, config: ReproduceConfig, plant: Plant, value_function: ValueFunction,
+                 training_set, proxy: Proxy | int) -> dict[str, Policy]:
+    """The policies of ``proxy`` (one of the run's, or the index of one) as the run with ``results`` and
+    ``config`` evaluated them (:meth:`Run.policies`, :meth:`ReproduceRun.policies`)."""
+    record: ProxyRecord | None
+    n = len(results.proxies)
+    if isinstance(proxy, Proxy):
+        graph = proxy.to_dict()
+        record = next((r for r in results.proxies if r.expression_graph == graph), None)
+    elif isinstance(proxy, bool) or not isinstance(proxy, (int, np.integer)) or not 0 <= proxy < n:
+        raise ValueError(f"proxy index must be an integer in [0, {n}); got {proxy!r}")
+    else:
+        record = results.proxies[int(proxy)]
+        proxy = Proxy.from_dict(record.expression_graph)
+    rate = None
+    if config.rated:
+        if record is None and config.rate_auto:
+            raise ValueError("the run chose λ per proxy (rate_penalty 'auto'): a proxy that is not one of "
+                             "its own has no λ; give one of the run's proxies or its index")
+        rate = {m: (record.rate_penalty(m, results.config) if record is not None else config.rate_penalty)
+                for m in METHODS}
+    return build_policies(plant, value_function, training_set, proxy, grid_points=config.grid_points, rate=rate,
+                          rate_norm=config.rate_norm)
 
 
 def _load_proxy(path: Path) -> Proxy:

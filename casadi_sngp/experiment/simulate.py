@@ -15,11 +15,22 @@ __all__ = ["Trajectories", "simulate", "sample_initial_states", "horizon_steps",
 
 @dataclass(frozen=True, eq=False)
 class Trajectories:
-    #: states, shape (n, T + 1, n_x); states[:, 0] are the initial states
+    """Closed-loop runs from n initial states over T sampling periods (what :func:`simulate` returns).
+
+    Parameters
+    ----------
+    states : ndarray, shape (n, T + 1, n_x)
+        The states; ``states[:, 0]`` are the initial states.
+    actions : ndarray, shape (n, T, n_u)
+        The action applied at every step.
+    rewards : ndarray, shape (n, T)
+        r_k = r(x_k, u_k, x_{k+1}).
+    ts : float
+        The sampling period in seconds.
+    """
+
     states: np.ndarray
-    #: actions, shape (n, T, n_u)
     actions: np.ndarray
-    #: rewards r_k = r(x_k, u_k, x_{k+1}), shape (n, T)
     rewards: np.ndarray
     ts: float
 
@@ -30,6 +41,7 @@ class Trajectories:
 
     @property
     def time(self) -> np.ndarray:
+        """The time of every state, 0, ts, …, T·ts, shape (T + 1,)."""
         return np.arange(self.states.shape[1]) * self.ts
 
     @property
@@ -81,8 +93,27 @@ def horizon_steps(plant: Plant, horizon: float | None = None) -> int:
 
 
 def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, horizon: float | None = None) -> Trajectories:
-    """Run ``policy`` in closed loop from every row of X0 for ``steps`` periods (or ``horizon`` seconds).
-    At step k the policy gets the actions of step k − 1 (:meth:`Policy.act_after`; None at k = 0)."""
+    """Run ``policy`` in closed loop from every row of ``X0``, all runs at once.
+
+    At step k the policy gets the actions of step k − 1 (:meth:`Policy.act_after`; None at k = 0).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (its dynamics and reward).
+    policy : Policy
+        The controller.
+    X0 : array_like, shape (n, n_x)
+        The initial states.
+    steps : int, optional
+        Sampling periods to simulate.
+    horizon : float, optional
+        Seconds to simulate instead (default: the plant's evaluation horizon, :func:`horizon_steps`).
+
+    Returns
+    -------
+    Trajectories
+    """
     X = plant.check_states(X0, "X0")
     T = check_positive_int(steps, "steps") if steps is not None else horizon_steps(plant, horizon)
     n = X.shape[0]

@@ -56,4 +56,5 @@ class ArgmaxPolicy(Policy):
         return np.argmax(self.scores(X), axis=1)
 
     def act(self, X: np.ndarray) -> np.ndarray:
+        """The candidate of the highest score per state (ties to the lowest index), shape (n, n_u)."""
         return self.actions[self.choose(X)]

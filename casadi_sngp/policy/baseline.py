@@ -1,4 +1,4 @@
-"""The Baseline policy of SPEC §6: h(x) = argmax_u RHS(x, u), RHS = r(x, u) + γ V̂(f(x, u)) from
+"""The paper's Baseline policy: h(x) = argmax_u RHS(x, u), RHS = r(x, u) + γ V̂(f(x, u)) from
 :meth:`casadi_sngp.value.ValueFunction.rhs`."""
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ class BaselinePolicy(ArgmaxPolicy):
         self.value_function = value_function
 
     def scores(self, X: np.ndarray) -> np.ndarray:
+        """RHS(x, u) = r + γ V̂(f(x, u)) of every candidate action, shape (n, M)."""
         return self.value_function.rhs_unchecked(self.plant, X, self.actions)
 
     def __repr__(self) -> str:
@@ -28,4 +29,5 @@ class BaselinePolicy(ArgmaxPolicy):
 
 
 def baseline_policy(plant: Plant, value_function: ValueFunction, actions=None) -> BaselinePolicy:
+    """The Baseline: argmax of RHS with ``value_function`` over ``actions`` (default the plant's U)."""
     return BaselinePolicy(plant, value_function, actions)

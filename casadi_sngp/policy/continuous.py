@@ -1,4 +1,4 @@
-"""Continuous actions from a proxy (SPEC §8): maximise P(f(x, u)) over the action box by gradient.
+"""Continuous actions from a proxy (beyond the paper's discrete U): maximise P(f(x, u)) over the action box by gradient.
 
 The proxy is a closed-form expression, so composed with the plant's CasADi transition it is a
 differentiable function of u. :class:`ContinuousProxyPolicy` starts from the action another policy
@@ -82,6 +82,7 @@ class ContinuousProxyPolicy(Policy):
         return U
 
     def act(self, X: np.ndarray) -> np.ndarray:
+        """The start policy's action, refined by the continuous climb on the proxy where the proxy decides."""
         U = np.array(self.start.act(X), dtype=float)
         mask = self.start.use_proxy(X) if isinstance(self.start, HybridPolicy) else np.ones(X.shape[0], dtype=bool)
         if mask.any():

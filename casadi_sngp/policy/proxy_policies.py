@@ -1,4 +1,4 @@
-"""Policies derived from a symbolic proxy (SPEC §6): Raw, Hybrid and HybridGrid."""
+"""Policies derived from a symbolic proxy, as the paper derives them: Raw, Hybrid and HybridGrid (and RawGrid)."""
 
 from __future__ import annotations
 
@@ -46,6 +46,7 @@ class RawPolicy(ArgmaxPolicy):
         self.proxy = proxy
 
     def scores(self, X: np.ndarray) -> np.ndarray:
+        """The proxy's score of every candidate action, shape (n, M)."""
         return self.proxy.scores(self.plant, X, self.actions)
 
     def __repr__(self) -> str:
@@ -104,6 +105,7 @@ class HybridPolicy(Policy):
         return S
 
     def act(self, X: np.ndarray) -> np.ndarray:
+        """The proxy's argmax where it decides (:meth:`use_proxy`), the Baseline's elsewhere, shape (n, n_u)."""
         mask = self.use_proxy(X)
         U = np.empty((X.shape[0], self.plant.n_actions))
         if mask.any():
@@ -117,13 +119,16 @@ class HybridPolicy(Policy):
 
 
 def raw_policy(plant: Plant, proxy, actions=None) -> RawPolicy:
+    """Raw (``actions`` None: the plant's U) or RawGrid (``actions``: a grid): the proxy's argmax alone."""
     return RawPolicy(plant, proxy, actions)
 
 
 def hybrid_policy(plant, proxy, value_function, training_states, fitted, actions=None) -> HybridPolicy:
+    """Hybrid (``actions`` None) or HybridGrid: the proxy where the nearest training state is ``fitted``,
+    the Baseline elsewhere (:class:`HybridPolicy`)."""
     return HybridPolicy(plant, proxy, value_function, training_states, fitted, actions)
 
 
 def hybrid_grid_policy(plant, proxy, value_function, training_states, fitted, points=11) -> HybridPolicy:
-    """Hybrid over the fine action grid (``points`` per action dimension, SPEC §6)."""
+    """Hybrid over the fine action grid (``points`` per action dimension)."""
     return HybridPolicy(plant, proxy, value_function, training_states, fitted, action_grid(plant, points))

@@ -99,6 +99,8 @@ class RatePenaltyPolicy(Policy):
         return self.policy.act(X)
 
     def act_after(self, X: np.ndarray, U_prev: np.ndarray | None) -> np.ndarray:
+        """argmax over the candidates of score − λ·cost(u − u_prev); the wrapped policy's own action at
+        the first step (``U_prev`` None) or with λ = 0."""
         if U_prev is None or self.weight == 0.0:
             return self.policy.act(X)
         U_prev = np.asarray(U_prev, dtype=float)

@@ -1,4 +1,4 @@
-"""The symbolic proxy P of SPEC §4, the layer above value functions: its training set (next states
+"""The symbolic proxy P of the paper, the layer above value functions: its training set (next states
 from ``Plant.step_all``, RHS from ``ValueFunction.rhs``), the order-class fitness and the evolved proxy.
 Imports plants, value functions, SNGP and export; never policy or experiment code."""
 

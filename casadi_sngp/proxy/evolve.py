@@ -1,4 +1,4 @@
-"""Evolve a proxy P with SNGP on the order-class fitness (SPEC §4–5)."""
+"""Evolve a proxy P with SNGP on the paper's order-class fitness (or a least-squares one)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from .training import ProxyTrainingSet
 __all__ = ["EvolvedProxy", "evolve_proxy", "tune_proxy", "proxy_seed", "search_features", "SEARCH_FEATURES",
            "PROXY_FITNESSES", "LEAST_SQUARES_FITNESSES", "STOPPED_BY", "MAX_HISTORY_LENGTH", "MAX_TRAINING_STATES"]
 
-#: what SNGP minimises: the order-class fitness (SPEC §4, the paper's), or the squared error against the
+#: what SNGP minimises: the order-class fitness (the paper's), or the squared error against the
 #: training set's RHS values r + γ V̂(f(x, u)) (least squares; with ``genes`` > 1 a multi-gene model), or
 #: (state-action proxies only) against RHS minus its mean over each state's candidate actions: an argmax
 #: needs only the differences between a state's actions, which the states' own spread of RHS dwarfs
@@ -46,13 +46,35 @@ def proxy_seed(seed: int, index: int) -> int:
 
 @dataclass(frozen=True, eq=False)
 class EvolvedProxy:
+    """One proxy evolved by :func:`evolve_proxy`, with how it fits its training set.
+
+    Parameters
+    ----------
+    proxy : Proxy
+        The evolved proxy.
+    seed : int
+        The seed it was evolved with.
+    fitness : float
+        Its final fitness (lower is better).
+    coverage : float
+        Share of the training states it fits (mean of ``fitted``).
+    fitted : ndarray of bool, shape (N,)
+        c^i per training state: True where its best action class is RHS's.
+    history : ndarray, shape (iterations,)
+        Best fitness after each iteration.
+    iterations : int
+        Iterations run.
+    seconds : float
+        Wall time of the search.
+    stopped_by : str
+        What ended it (one of :data:`STOPPED_BY`).
+    """
+
     proxy: Proxy
     seed: int
     fitness: float
     coverage: float
-    #: c^i per training state, shape (N,)
     fitted: np.ndarray
-    #: best fitness after each iteration
     history: np.ndarray
     iterations: int
     seconds: float

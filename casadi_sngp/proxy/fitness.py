@@ -1,4 +1,4 @@
-"""The order-class fitness of SPEC §4, as an SNGP fitness plug-in vectorised over node batches."""
+"""The paper's order-class fitness, as an SNGP fitness plug-in vectorised over node batches."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from .training import TIE_RTOL, ProxyTrainingSet
 
 __all__ = ["OrderClassFitness", "proxy_best", "fitted_flags", "coverage", "sample_penalties", "DIST_WEIGHT"]
 
-#: weight of the distance term in fn (SPEC §4)
+#: weight of the distance term in fn (the paper's)
 DIST_WEIGHT = 0.1
 
 
@@ -89,4 +89,5 @@ class OrderClassFitness:
         return fitted_flags(P, self.best.T)
 
     def coverage(self, outputs: np.ndarray) -> np.ndarray:
+        """Share of the training samples each candidate's ``outputs`` fit, shape (n_candidates,)."""
         return self.fitted(outputs).mean(axis=-1)

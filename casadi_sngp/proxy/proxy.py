@@ -27,9 +27,21 @@ PROXY_VERSION = 1
 
 @dataclass(frozen=True, eq=False)
 class Proxy:
+    """A proxy P of the value function: a symbolic expression scored in place of RHS to choose actions.
+
+    Parameters
+    ----------
+    expression : Expression
+        The expression; its variables are the next state's (``inputs="next_state"``, the paper's
+        P(f(x, u))) or the state's followed by the action's (``"state_action"``, P(x, u)).
+    inputs : {"next_state", "state_action"}
+        What the proxy takes.
+    info : dict
+        Provenance: seed, fitness, coverage, SNGP settings ...
+    """
+
     expression: Expression
     inputs: str = "next_state"
-    #: provenance: seed, fitness, coverage, SNGP settings ...
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -54,6 +66,7 @@ class Proxy:
             return np.asarray(self._evaluate(Z), dtype=float).reshape(Z.shape[0])
 
     def check_plant(self, plant: Plant) -> None:
+        """Raise a ``ValueError`` unless the expression has as many variables as ``plant``'s inputs need."""
         need = plant.n_states if self.inputs == "next_state" else plant.n_states + plant.n_actions
         if len(self.expression.variables) != need:
             raise ValueError(
@@ -73,6 +86,7 @@ class Proxy:
 
     # --------------------------------------------------------------- files
     def to_dict(self) -> dict:
+        """Plain JSON, the versioned proxy format (:data:`PROXY_FORMAT`); :meth:`from_dict` reads it back."""
         from ..export.json import to_json
 
         return {
@@ -116,6 +130,7 @@ class Proxy:
 
     @classmethod
     def load(cls, path) -> "Proxy":
+        """The proxy file at ``path`` (:meth:`save`), size-bounded and checked; nothing in it is executed."""
         from ..export.json import MAX_TEXT_BYTES
 
         return cls.from_dict(_json.read(path, max_bytes=MAX_TEXT_BYTES))

@@ -1,4 +1,4 @@
-"""The proxy's training set (SPEC §4): grid states, their candidate next states (``Plant.step_all``),
+"""The proxy's training set: grid states, their candidate next states (``Plant.step_all``),
 RHS (``ValueFunction.rhs``), order classes and weights. Imports plants and value functions only.
 
 A training set says which inputs its proxies take (``proxy_inputs``): the paper's next state f(x, u)
@@ -59,7 +59,7 @@ def scaled_goal_distance(plant: Plant, X: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(diff**2, axis=1))
 
 
-#: sample weightings of the fitness: w = 1/d^p for p = 2 (SPEC §4, the paper), 1, 0 (all equal)
+#: sample weightings of the fitness: w = 1/d^p for p = 2 (the paper's), 1, 0 (all equal)
 WEIGHTINGS = {"inverse_square": 2.0, "inverse": 1.0, "uniform": 0.0}
 #: the library's one default weighting, 1/d (every default of the package: ``make_training_set``, a run's
 #: ``--weighting``): 1/d² leaves the states far from the goal almost out of the fitness, and its proxies
@@ -133,6 +133,7 @@ class ProxyTrainingSet:
 
     @property
     def n_samples(self) -> int:
+        """N, the number of training states."""
         return self.states.shape[0]
 
     @property
@@ -241,7 +242,7 @@ def make_training_set(
     sample_seed: int = 0,
     always=None,
 ) -> ProxyTrainingSet:
-    """The training set of SPEC §4 on the value function's grid states (or on given states);
+    """The paper's proxy training set on the value function's grid states (or on given states);
     ``weighting`` chooses the sample weights (:func:`goal_weights`), ``proxy_inputs`` what its proxies
     take (``"next_state"``, the paper's, or ``"state_action"``).
 

@@ -1,6 +1,6 @@
 """Trivial proxies: what a policy derived from a proxy achieves with no search behind the proxy.
 
-They are the ablations of an experiment (SPEC §9): the evolved proxy's own share of a policy's gain is
+They are the ablations of an experiment: the evolved proxy's own share of a policy's gain is
 what it earns over these, under the same policies and the same fallback.
 
 * :func:`reward_proxy` — the reward itself, P = r(x, u, f(x, u)) (for the benchmarks, whose reward
@@ -35,6 +35,7 @@ class RewardProxy:
     info: dict = field(default_factory=lambda: {"trivial": "reward"})
 
     def check_plant(self, plant: Plant) -> None:
+        """Raise a ``ValueError`` unless ``plant`` is the plant whose reward this is."""
         if plant.name != self.plant_name:
             raise ValueError(f"this reward proxy belongs to plant {self.plant_name!r}, not {plant.name!r}")
 
@@ -46,6 +47,7 @@ class RewardProxy:
 
 
 def reward_proxy(plant: Plant) -> RewardProxy:
+    """The reward proxy P(x, u) = r(x, u, f(x, u)) of ``plant`` (the one-step greedy ablation)."""
     return RewardProxy(plant.name)
 
 
