@@ -26,6 +26,7 @@ _LAZY = {
     "reproduce": "casadi_sngp.experiment.reproduce",
     "SNGPConfig": "casadi_sngp.sngp",
     "sample_initial_states": "casadi_sngp.experiment",
+    "Run": "casadi_sngp.experiment",
 }
 
 __all__ = [

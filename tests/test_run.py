@@ -168,3 +168,18 @@ def test_a_finished_run_gives_the_same_policies_as_its_stored_directory(tmp_path
         got = evaluate_policy(done.plant, loaded[m], done.evaluation_states).returns
         assert got.tolist() == evaluate_policy(done.plant, fresh[m], done.evaluation_states).returns.tolist()
         assert got.tolist() == done.results.best_proxy.methods[m].evaluation.returns.tolist()
+
+
+def test_the_controller_command_keeps_its_own_messages(tmp_path, capsys):
+    """The CLI loads through Run.load but words a missing plant its own way (--plant, not plant=)."""
+    import casadi_sngp
+    from casadi_sngp.cli import main
+
+    assert casadi_sngp.Run is Run
+    (args, _), expected = _not_built_in(tmp_path), ("casadi-sngp: error: the run is of plant 'my-plant', which is "
+                                                    "not built in: give --plant MODULE:FACTORY\n")
+    assert main(["controller", str(args[0]), "--policy", "raw", "-o", str(tmp_path / "c")]) == 2
+    assert capsys.readouterr().err == expected
+    assert main(["controller", str(MODELS / "pendulum"), "--policy", "raw", "--plant", "magman",
+                 "-o", str(tmp_path / "c2")]) == 2
+    assert capsys.readouterr().err == "casadi-sngp: error: the run is of plant 'pendulum', not 'magman'\n"
