@@ -108,7 +108,7 @@ def test_the_shipped_smooth_controller_is_its_runs_rawgrid(tmp_path):
     """models/magman-smooth (--rate-penalty auto --rate-norm l1): ``casadi-sngp controller`` embeds the λ its
     RawGrid was chosen and evaluated with, and the C code takes the Python policy's decisions."""
     from casadi_sngp.cli import main
-    from casadi_sngp.policy.rate_penalty import RateChoice
+    from casadi_sngp.experiment.selection import RateChoice
 
     folder = MODELS / "magman-smooth"
     results = load_results(folder / "results.json")

@@ -65,7 +65,7 @@ from ..export.c import c_literal, to_c
 from ..plants.plant import Plant
 from ..policy.proxy_policies import HybridPolicy, action_grid
 from ..policy.rate_penalty import RATE_NORMS
-from ..proxy.training import action_span
+from ..proxy.training import DEFAULT_WEIGHTING, action_span
 from ..value.value_function import ValueFunction
 
 __all__ = ["POLICY_KINDS", "DECLARATION", "DECLARATION_RATE", "TEMPLATES", "generate_controller",
@@ -308,7 +308,7 @@ def generate_controller(
     return source, template("controller.h.in").substitute(names)
 
 
-def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *, weighting: str = "inverse_square",
+def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *, weighting: str = DEFAULT_WEIGHTING,
                           training_set=None):
     """The Hybrid policies' inputs: the training states and the proxy's fitted flags on them.
 
@@ -321,7 +321,9 @@ def fitted_training_flags(plant: Plant, proxy, value_function: ValueFunction, *,
     value_function : ValueFunction
         The run's V̂ (builds the default training set).
     weighting : str
-        The sample weighting of the default training set.
+        The sample weighting of the default training set (the library's one default,
+        :data:`casadi_sngp.proxy.training.DEFAULT_WEIGHTING`; a run's controller passes the run's own
+        training set instead: :meth:`casadi_sngp.experiment.Run.load`).
     training_set : TrainingSet, optional
         A run's own training set (:func:`casadi_sngp.experiment.reproduce.run_training_set`); by default
         the next-state training set of ``value_function`` over U with ``weighting``.
@@ -344,7 +346,7 @@ def _training(plant: Plant, value_function, weighting: str, training_set):
 
 
 def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
-                   weighting: str = "inverse_square", grid_points: int | tuple[int, ...] = 11,
+                   weighting: str = DEFAULT_WEIGHTING, grid_points: int | tuple[int, ...] = 11,
                    rate_penalty: float = 0.0, scale: float | None = None, training_set=None,
                    rate_norm: str = "l2") -> tuple[str, str]:
     """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run.

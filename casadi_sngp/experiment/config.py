@@ -54,8 +54,7 @@ PAPER_PROTOCOL: dict[str, Any] = {"proxy_fitness": "order", "weighting": "invers
 QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
 #: defaults of one built-in benchmark over the generic ones (``reproduce`` only, not ``design``), each
 #: decided on training data: on the pendulum, value-regression proxies swung up alone in 12/12 runs
-#: against 2/12 for order-class ones; on magman they were worse on every column (bench/README,
-#: "Value-regression proxies"). ``--proxy-fitness order`` gives the pendulum the paper's fitness back.
+#: against 2/12 for order-class ones; on magman they were worse on every column (studies/value_regression). ``--proxy-fitness order`` gives the pendulum the paper's fitness back.
 BENCHMARK_DEFAULTS: dict[str, dict[str, Any]] = {"pendulum": {"proxy_fitness": "value"}}
 #: the SNGP settings a proxy fitness comes with unless they are given: a value-regression proxy is a
 #: multi-gene least-squares model (single-gene ones swung the pendulum up in 2–3 of 6 runs against 6/6),
@@ -112,7 +111,7 @@ class ReproduceConfig:
                                     "the training stream accepted for a smoother input (0: the best-returning λ)",
                                     parse=number, group="advanced")
     #: 1/2: beyond it a full-span step costs more than half of what separates a typical state's best and
-    #: worst action; on the pendulum auto still took it on 3 of 4 seeds (bench/README, "--rate-penalty auto")
+    #: worst action; on the pendulum auto still took it on 3 of 4 seeds (studies/rate_auto)
     rate_max: float = setting(AUTO_RATE_LARGEST, "with --rate-penalty auto: the largest candidate λ, as a multiple "
                               "of the run's median RHS range over a state's actions (the candidates are 0 and it, "
                               "halved down to 1/64)", parse=number, group="advanced")
@@ -121,7 +120,7 @@ class ReproduceConfig:
     rate_norm: str = setting("l2", "the rate penalty's norm: ||Δu/span||² (l2) or ||Δu/span||₁ (l1)",
                              choices=RATE_NORMS, group="advanced")
     #: "value" fits the RHS values by least squares (with --genes 8: on the pendulum every proxy swung up
-    #: alone, against 1 in 6 of the order-class ones; worse on magman: bench/README, "Value-regression proxies")
+    #: alone, against 1 in 6 of the order-class ones; worse on magman: studies/value_regression)
     proxy_fitness: str = setting("order", "what SNGP fits: the order of the actions by RHS (order, the paper's "
                                  "order-class fitness), the RHS values by least squares (value; with --genes > 1 a "
                                  "multi-gene model) or, for state-action proxies, RHS minus each state's mean over "
@@ -134,14 +133,13 @@ class ReproduceConfig:
                           "average P_r on the evaluation set, as the paper does (paper)", choices=SELECTION_RULES, group="evaluation")
     #: 2 %: of controllers that close in return the smoother one is the one to deploy; on a second training
     #: stream the pick lost at most 1.3 % against the best-returning proxy while its input TV fell by up to
-    #: 74 % (bench/README, "The smoothest of the best"); 0 gives the best return alone
+    #: 74 % (studies/select_tolerance); 0 gives the best return alone
     select_tolerance: float = setting(0.02, "with --select training: of the proxies whose RawGrid average return on the "
                                       "training stream is within this fraction of the best one's, the one with the least "
                                       "RawGrid input TV there (0: the best return alone; with --rate-penalty auto, "
                                       "--rate-tolerance takes its place)", parse=number, group="advanced")
     #: 200, not 50: on the shipped runs' training stream, 50 starts picked another proxy than 400 starts
-    #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (bench/README,
-    #: "Selection on the training stream")
+    #: did in 17 % (pendulum) / 11 % (magman) of random subsamples, 200 starts in none (studies/selection_noise)
     training_sims: int = setting(200, "initial states of the training stream that --select training compares the "
                                  "proxies on", parse=positive_int, group="evaluation")
     jobs: int | None = setting(None, "parallel workers for evolution, evaluation and the ceiling (default one per "
@@ -280,7 +278,7 @@ class ReproduceConfig:
         return cls(sngp=search, **data)
 
     # ---- what the proxies are fitted on (issue #11): HybridGrid asks a state-action proxy about its grid,
-    # so fitting it on U alone leaves it extrapolating to actions it never saw (bench/README, "State-action")
+    # so fitting it on U alone leaves it extrapolating to actions it never saw (studies/state_action_proxy)
     fit_actions: str = setting("U", "the actions every training state's order classes are over: the plant's own "
                                "(U) or HybridGrid's grid (grid)", choices=FIT_ACTIONS, group="advanced")
     fit_top: int = setting(0, "fit each training state on only its fit-top best actions by RHS, its fit-others random "

@@ -220,7 +220,7 @@ def evolve_proxy(
     ``fitness="value"`` makes SNGP fit the training set's RHS values r + γ V̂(f(x, u)) by least
     squares instead of their order (every sample weighted alike): with ``config.genes`` = 1 the proxy
     is a + b·(best node), linearly scaled; with ``genes`` > 1 the multi-gene model. On the pendulum
-    its proxies swing up far more often alone (bench/README, "Value-regression proxies"). The
+    its proxies swing up far more often alone (studies/value_regression). The
     returned ``fitness`` and ``coverage`` are the order-class ones either way (comparable across
     runs); ``history`` is the search's own fitness. ``genes`` > 1 needs ``fitness="value"``.
     """

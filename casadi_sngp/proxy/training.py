@@ -10,7 +10,7 @@ about its fine grid can be fitted on that grid instead (``actions=action_grid(pl
 per-state sample of it (``sample=(top, others)``, ``always``: a common subset such as a coarse subgrid
 through the box's corners, then the ``top`` best other grid actions by RHS and ``others`` drawn at
 random from the rest), which keeps the fitness's rows at N·(|always| + top + others). Without the
-corners in every sample, a proxy ranks the never-fitted corners first (bench/README, "State-action")."""
+corners in every sample, a proxy ranks the never-fitted corners first (studies/state_action_proxy)."""
 
 from __future__ import annotations
 

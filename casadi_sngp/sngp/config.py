@@ -1,6 +1,6 @@
 """``SNGPConfig``: every setting of an SNGP search in one frozen, validated object.
 
-The defaults are the paper's (SPEC §5: L = 200, head and tail halves, 5000 iterations, 300 s). The
+The defaults are the paper's (L = 200, head and tail halves, 5000 iterations, 300 s). The
 engine (:class:`~casadi_sngp.sngp.SNGP`), :class:`~casadi_sngp.sngp.SNGPRegressor`,
 :func:`~casadi_sngp.proxy.evolve_proxy`, the experiment's configuration, its checkpoint key and the
 command line all read the search settings from here: a new option is one new field.
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_choice, check_finite, check_kwargs, check_positive_int, is_real
-from .._settings import names, nonnegative_int, number, numbers, positive_int, setting
+from .._settings import document_settings, names, nonnegative_int, number, numbers, positive_int, setting
 from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS, get_primitive
 
 __all__ = ["SNGPConfig", "DEFAULT_CONSTANTS", "SELECTIONS", "MOVE_SIDES", "paper_config"]
@@ -52,6 +52,7 @@ def _function_names(funcs, name: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(funcs))  # duplicates dropped, order kept
 
 
+@document_settings
 @dataclass(frozen=True)
 class SNGPConfig:
     """Settings of one SNGP search (validated on construction; ``ValueError`` names the bad field)."""
@@ -68,7 +69,7 @@ class SNGPConfig:
     target_fitness: float | None = setting(None, "stop a run once its best fitness is at most this", parse=number)
     mutations_per_iteration: int = setting(1, "smut mutations per iteration, accepted or undone together",
                                            parse=positive_int)
-    selection: str = setting("depthwise", "node selection: depthwise (SPEC §5) or uniform (Jackson's SNGP)",
+    selection: str = setting("depthwise", "node selection: depthwise (Kubalík & Babuška 2015) or uniform (Jackson's SNGP)",
                              choices=SELECTIONS)
     restart_after: int | None = setting(None, "restart from a fresh population after this many iterations "
                                         "without gain (off: never)", parse=_optional_positive_int)
@@ -77,8 +78,9 @@ class SNGPConfig:
                                     choices=MOVE_SIDES)
     move_interval: int = setting(50, "iterations between two moves of the best expression", parse=positive_int)
     genes: int = setting(1, "multi-gene output: at most this many nodes combined linearly (least squares) in "
-                         "the model; 1: the best single node (the paper); regression only (an MSE fitness, "
-                         "e.g. SNGPRegressor), not proxies", parse=positive_int)
+                         "the model; 1: the best single node (the paper); for an MSE fitness only: SNGPRegressor "
+                         "and the value/advantage proxy fitnesses (which come with 8), not the order-class "
+                         "fitness", parse=positive_int)
     gene_penalty: float = setting(0.1, "multi-gene complexity penalty: the search compares MSE·(1 + "
                                   "gene_penalty·n_genes)", parse=number)
     tune_constants: int = setting(0, "rounds of hill climbing on the best expression's constants after the "
@@ -172,5 +174,5 @@ class SNGPConfig:
 
 
 def paper_config(**changes) -> SNGPConfig:
-    """The paper's settings (SPEC §5), with ``changes``."""
+    """The paper's settings, with ``changes``."""
     return SNGPConfig().replace(**changes)

@@ -1,6 +1,6 @@
 """Single Node Genetic Programming (SNGP): the engine and its run loop.
 
-SPEC §5. The method in three modules:
+The method (Kubalík & Babuška 2015, as the CDC 2016 paper uses it) in three modules:
 
 * :mod:`.population` — the partitioned population ``[ constants | variables | head | tail ]`` of
   ``L = population_size`` single nodes (``L`` counts every node, terminals included), incremental

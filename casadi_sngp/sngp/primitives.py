@@ -3,7 +3,7 @@
 Each primitive has a NumPy implementation (the engine's reference semantics). Export targets
 (``casadi_sngp.export.*``) hold their own tables keyed by the same names; nothing branches on names.
 
-Protection (SPEC §5): the head holds constant-valued expressions and uses the *protected* operators
+Protection: the head holds constant-valued expressions and uses the *protected* operators
 ``div``, ``exp``, ``ln``; every head result is also clamped to ``[-HEAD_LIMIT, HEAD_LIMIT]`` so a
 constant is always finite. The tail uses only operators that are finite for every finite input; ``sqrt``
 is made total as ``sqrt(|x|)`` (the same definition is used in the head and in every export).
@@ -94,9 +94,9 @@ PRIMITIVES: dict[str, Primitive] = {
     )
 }
 
-#: F_e of SPEC §5 (head: constant-valued expressions).
+#: The paper's F_e (head: constant-valued expressions).
 HEAD_FUNCTIONS: tuple[str, ...] = ("add", "sub", "mul", "div", "square", "cube", "sqrt", "exp", "sin", "ln")
-#: F_s of SPEC §5 (tail: no protected functions).
+#: The paper's F_s (tail: no protected functions).
 TAIL_FUNCTIONS: tuple[str, ...] = ("add", "sub", "mul", "square", "cube", "sqrt", "sin")
 
 

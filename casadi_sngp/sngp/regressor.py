@@ -109,9 +109,9 @@ class SNGPRegressor:
     constants : sequence of float or None, default None
         Constant terminals (None: :data:`~casadi_sngp.sngp.DEFAULT_CONSTANTS`).
     functions : sequence of str or None, default None
-        Tail function set (None: :data:`~casadi_sngp.sngp.TAIL_FUNCTIONS`, SPEC F_s).
+        Tail function set (None: :data:`~casadi_sngp.sngp.TAIL_FUNCTIONS`, the paper's F_s).
     head_functions : sequence of str or None, default None
-        Head function set (None: :data:`~casadi_sngp.sngp.HEAD_FUNCTIONS`, SPEC F_e).
+        Head function set (None: :data:`~casadi_sngp.sngp.HEAD_FUNCTIONS`, the paper's F_e).
     mutations_per_iteration : int, default 1
         Smut mutations per iteration, accepted or undone together.
     selection : {"depthwise", "uniform"}, default "depthwise"
@@ -125,7 +125,7 @@ class SNGPRegressor:
         Iterations between two moves of the best expression.
     genes : int, default 8
         Multi-gene output (:mod:`~casadi_sngp.sngp.multigene`): the model is the least-squares
-        combination of up to ``genes`` evolved nodes (8 was chosen on training data, see bench/README);
+        combination of up to ``genes`` evolved nodes (8 was chosen on training data, see studies/regressor_defaults);
         1: one node with linear scaling, the engine of the paper, where ``linear_scaling`` applies.
     gene_penalty : float, default 0.1
         Multi-gene complexity penalty: the search compares MSE·(1 + gene_penalty·n_genes).

@@ -125,7 +125,7 @@ def select_uniform(population: Population, rng: np.random.Generator) -> int:
 def propose(population: Population, rng: np.random.Generator, selection: str = "depthwise") -> tuple[int, int, int]:
     """Node selection + a random operand slot and a new operand: ``(node, slot, operand)``.
 
-    ``selection="depthwise"`` (SPEC §5) or ``"uniform"`` (any function node, Jackson's SNGP)."""
+    ``selection="depthwise"`` (Kubalík & Babuška 2015) or ``"uniform"`` (any function node, Jackson's SNGP)."""
     node = select_uniform(population, rng) if selection == "uniform" else select_depthwise(population, rng)
     arity = population._arity[node]
     slot = int(rng.integers(arity)) if arity > 1 else 0

@@ -1,4 +1,4 @@
-"""Equidistant grid and the normalised triangular (multilinear) basis of fuzzy V-iteration (SPEC §3)."""
+"""Equidistant grid and the normalised triangular (multilinear) basis of fuzzy V-iteration ."""
 
 from __future__ import annotations
 

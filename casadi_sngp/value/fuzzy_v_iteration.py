@@ -1,4 +1,4 @@
-"""Fuzzy V-iteration (Busoniu et al. 2010; SPEC §3) and a policy-iteration accelerator.
+"""Fuzzy V-iteration (Busoniu et al. 2010) and a policy-iteration accelerator.
 
 The plant supplies every transition and reward once (``Plant.step_all`` / ``reward_all`` on the grid
 states); the solvers then only work on those arrays and the grid's basis.
@@ -176,7 +176,7 @@ def fuzzy_v_iteration(
     warn: bool = True,
     **unknown,
 ) -> ValueFunction:
-    """Compute V̂ by fuzzy V-iteration on an equidistant grid (defaults per plant from SPEC §3).
+    """Compute V̂ by fuzzy V-iteration on an equidistant grid (defaults per plant).
 
     ``method="plain"`` is the synchronous update θ ← max_u [r + γ θᵀφ(f)] until ‖θ − θ⁻‖∞ ≤ ε (the
     paper's algorithm); ``method="policy"`` reaches the same fixed point by policy iteration with sparse
