@@ -183,3 +183,25 @@ def test_the_controller_command_keeps_its_own_messages(tmp_path, capsys):
     assert main(["controller", str(MODELS / "pendulum"), "--policy", "raw", "--plant", "magman",
                  "-o", str(tmp_path / "c2")]) == 2
     assert capsys.readouterr().err == "casadi-sngp: error: the run is of plant 'pendulum', not 'magman'\n"
+
+
+@pytest.mark.parametrize("name", ["pendulum", "magman"])
+def test_library_calls_on_a_shipped_run_default_to_the_runs_settings(runs, name):
+    # one default per setting: controller_for / fitted_training_flags without a weighting or a training
+    # set build the run's own training set, so their Hybrid flags and C are the run's
+    from casadi_sngp.controller import controller_for, fitted_training_flags
+    from casadi_sngp.proxy.training import DEFAULT_WEIGHTING
+
+    run = _run(runs, name)
+    assert run.config.weighting == DEFAULT_WEIGHTING
+    states, fitted = fitted_training_flags(run.plant, run.best_proxy, run.value_function)
+    own_states, own_fitted = fitted_training_flags(run.plant, run.best_proxy, run.value_function,
+                                                   training_set=run.training_set)
+    np.testing.assert_array_equal(states, own_states)
+    np.testing.assert_array_equal(fitted, own_fitted)
+    assert fitted.mean() == pytest.approx(run.results.best_proxy.coverage, abs=1e-12)
+    kwargs = {"grid_points": run.config.grid_points}
+    default = controller_for(run.plant, run.best_proxy, "hybridgrid", run.value_function, **kwargs)
+    own = controller_for(run.plant, run.best_proxy, "hybridgrid", run.value_function, training_set=run.training_set,
+                         **kwargs)
+    assert default == own
