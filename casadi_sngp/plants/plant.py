@@ -8,15 +8,33 @@ symbols:
   elements, expanded to SX, or a discrete map given as such (``make_plant(transition=...)``, e.g.
   Gymnasium's semi-implicit Euler), with the boundary rules applied (wrap, clip, or clip-and-stop);
 * ``reward_function``: r(x, u, x') — both benchmarks use the next state only, but the signature leaves
-  room for rewards that penalise the input.
+  room for rewards that penalise the input;
+* ``terminal_function``: terminal(x) -> 1.0 or 0.0, the plant's terminal set (None: episodes never
+  end), see "Terminal sets" below.
 
 ``step(X, U)`` evaluates the transition on a batch of rows; ``step_all(X, actions)`` on every state
 under every candidate action, shape (n, M, n_x) — what value functions, proxies and policies rank
 actions by; ``reward`` / ``reward_all`` likewise. Each has an ``*_unchecked`` variant without input
-validation for inner loops. How a batch is evaluated (CasADi's virtual machine or compiled C, see
+validation for inner loops; ``is_terminal(X)`` says which states are terminal. How a batch is
+evaluated (CasADi's virtual machine or compiled C, see
 :data:`casadi_sngp.plants.compiled.JIT`) is the business of the plant's :class:`CompiledFunctions`
 (``plant.compiled``), which holds the mapped and compiled functions. This module is the bottom layer:
 it imports no value, proxy, policy or experiment code.
+
+**Terminal sets (episodes that end).** ``make_plant(terminal=...)`` declares a set of states where an
+episode ends (MountainCar's goal, a fallen pole): a CasADi predicate of the state, x -> an SX expression
+(or a ``casadi.Function`` of the one input x), > 0.5 meaning terminal. It must be Boolean-like: its
+value is exactly 0 or 1 (a comparison, ``logic_and``/``logic_or``, or ``if_else(c, 1, 0)``), which
+:func:`make_plant` checks on the corners, edge midpoints and centre of the state box (all 3^n_x of
+them for n_x <= 6) and on 256 seeded uniform states; any other value, or a NaN, is a one-line
+``ValueError``. The set is **absorbing**: the step that reaches it earns its reward r(x, u, x'), and
+nothing follows: no reward after it, V̂ = 0 on it (no separate terminal reward: a bonus for arriving is
+part of the reward of the arriving step, which sees x'). Fuzzy V-iteration fixes θ = 0 at terminal grid
+states and gives a transition into the set no γV̂; the Bellman right-hand side is
+RHS(x, u) = r + γ (1 − terminal(f(x, u))) V̂(f(x, u)) (0 from a terminal x); a simulation stops at the
+first terminal state, the horizon remaining the truncation; the C controller returns 2 for a terminal
+state and :mod:`casadi_sngp.envs` reports ``terminated``. A plant without a terminal set behaves, and
+fingerprints, exactly as before.
 """
 
 from __future__ import annotations
@@ -32,13 +50,17 @@ from .._checks import as_batch, check_finite, check_number, check_positive_int
 from .._names import check_names
 from .compiled import CompiledFunctions
 
-__all__ = ["BOUNDARY_RULES", "NonFiniteError", "Plant", "make_plant", "rk4_transition"]
+__all__ = ["BOUNDARY_RULES", "NonFiniteError", "Plant", "make_plant", "rk4_transition", "TERMINAL_CHECK_STATES"]
 
 #: boundary rules per state dimension: wrap into [lo, hi); clip to [lo, hi]; clip and set a velocity to 0
 BOUNDARY_RULES = ("wrap", "clip", "stop")
 
 #: relative slack when checking that actions lie inside their bounds
 _ACTION_TOL = 1e-9
+
+#: seeded uniform states (besides the box's corners, edge midpoints and centre) on which make_plant
+#: checks that a terminal predicate is Boolean-like
+TERMINAL_CHECK_STATES = 256
 
 class NonFiniteError(ValueError):
     """A plant's model (ODE, discrete map or reward) gave NaN or inf.
@@ -122,6 +144,9 @@ class Plant:
     #: (x, u, x_next, s) -> r: the reward with its kinks rounded off over a width scaled by s >= 0 (s = 0
     #: is the reward itself), for gradient-based optimal control; None when the reward is smooth already
     smooth_reward_function: ca.Function | None = None
+    #: x -> 1.0 (terminal) or 0.0: the plant's absorbing terminal set (see the module docstring); None
+    #: when episodes never end
+    terminal_function: ca.Function | None = None
     #: the evaluators of ``transition`` and ``reward_function`` built so far (an execution cache, not
     #: part of the model: not compared, not hashed, not copied by ``dataclasses.replace``; pickled empty)
     compiled: CompiledFunctions = field(default_factory=CompiledFunctions, init=False, repr=False,
@@ -241,6 +266,38 @@ class Plant:
         after = f" (next state {_named(self.state_names, rows[2][min(i, rows[2].shape[0] - 1)])})" if len(rows) > 2 else ""
         raise NonFiniteError(f"plant {self.name!r}: the {what} gives a non-finite {result} {value} at "
                              f"{self.describe(x, u)}{after}")
+
+    def is_terminal_unchecked(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`is_terminal` without input validation, for inner loops.
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            States, shape (n, n_x).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (n,); all False for a plant without a terminal set.
+        """
+        if self.terminal_function is None:
+            return np.zeros(X.shape[0], dtype=bool)
+        return self._evaluate(self.terminal_function, 1, X).reshape(X.shape[0]) > 0.5
+
+    def is_terminal(self, X) -> np.ndarray:
+        """Which states are in the plant's terminal set (``terminal_function(x) > 0.5``).
+
+        Parameters
+        ----------
+        X : array_like
+            States, (n, n_x) or one state (n_x,).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (n,); all False for a plant without a terminal set.
+        """
+        return self.is_terminal_unchecked(self.check_states(X))
 
     def describe(self, x, u) -> str:
         """``state {name: value, ...} under action {name: value, ...}`` of one state and action (for messages).
@@ -514,6 +571,7 @@ def make_plant(
     defaults: Mapping[str, Any] | None = None,
     smooth_reward: Callable[[ca.SX, ca.SX, ca.SX, ca.SX], ca.SX] | None = None,
     transition: Callable[[ca.SX, ca.SX], ca.SX] | ca.Function | None = None,
+    terminal: Callable[[ca.SX], ca.SX] | ca.Function | None = None,
 ) -> Plant:
     """Build a :class:`Plant` from an ODE written with CasADi operations.
 
@@ -565,6 +623,9 @@ def make_plant(
         The reward with its kinks rounded off over a width scaled by ``s``.
     transition : callable or casadi.Function, optional
         x' = transition(x, u), a discrete map over one period; give this or ``ode``.
+    terminal : callable or casadi.Function, optional
+        The absorbing terminal set: terminal(x), a scalar that is 1 on terminal states and 0 elsewhere
+        (Boolean-like, checked; see the module docstring). Default: none, episodes never end.
 
     Returns
     -------
@@ -639,6 +700,7 @@ def make_plant(
         smooth_fn = ca.Function("smooth_reward", [x, u, xn, s], [smooth_reward(x, u, xn, s)], ["x", "u", "x_next", "s"], ["r"])
         if smooth_fn.numel_out(0) != 1:
             raise ValueError("smooth_reward must return a scalar")
+    terminal_fn = None if terminal is None else _terminal_function(terminal, x, sb)
     return Plant(
         name=name,
         state_names=state_names,
@@ -660,4 +722,54 @@ def make_plant(
         params=dict(params or {}),
         defaults=dict(defaults or {}),
         smooth_reward_function=smooth_fn,
+        terminal_function=terminal_fn,
     )
+
+
+def _terminal_function(terminal, x: ca.SX, bounds: np.ndarray) -> ca.Function:
+    """``terminal`` as the Function "terminal" x -> 0/1, checked for size and on the check states."""
+    nx = x.shape[0]
+    if isinstance(terminal, ca.Function):
+        if terminal.n_in() != 1 or terminal.numel_in(0) != nx:
+            raise ValueError(f"terminal must be a function of the state alone ({nx} values); got inputs "
+                             f"{[terminal.size_in(i) for i in range(terminal.n_in())]}")
+        if terminal.n_out() < 1:
+            raise ValueError("terminal must return a scalar; got no output")
+    elif not callable(terminal):
+        raise TypeError(f"terminal must be a callable x -> SX expression or a casadi.Function; got {type(terminal).__name__}")
+    try:
+        if isinstance(terminal, ca.Function):
+            expr = terminal.call([ca.reshape(x, terminal.size_in(0))])[0]
+        else:
+            expr = terminal(x)
+        expr = ca.SX(expr)
+        fn = ca.Function("terminal", [x], [expr], ["x"], ["terminal"])
+    except (RuntimeError, NotImplementedError, TypeError, IndexError) as exc:
+        # CasADi's own message is many lines; the likely cause is a symbol other than the state
+        raise ValueError(f"terminal(x) failed on the symbolic state x of {nx} values (an index out of range, or a "
+                         f"symbol other than x?): {type(exc).__name__}") from None
+    if fn.numel_out(0) != 1:
+        raise ValueError(f"terminal must return a scalar (1 if terminal, else 0); got shape {fn.size_out(0)}")
+    X = _terminal_check_states(bounds)
+    values = np.asarray(fn.map(X.shape[0])(X.T), dtype=float).ravel()
+    bad = ~((values == 0.0) | (values == 1.0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"terminal must be Boolean-like (exactly 0 or 1, e.g. a comparison or if_else(c, 1, 0)); "
+                         f"got {float(values[i])!r} at x = {X[i].tolist()}")
+    return fn
+
+
+def _terminal_check_states(bounds: np.ndarray) -> np.ndarray:
+    """The states a terminal predicate is checked on: the box's corners, edge midpoints and centre
+    (3^n_x, for n_x <= 6) and :data:`TERMINAL_CHECK_STATES` seeded uniform states."""
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    nx = len(lo)
+    parts = []
+    if nx <= 6:
+        levels = np.stack([lo, (lo + hi) / 2, hi], axis=1)
+        idx = np.stack([m.ravel() for m in np.meshgrid(*[np.arange(3)] * nx, indexing="ij")], axis=1)
+        parts.append(levels[np.arange(nx), idx])
+    # a fixed seed: the check, like the plant, is the same on every build
+    parts.append(lo + np.random.default_rng(0).random((TERMINAL_CHECK_STATES, nx)) * (hi - lo))
+    return np.vstack(parts)
