@@ -111,9 +111,13 @@ def _is_builtin(plant) -> bool:
 
 
 def plant_fingerprint(plant) -> str:
-    """SHA-256 of the plant's transition and reward functions (CasADi's serialisation) and its domain."""
+    """SHA-256 of the plant's transition and reward functions (CasADi's serialisation), its domain and,
+    when it has one, its terminal set."""
     parts = [plant.raw_transition.serialize(), plant.reward_function.serialize(),
              repr((plant.boundary, plant.state_lower.tolist(), plant.state_upper.tolist(), plant.actions.tolist(), plant.ts))]
+    # the terminal set only when there is one, so a plant without one keeps its fingerprint (shipped runs resume)
+    if getattr(plant, "terminal_function", None) is not None:
+        parts.append("terminal:" + plant.terminal_function.serialize())
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 

@@ -1,4 +1,14 @@
-"""Closed-loop simulation of many initial states at once, and the seeded initial-state sampler."""
+"""Closed-loop simulation of many initial states at once, and the seeded initial-state sampler.
+
+**Episodes that end.** For a plant with a terminal set (``make_plant(terminal=...)``) a run stops at the
+first terminal state it reaches: the step that reaches it is the run's last (its reward counts), and
+after it the state stays where the run ended, the reward is 0 and the policy is not asked for an
+action: :func:`simulate` calls the policy on the live rows only (policies need no change), and the
+recorded action of a step after the end holds the last applied one (NaN when the run starts in a
+terminal state and never acts). ``Trajectories.lengths`` and ``terminated`` record where each run
+ended; the horizon stays the truncation. Returns, input total variation and switches count the live
+steps only. :func:`sample_initial_states` draws from the non-terminal part of the domain.
+"""
 
 from __future__ import annotations
 
@@ -24,19 +34,36 @@ class Trajectories:
     actions : ndarray, shape (n, T, n_u)
         The action applied at every step.
     rewards : ndarray, shape (n, T)
-        r_k = r(x_k, u_k, x_{k+1}).
+        r_k = r(x_k, u_k, x_{k+1}); 0 after the run has ended in a terminal state.
     ts : float
         The sampling period in seconds.
+    lengths : ndarray of int, shape (n,), optional
+        The live steps of each run: T, or the step count up to and including the one that reached a
+        terminal state (0 for a run starting in one). Default: T for every run.
+    terminated : ndarray of bool, shape (n,), optional
+        Whether each run ended in a terminal state (``states[i, lengths[i]]`` is terminal). Default:
+        none did.
     """
 
     states: np.ndarray
     actions: np.ndarray
     rewards: np.ndarray
     ts: float
+    lengths: np.ndarray | None = None
+    terminated: np.ndarray | None = None
+
+    def __post_init__(self):
+        # runs that never end (a plant without a terminal set, or a hand-made Trajectories)
+        n, T = self.rewards.shape
+        if self.lengths is None:
+            object.__setattr__(self, "lengths", np.full(n, T, dtype=int))
+        if self.terminated is None:
+            object.__setattr__(self, "terminated", np.zeros(n, dtype=bool))
 
     @property
     def returns(self) -> np.ndarray:
-        """Σ_k r_k per run (undiscounted, as in the paper's tables), shape (n,)."""
+        """Σ_k r_k per run (undiscounted, as in the paper's tables) up to and including the terminal
+        step, shape (n,)."""
         return self.rewards.sum(axis=1)
 
     @property
@@ -47,7 +74,9 @@ class Trajectories:
     @property
     def input_total_variation(self) -> np.ndarray:
         """Input chattering as an actuator feels it: Σ_k |u_{k+1} − u_k| / duration per run and action
-        dimension (units of u per second), shape (n, n_u)."""
+        dimension (units of u per second), over the live steps of each run, shape (n, n_u)."""
+        if self.terminated.any():
+            return _live_total_variation(self.actions, self.lengths, self.ts)
         return input_total_variation(self.actions, self.ts)
 
     def scaled_input_tv(self, span) -> float:
@@ -57,8 +86,31 @@ class Trajectories:
 
     @property
     def input_switches(self) -> np.ndarray:
-        """Steps at which the input changes (in any dimension), per run, shape (n,)."""
+        """Steps at which the input changes (in any dimension), per run, shape (n,) (after a run's end
+        the action is held: no switch)."""
+        if self.terminated.any():
+            return _live_switches(self.actions, self.lengths)
         return input_switches(self.actions)
+
+
+def _live_steps(actions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Per run, which of the T - 1 action differences lie between two live steps, shape (n, T - 1)."""
+    k = np.arange(actions.shape[1] - 1)
+    return k[None, :] + 1 < lengths[:, None]
+
+
+def _live_total_variation(actions: np.ndarray, lengths: np.ndarray, ts: float) -> np.ndarray:
+    """:func:`input_total_variation` over each run's live steps, divided by its live duration (0 for a
+    run without a step)."""
+    diffs = np.where(_live_steps(actions, lengths)[:, :, None], np.abs(np.diff(actions, axis=1)), 0.0)
+    duration = np.maximum(lengths, 1)[:, None] * ts
+    return diffs.sum(axis=1) / duration
+
+
+def _live_switches(actions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """:func:`input_switches` over each run's live steps."""
+    changes = (np.diff(actions, axis=1) != 0).any(axis=2) & _live_steps(actions, lengths)
+    return changes.sum(axis=1)
 
 
 def input_total_variation(actions: np.ndarray, ts: float) -> np.ndarray:
@@ -113,6 +165,7 @@ def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, hori
     Returns
     -------
     Trajectories
+        With a terminal set, each run stops at the first terminal state (see the module docstring).
     """
     X = plant.check_states(X0, "X0")
     T = check_positive_int(steps, "steps") if steps is not None else horizon_steps(plant, horizon)
@@ -121,6 +174,8 @@ def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, hori
     actions = np.empty((n, T, plant.n_actions))
     rewards = np.empty((n, T))
     states[:, 0] = X
+    if plant.terminal_function is not None:
+        return _simulate_episodes(plant, policy, X, T, states, actions, rewards)
     U_prev = None
     for k in range(T):
         U = np.asarray(policy.act_after(X, U_prev), dtype=float).reshape(n, plant.n_actions)
@@ -132,8 +187,57 @@ def simulate(plant: Plant, policy: Policy, X0, *, steps: int | None = None, hori
     return Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts)
 
 
+def _simulate_episodes(plant: Plant, policy: Policy, X: np.ndarray, T: int, states, actions, rewards) -> Trajectories:
+    """:func:`simulate` for a plant with a terminal set: the policy and the plant see the live rows only."""
+    n = X.shape[0]
+    done = plant.is_terminal_unchecked(X)
+    lengths = np.zeros(n, dtype=int)
+    # a run that starts terminal never acts: no action to hold
+    U_prev = np.full((n, plant.n_actions), np.nan)
+    for k in range(T):
+        live = np.flatnonzero(~done)
+        if live.size == 0:
+            states[:, k + 1:] = states[:, k:k + 1]
+            rewards[:, k:] = 0.0
+            actions[:, k:] = U_prev[:, None, :]
+            break
+        Xl = X[live]
+        # U_prev is None at a run's first step, as in the unbounded loop (every live run starts at k = 0)
+        U = np.asarray(policy.act_after(Xl, None if k == 0 else U_prev[live]), dtype=float).reshape(live.size, plant.n_actions)
+        Xn = plant.step_unchecked(Xl, U)
+        rewards[:, k] = 0.0
+        rewards[live, k] = plant.reward_unchecked(Xl, U, Xn)
+        U_prev[live] = U
+        X = X.copy()
+        X[live] = Xn
+        actions[:, k] = U_prev
+        states[:, k + 1] = X
+        lengths[live] += 1
+        done[live] = plant.is_terminal_unchecked(Xn)
+    return Trajectories(states=states, actions=actions, rewards=rewards, ts=plant.ts, lengths=lengths,
+                        terminated=done)
+
+
 def sample_initial_states(plant: Plant, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` states drawn uniformly over the plant's domain with a seeded generator, shape (n, n_x)."""
+    """``n`` states drawn uniformly over the plant's domain with a seeded generator, shape (n, n_x).
+
+    For a plant with a terminal set, terminal draws are replaced by further draws of the same generator
+    (an episode starting there would have ended), so the states are uniform over the non-terminal part;
+    a plant without one gets exactly the draws it got before.
+    """
     n = check_positive_int(n, "n")
     rng = np.random.default_rng(seed)
-    return plant.state_lower + rng.random((n, plant.n_states)) * plant.span
+    X = plant.state_lower + rng.random((n, plant.n_states)) * plant.span
+    if plant.terminal_function is None:
+        return X
+    for _ in range(_MAX_REDRAWS):
+        bad = np.flatnonzero(plant.is_terminal_unchecked(X))
+        if bad.size == 0:
+            return X
+        X[bad] = plant.state_lower + rng.random((bad.size, plant.n_states)) * plant.span
+    raise ValueError(f"plant {plant.name!r}: after {_MAX_REDRAWS} redraws {bad.size} of {n} initial states are still "
+                     "terminal; is almost all of the domain in the terminal set?")
+
+
+#: rounds of redrawing terminal initial states before giving up
+_MAX_REDRAWS = 100

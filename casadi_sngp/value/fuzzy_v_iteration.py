@@ -2,6 +2,12 @@
 
 The plant supplies every transition and reward once (``Plant.step_all`` / ``reward_all`` on the grid
 states); the solvers then only work on those arrays and the grid's basis.
+
+A plant with a terminal set (``make_plant(terminal=...)``) is absorbing there: :func:`grid_transitions`
+gives a terminal grid state reward 0 and no successor (θ stays 0 there, V̂ = 0 on the set) and a
+transition into the set no successor either (its Q-value is the reward of that step alone), so both
+solvers compute Q(s, u) = r + γ (1 − terminal(f(s, u))) θᵀφ(f(s, u)) unchanged. A plant without one
+gets exactly the arrays, and θ, it got before.
 """
 
 from __future__ import annotations
@@ -40,13 +46,18 @@ class GridTransitions:
     """
 
     grid: Grid
-    #: rewards r(s^i, u^j), shape (N, M)
+    #: rewards r(s^i, u^j), shape (N, M); 0 from a terminal grid state
     rewards: np.ndarray
     #: next states f(s^i, u^j), shape (N, M, n_x)
     next_states: np.ndarray
-    #: φ(f(s^i, u^j)) for each action j, each a CSR (N, N) matrix
+    #: φ(f(s^i, u^j)) for each action j, each a CSR (N, N) matrix; a zero row where s^i or f(s^i, u^j)
+    #: is terminal (absorbing: nothing beyond the step)
     phi_next: list[sp.csr_matrix]
     seconds: float
+    #: which grid states are terminal, shape (N,); None for a plant without a terminal set
+    terminal: np.ndarray | None = None
+    #: which next states f(s^i, u^j) are terminal, shape (N, M); None without a terminal set
+    next_terminal: np.ndarray | None = None
 
     def q_values(self, theta: np.ndarray, gamma: float) -> np.ndarray:
         """The Q-values of a value function on the grid.
@@ -90,7 +101,24 @@ def grid_transitions(plant: Plant, grid: Grid) -> GridTransitions:
     Xn = plant.step_all_unchecked(S, plant.actions)
     R = plant.reward_all_unchecked(S, plant.actions, Xn)
     phi = [grid.basis(Xn[:, j, :]) for j in range(Xn.shape[1])]
-    return GridTransitions(grid=grid, rewards=R, next_states=Xn, phi_next=phi, seconds=time.perf_counter() - t0)
+    terminal = next_terminal = None
+    if plant.terminal_function is not None:
+        N, M = R.shape
+        terminal = plant.is_terminal_unchecked(S)
+        next_terminal = plant.is_terminal_unchecked(Xn.reshape(N * M, -1)).reshape(N, M)
+        # absorbing: from a terminal state no reward and no successor (θ stays 0 there); into one, the
+        # step's reward and no γ V̂ beyond it
+        R = np.where(terminal[:, None], 0.0, R)
+        phi = [_zero_rows(phi[j], terminal | next_terminal[:, j]) for j in range(M)]
+    return GridTransitions(grid=grid, rewards=R, next_states=Xn, phi_next=phi, seconds=time.perf_counter() - t0,
+                           terminal=terminal, next_terminal=next_terminal)
+
+
+def _zero_rows(phi: sp.csr_matrix, rows: np.ndarray) -> sp.csr_matrix:
+    """``phi`` with the given rows (a boolean mask) emptied."""
+    out = (sp.diags((~rows).astype(float)) @ phi).tocsr()
+    out.eliminate_zeros()
+    return out
 
 
 def _check_finite_transitions(plant: Plant, tr: GridTransitions) -> None:

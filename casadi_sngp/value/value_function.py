@@ -130,6 +130,9 @@ class ValueFunction:
     def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
         """The Bellman right-hand side RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)).
 
+        For a plant with a terminal set (absorbing), RHS(x, u) = r + γ (1 − terminal(f(x, u))) V̂(f(x, u)),
+        and 0 from a terminal x, as fuzzy V-iteration computes its Q-values.
+
         Parameters
         ----------
         plant : Plant
@@ -173,7 +176,15 @@ class ValueFunction:
         """
         Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
         n, M = Xn.shape[:2]
-        return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
+        if plant.terminal_function is None:
+            return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
+        # absorbing terminal set: no γ V̂ after a terminal next state, nothing at all from a terminal state
+        # (fuzzy V-iteration's Q-values); non-terminal rows are the sum above, to the bit
+        flat = Xn.reshape(n * M, -1)
+        v = np.where(plant.is_terminal_unchecked(flat).reshape(n, M), 0.0, self(flat).reshape(n, M))
+        out = plant.reward_all_unchecked(X, actions, Xn) + self.gamma * v
+        out[plant.is_terminal_unchecked(X)] = 0.0
+        return out
 
     @property
     def theta_grid(self) -> np.ndarray:
