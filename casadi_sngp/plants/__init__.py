@@ -7,6 +7,7 @@ other layer."""
 
 from .._checks import did_you_mean
 from .compiled import CompiledFunctions, JitSettings
+from .gym_classic import gym_acrobot, gym_cartpole, gym_mountaincar
 from .gym_pendulum import GymPendulumParams, gym_pendulum
 from .magman import MagmanParams, magman
 from .pendulum import PendulumParams, pendulum
@@ -25,12 +26,18 @@ __all__ = [
     "MagmanParams",
     "gym_pendulum",
     "GymPendulumParams",
+    "gym_mountaincar",
+    "gym_acrobot",
+    "gym_cartpole",
     "get_plant",
     "PLANTS",
 ]
 
-#: the built-in plants by name; "gym-pendulum" is Gymnasium's Pendulum-v1, an external benchmark, not one of the paper's
-PLANTS = {"pendulum": pendulum, "magman": magman, "gym-pendulum": gym_pendulum}
+#: the built-in plants by name; "gym-pendulum" is Gymnasium's Pendulum-v1, an external benchmark, not one of the
+#: paper's, as are "gym-mountaincar", "gym-acrobot" and "gym-cartpole" (MountainCar-v0, Acrobot-v1, CartPole-v1,
+#: episodic: each has its terminal set, :mod:`casadi_sngp.plants.gym_classic`)
+PLANTS = {"pendulum": pendulum, "magman": magman, "gym-pendulum": gym_pendulum,
+          "gym-mountaincar": gym_mountaincar, "gym-acrobot": gym_acrobot, "gym-cartpole": gym_cartpole}
 
 
 def get_plant(name: str, **overrides) -> Plant:
@@ -39,7 +46,8 @@ def get_plant(name: str, **overrides) -> Plant:
     Parameters
     ----------
     name : str
-        A key of :data:`PLANTS`: "pendulum", "magman" or "gym-pendulum".
+        A key of :data:`PLANTS`: "pendulum", "magman", "gym-pendulum", "gym-mountaincar", "gym-acrobot"
+        or "gym-cartpole".
     **overrides
         Fields of the plant's parameter class (e.g. ``max_current=0.5`` for "magman").
 

@@ -41,20 +41,28 @@ any u between the action bounds (MountainCar: the push scales the force, ``u * f
 
 **Termination.** Each task ends when the state reached is in a terminal set: MountainCar at position
 ≥ goal_position and velocity ≥ goal_velocity; Acrobot when the free end is above the bar,
-−cos θ1 − cos(θ1 + θ2) > goal_height; CartPole when |x| > x_threshold or |θ| > theta_threshold.
-:func:`mountaincar_terminal`, :func:`acrobot_terminal` and :func:`cartpole_terminal` (or
-:func:`gym_terminal` for any of the three) build that predicate as a ``casadi.Function`` x -> 1.0 or
-0.0. The :class:`Plant` has no terminal set yet, so **termination is not yet honoured by the
-pipeline (issue #24)**: V-iteration, simulation, the policies, the C controller and
-:mod:`casadi_sngp.envs` treat these plants as never ending, which is why they are not in
-:data:`casadi_sngp.plants.PLANTS`; import them from this module.
+−cos θ1 − cos(θ1 + θ2) > goal_height; CartPole when |x| > x_threshold or |θ| > theta_threshold. Each
+plant is built with that set (``make_plant(terminal=...)``, ``plant.terminal_function``), absorbing:
+V-iteration, the Bellman right-hand side, simulation, the C controller and :mod:`casadi_sngp.envs`
+end the episode there (see :mod:`casadi_sngp.plants.plant`); Gymnasium's TimeLimit is the plant's
+``horizon`` (the truncation). :func:`mountaincar_terminal`, :func:`acrobot_terminal` and
+:func:`cartpole_terminal` (or :func:`gym_terminal` for any of the three) build the same predicate as
+a ``casadi.Function`` x -> 1.0 or 0.0 from a plant's parameters. The three are in
+:data:`casadi_sngp.plants.PLANTS` as "gym-mountaincar", "gym-acrobot" and "gym-cartpole".
+
+**Pipeline defaults** (``plant.defaults``): MountainCar γ = 0.99 (Gymnasium's −1 per step over up to
+200 steps: a discount horizon of 100 steps), a 101 × 101 grid (cells of 0.018 in position and 0.0014
+in velocity, the push's whole effect per step being 0.001 plus gravity's 0.0025), ε = 1e-6 and the
+200-step horizon. Acrobot and CartPole are four-state plants: their defaults (γ = 0.99, an 11⁴ grid,
+ε = 1e-6, the 500-step horizon) make a quick run possible and are not tuned (a dense 4-D grid is
+coarse; issue #24's value-function work is the lever there).
 
 **Reward.** Gymnasium's on every step it defines, i.e. from a non-terminal state: MountainCar −1;
 Acrobot −1, and 0 on the step that reaches the terminal set; CartPole +1, the step on which the pole
 falls included. A step *from* a terminal state, after the episode has ended (Gymnasium still computes
 one: its MountainCar gives −1, its Acrobot −1 or 0, its CartPole 0 with a warning to reset), earns 0 here: the absorbing
-convention of issue #24 ("no reward after it"), which also lets value iteration see the goal before
-the terminal set is wired in.
+convention of issue #24 ("no reward after it"), and what the absorbing terminal set gives anyway (the pipeline
+never takes a step from a terminal state).
 """
 
 from __future__ import annotations
@@ -168,8 +176,7 @@ def gym_mountaincar(*, actions=None, **overrides) -> Plant:
     Returns
     -------
     Plant
-        Named "gym-mountaincar"; its terminal set is :func:`mountaincar_terminal` (not yet honoured by
-        the pipeline, issue #24).
+        Named "gym-mountaincar", with its terminal set (:func:`mountaincar_terminal`).
 
     >>> gym_mountaincar()  # doctest: +ELLIPSIS
     Plant('gym-mountaincar', ...)
@@ -202,15 +209,16 @@ def gym_mountaincar(*, actions=None, **overrides) -> Plant:
         boundary=("stop", "clip"),
         stop_velocity={0: 1},
         params=asdict(p),
-        # horizon: Gymnasium's 200-step TimeLimit (ts = 1 step)
-        defaults={"horizon": 200.0},
+        # gamma, grid, epsilon: see the module docstring; horizon: Gymnasium's 200-step TimeLimit (ts = 1 step)
+        defaults={"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0},
+        terminal=lambda x: _flag(_mountaincar_done(p, x)),
     )
 
 
 def mountaincar_terminal(plant: Plant) -> ca.Function:
     """MountainCar's terminal set, position ≥ goal_position and velocity ≥ goal_velocity.
 
-    Not yet honoured by the pipeline (issue #24).
+    The same predicate as the plant's own ``terminal_function``.
 
     Parameters
     ----------
@@ -272,8 +280,8 @@ def gym_acrobot(*, actions=None, **overrides) -> Plant:
     Returns
     -------
     Plant
-        Named "gym-acrobot", with its ODE (one RK4 step per period); its terminal set is
-        :func:`acrobot_terminal` (not yet honoured by the pipeline, issue #24).
+        Named "gym-acrobot", with its ODE (one RK4 step per period) and its terminal set
+        (:func:`acrobot_terminal`).
 
     >>> gym_acrobot()  # doctest: +ELLIPSIS
     Plant('gym-acrobot', ...)
@@ -299,15 +307,16 @@ def gym_acrobot(*, actions=None, **overrides) -> Plant:
         reward=reward,
         boundary=("wrap", "wrap", "clip", "clip"),
         params=asdict(p),
-        # horizon: Gymnasium's 500-step TimeLimit
-        defaults={"horizon": 500 * p.dt},
+        # untuned defaults of a four-state plant (module docstring); horizon: Gymnasium's 500-step TimeLimit
+        defaults={"gamma": 0.99, "grid": (11, 11, 11, 11), "epsilon": 1e-6, "horizon": 500 * p.dt},
+        terminal=lambda x: _flag(_acrobot_done(p, x)),
     )
 
 
 def acrobot_terminal(plant: Plant) -> ca.Function:
     """Acrobot's terminal set, the free end above the bar: −cos θ1 − cos(θ1 + θ2) > goal_height.
 
-    Not yet honoured by the pipeline (issue #24).
+    The same predicate as the plant's own ``terminal_function``.
 
     Parameters
     ----------
@@ -345,8 +354,7 @@ def gym_cartpole(*, actions=None, **overrides) -> Plant:
     Returns
     -------
     Plant
-        Named "gym-cartpole"; its terminal set is :func:`cartpole_terminal` (not yet honoured by the
-        pipeline, issue #24).
+        Named "gym-cartpole", with its terminal set (:func:`cartpole_terminal`).
 
     >>> gym_cartpole()  # doctest: +ELLIPSIS
     Plant('gym-cartpole', ...)
@@ -392,15 +400,16 @@ def gym_cartpole(*, actions=None, **overrides) -> Plant:
         reward=reward,
         boundary=("clip",) * 4,
         params=asdict(p),
-        # horizon: Gymnasium's 500-step TimeLimit
-        defaults={"horizon": 500 * p.tau},
+        # untuned defaults of a four-state plant (module docstring); horizon: Gymnasium's 500-step TimeLimit
+        defaults={"gamma": 0.99, "grid": (11, 11, 11, 11), "epsilon": 1e-6, "horizon": 500 * p.tau},
+        terminal=lambda x: _flag(_cartpole_done(p, x)),
     )
 
 
 def cartpole_terminal(plant: Plant) -> ca.Function:
     """CartPole's terminal set: |x| > x_threshold or |θ| > theta_threshold.
 
-    Not yet honoured by the pipeline (issue #24).
+    The same predicate as the plant's own ``terminal_function``.
 
     Parameters
     ----------
@@ -428,7 +437,7 @@ def gym_terminal(plant: Plant) -> ca.Function:
     """The terminal predicate of a plant made by :func:`gym_mountaincar`, :func:`gym_acrobot` or
     :func:`gym_cartpole`, chosen by its name.
 
-    Not yet honoured by the pipeline (issue #24).
+    The same predicate as the plant's own ``terminal_function``.
 
     Parameters
     ----------
