@@ -149,9 +149,11 @@ def test_terminal_predicates_on_a_batch():
     edge = 12 * 2 * math.pi / 360
     assert _terminal_flags(cartpole_terminal(cp), np.array([[2.4, 0, edge, 0], [2.41, 0, 0, 0],
                                                            [0, 0, -edge - 1e-12, 0]])).tolist() == [0.0, 1.0, 1.0]
-    # gym_terminal picks the plant's own
+    # gym_terminal picks the plant's own, which is the plant's terminal set
     for plant in (mc, ac, cp):
         assert gym_terminal(plant).name_in() == ["x"] and gym_terminal(plant).size1_in(0) == plant.n_states
+        X = rng.uniform(plant.state_lower, plant.state_upper, size=(400, plant.n_states))
+        np.testing.assert_array_equal(plant.is_terminal(X), _terminal_flags(gym_terminal(plant), X) == 1.0)
 
 
 def test_plant_settings_and_action_mapping():
@@ -170,9 +172,11 @@ def test_plant_settings_and_action_mapping():
     assert [round(p.defaults["horizon"] / p.ts) for p in (mc, ac, cp)] == [200, 500, 500]
     assert gym_cartpole(x_dot_max=3.0).state_upper[1] == 3.0
     assert gym_acrobot(dt=0.05).ts == 0.05
-    # the plants are importable from their module only: the pipeline would ignore their termination
-    assert not {"gym-mountaincar", "gym-acrobot", "gym-cartpole"} & set(PLANTS)
-    assert all(isinstance(p, Plant) for p in (mc, ac, cp))
+    # registered built-ins, each with its terminal set and V-iteration defaults
+    assert {PLANTS[n] for n in ("gym-mountaincar", "gym-acrobot", "gym-cartpole")} == {gym_mountaincar, gym_acrobot, gym_cartpole}
+    assert all(isinstance(p, Plant) and p.terminal_function is not None for p in (mc, ac, cp))
+    assert mc.defaults == {"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0}
+    assert ac.defaults["grid"] == cp.defaults["grid"] == (11, 11, 11, 11)
 
 
 def test_bad_arguments_are_one_line_errors():
@@ -239,6 +243,8 @@ def test_plant_matches_gymnasium_state_for_state(env_id):
             x_next = plant.step(x, u)
             assert _state_diff(x_next[0], after, angles).max() <= TOL, (seed, k, x, x_next, after)
             assert float(terminal(x_next[0])) == float(terminated), (seed, k, x_next)
+            # the plant's own terminal set, the one the pipeline honours, is Gymnasium's termination
+            assert bool(plant.is_terminal(x_next)[0]) == terminated, (seed, k, x_next)
             ours = plant.reward(x, u, x_next)[0]
             if float(terminal(x[0])):
                 # a step from a terminal state (Gymnasium: undefined, asks for a reset) earns 0 here

@@ -5,7 +5,11 @@
     int csngp_controller(const double *x, double *u);   /* state in, action out (physical units) */
 
 which returns 0 and writes the action to ``u``, or returns 1 and leaves ``u`` untouched when a state
-component is not finite. With a run-time input-rate penalty λ > 0 (``rate_penalty``,
+component is not finite. For a plant with a terminal set (``make_plant(terminal=...)``) it returns 2
+and leaves ``u`` untouched when the given state is terminal: the episode has ended, there is no action
+(codes: 0 ok, 1 bad input, 2 terminal state; 1 keeps the meaning it had before terminal sets, so a
+caller written for it needs no change). A Hybrid's Baseline then scores r + γ (1 − terminal(f)) V̂(f),
+as :meth:`~casadi_sngp.value.ValueFunction.rhs` does. With a run-time input-rate penalty λ > 0 (``rate_penalty``,
 :mod:`casadi_sngp.policy.rate_penalty`) it takes the previous action as well::
 
     int csngp_controller(const double *x, const double *u_prev, double *u);
@@ -274,11 +278,15 @@ def generate_controller(
     functions = {"transition": plant.transition}
     if hybrid:
         functions["reward"] = plant.reward_function
+    terminal = plant.terminal_function is not None
+    if terminal:
+        functions["terminal"] = plant.terminal_function
     casadi_code, entries = _casadi_code(functions)
     sizes = _work_sizes("transition", entries["transition"])
-    # the reward's placeholders sit in code the preprocessor drops when the policy is not a Hybrid
-    sizes.update(_work_sizes("reward", entries["reward"]) if hybrid else
-                 {f"reward_sz_{k}": 1 for k in ("arg", "res", "iw", "w")})
+    # the reward's (terminal's) placeholders sit in code the preprocessor drops when the policy is not
+    # a Hybrid (the plant has no terminal set)
+    for name, used in (("reward", hybrid), ("terminal", terminal)):
+        sizes.update(_work_sizes(name, entries[name]) if used else {f"{name}_sz_{k}": 1 for k in ("arg", "res", "iw", "w")})
     declaration = DECLARATION_RATE if rated else DECLARATION
     norm_text = "||(u - u_prev)/span||_1" if rate_norm == "l1" else "||(u - u_prev)/span||^2"
     rate_note = (f" With the input-rate penalty {c_literal(rate_penalty)} * {norm_text} against"
@@ -287,13 +295,15 @@ def generate_controller(
     names = {"kind": kind, "plant": _comment(plant.name), "nx": plant.n_states, "nu": plant.n_actions,
              "state_names": _comment(", ".join(plant.state_names)),
              "action_names": _comment(", ".join(plant.action_names)),
-             "declaration": declaration, "signature": declaration[:-1], "rate_note": rate_note}
+             "declaration": declaration, "signature": declaration[:-1], "rate_note": rate_note,
+             "terminal_note": ", or 2 (u untouched)\n * for a terminal state (the episode has ended)" if terminal else ""}
     source = template("controller.c.in").substitute(
         names,
         m=actions.shape[0],
         hybrid=int(hybrid),
         next_state=int(proxy.inputs == "next_state"),
         rated=int(rated),
+        terminal=int(terminal),
         casadi_code=casadi_code,
         proxy_code=to_c(proxy.expression, name=_PREFIX + "proxy", static=True),
         actions=_array(actions),

@@ -24,7 +24,8 @@ class PlantEnv(gym.Env):
 
     Observation: the state as float64, in a Box over the plant's domain. Action: a Box over the action
     bounds (any action inside them, not only the plant's discrete set; outside them ``step`` raises
-    ``ValueError`` as ``Plant.step`` does). Reward: ``plant.reward(x, u, x')``. Never terminates;
+    ``ValueError`` as ``Plant.step`` does). Reward: ``plant.reward(x, u, x')``. Terminates when the state
+    reached is in the plant's terminal set (``plant.is_terminal``; never for a plant without one);
     truncates after ``max_steps`` steps (default: the plant's evaluation horizon
     ``plant.defaults["horizon"] / plant.ts``, the episode length of our evaluations). ``reset`` draws the
     state uniformly over the domain from the seeded ``np_random``, or starts at ``options["state"]``.
@@ -92,8 +93,8 @@ class PlantEnv(gym.Env):
         Returns
         -------
         tuple
-            (observation, reward, terminated, truncated, info): the next state, r(x, u, x'), False,
-            whether ``max_steps`` steps have been taken, and an empty dict.
+            (observation, reward, terminated, truncated, info): the next state, r(x, u, x'), whether
+            the next state is terminal, whether ``max_steps`` steps have been taken, and an empty dict.
         """
         if self._state is None:
             raise RuntimeError("call reset() before step()")
@@ -103,7 +104,8 @@ class PlantEnv(gym.Env):
         reward = float(self.plant.reward_unchecked(x, u, xn)[0])
         self._state = xn[0]
         self._t += 1
-        return self._state.copy(), reward, False, self._t >= self.max_steps, {}
+        terminated = bool(self.plant.is_terminal_unchecked(xn)[0])
+        return self._state.copy(), reward, terminated, self._t >= self.max_steps, {}
 
 
 def pendulum_env(*, max_steps: int | None = None, **overrides) -> PlantEnv:
