@@ -280,7 +280,7 @@ class Plant:
         numpy.ndarray of bool
             Shape (n,); all False for a plant without a terminal set.
         """
-        if self.terminal_function is None:
+        if self.terminal_function is None or X.shape[0] == 0:
             return np.zeros(X.shape[0], dtype=bool)
         return self._evaluate(self.terminal_function, 1, X).reshape(X.shape[0]) > 0.5
 
