@@ -165,7 +165,10 @@ def test_get_plant_by_name_with_a_hint():
     assert get_plant("magman", max_current=0.5).action_upper.tolist() == [0.5, 0.5]
     with pytest.raises(ValueError, match="unknown benchmark 'pendullum'; did you mean 'pendulum'"):
         get_plant("pendullum")
-    with pytest.raises(ValueError, match="unknown benchmark 'cartpole'; known: gym-pendulum, magman, pendulum"):
+    with pytest.raises(ValueError, match="unknown benchmark 'segway'; known: gym-acrobot, gym-cartpole, "
+                                         "gym-mountaincar, gym-pendulum, magman, pendulum"):
+        get_plant("segway")
+    with pytest.raises(ValueError, match="unknown benchmark 'cartpole'; did you mean 'gym-cartpole'"):
         get_plant("cartpole")
 
 
