@@ -64,8 +64,9 @@ FITNESS_DEFAULTS: dict[str, dict[str, Any]] = {name: {"genes": 8, "max_iteration
 SNGP_ALIASES = {"iterations": "max_iterations"}
 _SNGP_FIELDS = tuple(f.name for f in dataclasses.fields(SNGPConfig))
 #: settings that say how and where a run executes, not what it computes: two runs that differ only in
-#: these have the same results (``quick`` only sets budgets, which are compared themselves)
-EXECUTION_SETTINGS = ("jobs", "backend", "scheduler", "out", "progress", "resume", "overwrite", "quick")
+#: these have the same results (``quick`` only sets budgets, which are compared themselves; ``figure_pairs``
+#: only chooses what the figures show)
+EXECUTION_SETTINGS = ("jobs", "backend", "scheduler", "out", "progress", "resume", "overwrite", "quick", "figure_pairs")
 
 
 @dataclass(frozen=True)
@@ -289,8 +290,17 @@ class ReproduceConfig:
     fit_coarse: int = setting(0, "with --fit-actions grid: points per action dimension of a coarse subgrid (through "
                               "the corners) that every training state is also fitted on (0: none)",
                               parse=nonnegative_int, group="advanced")
+    #: presentation only, like ``out``: which state pairs the figures of a plant with more than two
+    #: states show (casadi_sngp.experiment.figures.figure_pairs: by default each position with its velocity)
+    figure_pairs: tuple | None = setting(None, "the pairs of state indices the figures show, one panel each, the other "
+                                         "states at the goal, e.g. 0,2;1,3 (default: each position with its velocity, "
+                                         "else 0,1;2,3;...)", parse=str, metavar="I,J;K,L", group="advanced")
 
     def _check_fit(self) -> None:
+        if self.figure_pairs is not None:
+            from .figures import check_figure_pairs
+
+            object.__setattr__(self, "figure_pairs", check_figure_pairs(self.figure_pairs))
         check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")
         for name in ("fit_top", "fit_others", "fit_coarse"):
             check_positive_int(getattr(self, name), name, minimum=0)

@@ -172,12 +172,17 @@ def _figures(run, best, out: Path) -> None:
     if results.ceiling is not None:
         shown["optimal control (ceiling)"] = np.asarray(results.ceiling.evaluation.pr)
     _save(figures.plot_pr(shown, f"{plant.name}: $P_r$ per simulation, best proxy"), out / "fig_pr.png")
-    _save(figures.plot_coverage(plant, run.training_set.states, best.fitted, f"{plant.name}: coverage {best.coverage:.1%}"),
-          out / "fig_coverage.png")
+    # more than two states: one panel per pair of states (figures.figure_pairs), slices through the goal
+    pairs = getattr(run.config, "figure_pairs", None)
+    _save(figures.plot_coverage(plant, run.training_set.states, best.fitted, f"{plant.name}: coverage {best.coverage:.1%}",
+                                pairs=pairs), out / "fig_coverage.png")
     if run.showcase:
-        _save(figures.plot_value_trajectory(plant, run.value_function, run.showcase["Baseline"].states[0]),
+        _save(figures.plot_value_trajectory(plant, run.value_function, run.showcase["Baseline"].states[0], pairs=pairs),
               out / "fig_value_trajectory.png")
-        _save(figures.plot_time_response(plant, run.showcase, 0, plant.goal[0]), out / "fig_time_response.png")
+        if plant.n_states > 2:
+            _save(figures.plot_time_response(plant, run.showcase, None, pairs=pairs), out / "fig_time_response.png")
+        else:
+            _save(figures.plot_time_response(plant, run.showcase, 0, plant.goal[0]), out / "fig_time_response.png")
 
 
 def _save(fig, path: Path) -> None:
