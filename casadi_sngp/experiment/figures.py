@@ -114,7 +114,7 @@ def figure_pairs(plant, pairs=None) -> tuple[tuple[int, int], ...]:
 def check_figure_pairs(pairs, n_states: int | None = None) -> tuple[tuple[int, int], ...]:
     """``pairs`` (a sequence of index pairs, or text ``"0,1;2,3"``) as a tuple of distinct-index pairs;
     a one-line ``ValueError`` otherwise (indices below ``n_states`` when it is given)."""
-    text = pairs
+    text = pairs if isinstance(pairs, str) else _pairs_text(pairs)
     if isinstance(pairs, str):
         try:
             pairs = [tuple(int(v) for v in part.split(",")) for part in pairs.split(";") if part.strip()]
@@ -130,6 +130,14 @@ def check_figure_pairs(pairs, n_states: int | None = None) -> tuple[tuple[int, i
     if n_states is not None and any(max(pair) >= n_states for pair in out):
         raise ValueError(f"figure_pairs {text!r}: the plant has {n_states} states (indices 0 to {n_states - 1})")
     return out
+
+
+def _pairs_text(pairs) -> str:
+    """Pairs as ``--figure-pairs`` writes them ("0,1;2,3"), for messages; repr when they are no pairs."""
+    try:
+        return ";".join(",".join(str(v) for v in pair) for pair in pairs)
+    except TypeError:
+        return repr(pairs)
 
 
 def _velocity_links(plant) -> dict[int, int]:

@@ -361,6 +361,10 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     """The pipeline of :func:`design` / :func:`reproduce` on ``plant`` under the validated ``cfg``."""
     if cfg.benchmark != plant.name:
         raise ValueError(f"the configuration is for plant {cfg.benchmark!r}, not {plant.name!r}")
+    if cfg.figure_pairs is not None:  # the figures' state pairs must be the plant's states, before any work
+        from .figures import check_figure_pairs
+
+        check_figure_pairs(cfg.figure_pairs, plant.n_states)
     # every check before any work: the output directory, another run's results in it, the memory the
     # counts need, the backend (connecting to a Dask scheduler is part of the check)
     if cfg.out is not None:
