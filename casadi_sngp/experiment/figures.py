@@ -112,8 +112,21 @@ def figure_pairs(plant, pairs=None) -> tuple[tuple[int, int], ...]:
 
 
 def check_figure_pairs(pairs, n_states: int | None = None) -> tuple[tuple[int, int], ...]:
-    """``pairs`` (a sequence of index pairs, or text ``"0,1;2,3"``) as a tuple of distinct-index pairs;
-    a one-line ``ValueError`` otherwise (indices below ``n_states`` when it is given)."""
+    """Figure pairs checked and normalised (``--figure-pairs``, ``ReproduceConfig.figure_pairs``).
+
+    Parameters
+    ----------
+    pairs : sequence of (int, int) or str
+        Index pairs, or their text ``"0,1;2,3"``.
+    n_states : int, optional
+        The plant's number of states: every index must be below it.
+
+    Returns
+    -------
+    tuple of (int, int)
+        The pairs; a one-line ``ValueError`` when they are not pairs of two distinct indices >= 0 (below
+        ``n_states``).
+    """
     text = pairs if isinstance(pairs, str) else _pairs_text(pairs)
     if isinstance(pairs, str):
         try:
