@@ -255,7 +255,7 @@ def plot_coverage(plant, states: np.ndarray, fitted: np.ndarray, title: str = ""
         on = _slice_mask(plant, states, (i, j))
         f, nf = on & fitted, on & ~fitted
         share = f"{f.sum() / on.sum():.1%}" if on.any() else "—"
-        ax.scatter(states[f, i], states[f, j], s=10, marker="o", c="tab:green", label=f"fitted ({share} of the slice)")
+        ax.scatter(states[f, i], states[f, j], s=10, marker="o", c="tab:green", label="fitted")
         ax.scatter(states[nf, i], states[nf, j], s=22, marker="x", c="tab:red", label="not fitted")
         ax.plot(plant.goal[i], plant.goal[j], "k*", ms=12, label="goal")
         # the whole domain with a margin, so that states on its edges are drawn whole
@@ -265,8 +265,9 @@ def plot_coverage(plant, states: np.ndarray, fitted: np.ndarray, title: str = ""
         ax.set_xlabel(plant.state_names[i])
         ax.set_ylabel(plant.state_names[j])
         ax.xaxis.set_major_locator(MaxNLocator(6))  # a grid of panels: labels that do not run together
-        ax.set_title(_slice_note(plant, (i, j)), fontsize=9)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.set_title(f"{_slice_note(plant, (i, j))}: {share} fitted", fontsize=9)
+        if k == 0:  # one legend for every panel, below them, so that it hides no state
+            fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize=8)
     fig.suptitle(title)
     return fig
 
@@ -384,8 +385,11 @@ def plot_time_response(plant, trajectories: dict, state_index: int | None = 0, r
         # the legend carries the input chattering (Σ|Δu| per second, summed over the action dimensions)
         tv = float(np.sum(traj.input_total_variation[0]))
         for k, i in enumerate(shown):
-            axes[k].plot(t, traj.states[0, :, i], color=_COLORS.get(name),
-                         label=f"{name} (input TV {tv:.3g}/s)" if k == 0 else None)
+            ti, xi = t, traj.states[0, :, i]
+            if state_index is None and plant.boundary[i] == "wrap":  # no line across the wrap
+                cut = np.flatnonzero(np.abs(np.diff(xi)) > plant.span[i] / 2) + 1
+                ti, xi = np.insert(ti.astype(float), cut, np.nan), np.insert(xi, cut, np.nan)
+            axes[k].plot(ti, xi, color=_COLORS.get(name), label=f"{name} (input TV {tv:.3g}/s)" if k == 0 else None)
         for j in range(n_u):
             axes[n_s + j].step(t[:-1], traj.actions[0, :, j], where="post", color=_COLORS.get(name), lw=0.9)
     for k, (i, ref) in enumerate(zip(shown, references)):
