@@ -125,6 +125,45 @@ def test_figure_pairs_change_no_result_and_no_checkpoint():
     assert ReproduceConfig.from_dict(data).figure_pairs is None
 
 
+# ------------------------------------------------------------------------------ the stages before the figures
+@pytest.mark.parametrize("factory", [integrator1, chain3, cart4])
+def test_the_value_basis_is_multilinear_in_n_dimensions(factory):
+    plant = factory()
+    grid = fuzzy_v_iteration(plant).grid
+    assert grid.n_dims == plant.n_states and len(grid.points) == np.prod(plant.defaults["grid"])
+
+    def f(X):  # multilinear: reproduced exactly by interpolation on any grid
+        return 1.0 + np.prod(X, axis=1) + X @ np.arange(1.0, plant.n_states + 1)
+
+    X = plant.state_lower + np.random.default_rng(1).random((200, plant.n_states)) * plant.span
+    np.testing.assert_allclose(grid.basis(X) @ f(grid.points), f(X), rtol=0, atol=1e-12)
+
+
+def test_weights_and_search_features_treat_every_state_alike():
+    from casadi_sngp.proxy.evolve import search_features
+    from casadi_sngp.proxy.training import scaled_goal_distance
+
+    plant = make_plant(name="wrapped3", ode=lambda x, u: ca.vertcat(x[1], u[0] - ca.sin(x[2]), x[1]),
+                       state_names=("p", "w", "th"), action_names=("a", "b"),
+                       state_bounds=[(-2, 2), (-4, 4), (-np.pi, np.pi)], action_bounds=[(-1, 1), (0, 2)],
+                       actions=[[-1, 0], [1, 2]], goal=(0, 0, 2.5), ts=0.1, reward=lambda x, u, xn: -ca.sumsqr(xn),
+                       boundary=("clip", "clip", "wrap"))
+    X = np.array([[2.0, 0.0, 0.0], [0.0, -4.0, 0.0], [0.0, 0.0, -1.0], [1.0, 2.0, 0.0]])
+    # each state scaled by its own span; the wrapped one by its distance around the circle
+    X[:, 2] += 2.5  # the first two at the goal's angle, the third 1 rad from it
+    X[3, 2] = -3.0  # 5.5 rad from the goal's 2.5 one way, 2π − 5.5 the other
+    wrapped = (2 * np.pi - 5.5) / (2 * np.pi)
+    np.testing.assert_allclose(scaled_goal_distance(plant, X), [0.5, 0.5, 1.0 / (2 * np.pi),
+                                                                np.sqrt(0.25**2 + 0.25**2 + wrapped**2)])
+    names = [n for n, _ in search_features(plant, "periodic", "state_action")]
+    assert names == ["p", "w", "sin_th", "cos_th", "a", "b"]
+    Z = np.column_stack([X, np.tile([0.5, 1.5], (len(X), 1))])
+    feats = {n: e for n, e in search_features(plant, "periodic", "state_action")}
+    np.testing.assert_allclose(feats["w"].evaluate(Z), X[:, 1] / 4)
+    np.testing.assert_allclose(feats["b"].evaluate(Z), np.full(len(X), 0.5))  # (1.5 - 1) / 1
+    np.testing.assert_allclose(feats["sin_th"].evaluate(Z) ** 2 + feats["cos_th"].evaluate(Z) ** 2, 1.0)
+
+
 # ------------------------------------------------------------------------------ the figures' panels
 def _showcase(plant, steps: int = 8) -> dict:
     rng = np.random.default_rng(3)
@@ -248,6 +287,10 @@ def test_a_one_state_plant_end_to_end(tmp_path):
     run = design(plant, **SMALL, out=str(out))
     _check_run_files(out, plant, run)
     assert main(["export", str(out / "best_proxy.json"), "--to", "c"]) == 0
+    if CC is not None:  # the C controller of a one-state plant (its other checks run on three states)
+        X = np.linspace(-1, 1, 41)[:, None]
+        fn = _compile(out, "hybridgrid", "test_n_states:integrator1", tmp_path)
+        np.testing.assert_array_equal(_c_actions(fn, X, 1), run.policies()["HybridGrid"](X))
 
 
 @pytest.mark.slow
