@@ -96,6 +96,8 @@ def test_default_pairs_put_each_position_with_its_velocity(plant, pairs):
     (";", "two distinct state indices"),
     (((0, -1),), "two distinct state indices"),
     (((0, 1.5),), "two distinct state indices"),
+    (((0, float("inf")),), "index pairs such as"),
+    (((True, 0),), "two distinct state indices"),
     ((0, 1), "index pairs such as"),
 ])
 def test_bad_figure_pairs_are_one_line_errors(text, match):

@@ -136,7 +136,7 @@ def check_figure_pairs(pairs, n_states: int | None = None) -> tuple[tuple[int, i
     try:
         out = tuple((int(a), int(b)) for a, b in pairs)
         exact = all(float(v) == int(v) and not isinstance(v, bool) for pair in pairs for v in pair)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # not pairs, or a NaN or an infinite index
         raise ValueError(f"figure_pairs must be index pairs such as '0,1;2,3'; got {text!r}") from None
     if not out or not exact or any(a == b or a < 0 or b < 0 for a, b in out):
         raise ValueError(f"figure_pairs must be pairs of two distinct state indices >= 0; got {text!r}")
