@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import FileError, read_bounded
+
 __all__ = ["NONFINITE", "MAX_DEPTH", "encode", "dumps", "number", "json_depth", "loads", "read"]
 
 #: the strings that stand for non-finite floats in every file the package writes
@@ -108,13 +110,38 @@ def loads(text, *, where: str, max_bytes: int, max_depth: int = MAX_DEPTH):
 
 
 def read(path, *, max_bytes: int, max_depth: int = MAX_DEPTH):
-    """:func:`loads` of the file at ``path``, its size checked before it is read."""
+    """:func:`loads` of the file at ``path``, read with :func:`casadi_sngp._io.read_bounded`: only a
+    regular file (a symlink only to one; a device or a FIFO is refused by its type without blocking),
+    and never more than ``max_bytes + 1`` bytes, whatever the file's size claims.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    max_bytes : int
+        Most bytes the file may hold: the memory this read takes is bounded by it.
+    max_depth : int, optional
+        Most nesting levels (default :data:`MAX_DEPTH`).
+
+    Returns
+    -------
+    object
+        The parsed JSON data.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file: missing, not a regular file, too large, too deep or not JSON
+        (:class:`casadi_sngp._io.FileError` for the first three).
+    """
     path = Path(path)
     try:
-        size = path.stat().st_size
-        if size > max_bytes:
-            raise ValueError(f"{path}: {size} bytes is more than the {max_bytes} bytes this file may hold")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+        # a regular file's size is known before reading it: say it (a device's or FIFO's is 0 and
+        # bounds nothing, so those are refused by read_bounded by type)
+        size = path.stat().st_size if path.is_file() else 0
+    except OSError:
+        size = 0
+    if size > max_bytes:
+        raise FileError(f"{path}: {size} bytes is more than the {max_bytes} bytes this file may hold")
+    data = read_bounded(path, max_bytes, what="file")
     return loads(data, where=str(path), max_bytes=max_bytes, max_depth=max_depth)

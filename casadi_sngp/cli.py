@@ -212,9 +212,9 @@ def _export(args) -> int:
         check_output_file(args.output)
     proxy = load_proxy_file(args.proxy)
     if args.to == "sympy":
-        from .export.sympy import to_sympy
+        from .export.sympy import to_sympy_text
 
-        text = str(to_sympy(proxy.expression)) + "\n"
+        text = to_sympy_text(proxy.expression) + "\n"
     elif args.to == "latex":
         from .export.latex import to_latex
 

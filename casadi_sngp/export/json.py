@@ -41,6 +41,7 @@ import math
 import os
 from typing import Any
 
+from casadi_sngp._io import read_text_bounded
 from casadi_sngp._json import MAX_DEPTH, json_depth
 from casadi_sngp._names import check_names
 from casadi_sngp.sngp.expression import Expression, ExprNode, as_expression, check_variable_names
@@ -284,10 +285,13 @@ def load_json(path: str | os.PathLike, *, max_expanded: int | None = None) -> Ex
     Returns
     -------
     Expression
+
+    Raises
+    ------
+    ValueError
+        One line: the file is missing, not a regular file (a device, a FIFO, a symlink to one), holds
+        more than :data:`MAX_TEXT_BYTES` bytes, is not UTF-8, or is not a valid expression.
     """
-    size = os.stat(path).st_size
-    if size > MAX_TEXT_BYTES:
-        raise ValueError(f"{os.fspath(path)}: {size} bytes is more than the {MAX_TEXT_BYTES} bytes an expression file may hold")
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
+    # bounded by counting what is read (a device's or FIFO's size is 0; those are refused by type)
+    text = read_text_bounded(path, MAX_TEXT_BYTES, what="expression file")
     return from_json(text, max_expanded=max_expanded)

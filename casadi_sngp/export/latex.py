@@ -10,6 +10,9 @@ underscores) and not be reserved, else ``ValueError``, so no name reaches the La
 prints such a name as letters and digits, Greek-letter and accent macros (``alpha`` → ``\\alpha``,
 ``xdot`` → ``\\dot{x}``) and sub-/superscripts only — never ``\\input``, ``\\write18`` or a stray brace.
 
+Depth: built and printed on a thread with room for the expression's depth, up to
+:data:`casadi_sngp.export.sympy.MAX_EXPORT_DEPTH` operations (deeper: a one-line ``ValueError``).
+
 Printing is a tree walk: a heavily shared DAG (a sub-expression used many times, nested) prints with
 every use expanded, so the string (and the time to build it) can grow exponentially with the nesting.
 """
@@ -22,7 +25,7 @@ from casadi_sngp._checks import check_positive_int
 from casadi_sngp._names import check_names
 from casadi_sngp.sngp.expression import as_expression
 
-from .sympy import to_sympy
+from .sympy import _build, _check_depth, _run_deep, sympy_symbols
 
 __all__ = ["to_latex"]
 
@@ -43,9 +46,23 @@ def to_latex(model, *, fold_constants: bool = True, precision: int = 4) -> str:
     Returns
     -------
     str
+
+    Raises
+    ------
+    ValueError
+        For a bad name or precision, or one line for a graph deeper than
+        :data:`~casadi_sngp.export.sympy.MAX_EXPORT_DEPTH` (nothing is built then).
     """
     check_positive_int(precision, "precision")
-    check_names(as_expression(model).variables, "variables")
-    e = to_sympy(model, fold_constants=fold_constants)
-    rounded = e.xreplace({f: sympy.Float(f, precision) for f in e.atoms(sympy.Float)})
-    return sympy.latex(rounded)
+    expr = as_expression(model)
+    check_names(expr.variables, "variables")
+    symbols = sympy_symbols(expr)
+    depth = _check_depth(expr, fold_constants)
+
+    def latex() -> str:
+        e = _build(expr, symbols, fold_constants, False)
+        rounded = e.xreplace({f: sympy.Float(f, precision) for f in e.atoms(sympy.Float)})
+        return sympy.latex(rounded)
+
+    # building, rounding and printing all recurse once per level: all on the deep-export thread
+    return _run_deep(latex, depth)

@@ -27,6 +27,15 @@
   whose canonical ordering is exponential), so on a heavily shared graph they can take exponential
   time. :func:`sympy_callable` gives a DAG-safe NumPy callable (``sympy.cse(order='none')`` then one
   small ``lambdify`` per common sub-expression).
+* Depth. SymPy builds, compares and prints an expression by recursion, one level of Python calls
+  (several frames) per level of the tree: a chain of 200 ``sin`` overflows Python's default recursion
+  limit. :func:`to_sympy`, :func:`to_sympy_text` and :func:`~casadi_sngp.export.to_latex` therefore
+  run on a thread with a large stack and a recursion limit raised for the expression's depth
+  (:func:`expression_depth`), and refuse a graph deeper than :data:`MAX_EXPORT_DEPTH` with a one-line
+  ``ValueError`` before building anything (SymPy's assumption queries make building such a chain take
+  time quadratic in its depth; export it ``--to c`` or ``--to casadi`` instead, which take any depth).
+  The expression :func:`to_sympy` returns is as deep as the graph: print a deep one with
+  :func:`to_sympy_text`, not ``str``.
 * SymPy folds a Piecewise that appears inside another Piecewise's condition into an ``ITE``
   condition; the builders rewrite such an ``ITE(c, t, f)`` into the equivalent ``(c & t) | (~c & f)``
   because SymPy's NumPy printer would otherwise call ``simplify_logic`` on it (which fails on log(0)).
@@ -35,6 +44,8 @@
 from __future__ import annotations
 
 import io
+import sys
+import threading
 import tokenize
 from typing import Callable
 
@@ -42,11 +53,106 @@ import numpy as np
 import sympy
 
 from casadi_sngp._names import check_names
-from casadi_sngp.sngp.expression import as_expression, build_graph, check_variable_names, constant_values
+from casadi_sngp.sngp.expression import (as_expression, build_graph, check_variable_names, constant_values,
+                                         reachable_nodes)
 from casadi_sngp.sngp.primitives import DIV_EPS, EXP_MAX, HEAD_LIMIT, LN_EPS
 
-__all__ = ["to_sympy", "SYMPY_OPS", "sympy_symbols", "sympy_callable", "parse_expression", "check_expression_text",
+__all__ = ["to_sympy", "to_sympy_text", "expression_depth", "MAX_EXPORT_DEPTH", "SYMPY_OPS", "sympy_symbols", "sympy_callable", "parse_expression", "check_expression_text",
            "PARSE_NAMES", "MAX_EXPRESSION_CHARS"]
+
+
+#: deepest graph (operations on the longest path from the root to a leaf) the SymPy and LaTeX exports
+#: build: a chain of 1000 ``sin`` takes about 30 s to build in SymPy 1.12 (its assumption queries walk the
+#: chain at every level), a proxy evolved by SNGP is a few tens deep
+MAX_EXPORT_DEPTH = 1000
+#: Python frames allowed per level of the graph on the export thread (measured: building takes about 3 per
+#: level of a ``sin`` chain, ``str`` about 6, ``sympy.latex`` about 3; a protected operator is 2-3 SymPy
+#: levels), and the export thread's stack, which those frames use through SymPy's C-level calls
+_FRAMES_PER_LEVEL = 40
+_STACK_BYTES = 256 * 2**20
+#: below this depth the default recursion limit suffices and the export runs on the caller's thread
+_SHALLOW = 20
+_DEEP_LOCK = threading.Lock()
+
+
+def expression_depth(model, *, fold_constants: bool = True) -> int:
+    """The number of operations on the longest path from the root of ``model``'s graph to a leaf.
+
+    Found iteratively on the graph (a shared node is visited once), so it costs nothing for any depth.
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        The expression (or a fitted regressor / proxy: its expression).
+    fold_constants : bool, default True
+        Count a constant-valued sub-expression as a leaf, as :func:`to_sympy` builds it.
+
+    Returns
+    -------
+    int
+        0 for a single constant or variable.
+    """
+    expr = as_expression(model)
+    consts = constant_values(expr) if fold_constants else {}
+    depth: dict[int, int] = {}
+    for i in reachable_nodes(expr, consts):
+        node = expr.nodes[i]
+        below = 0 if i in consts else max((depth[a] for a in node.args), default=-1) + 1
+        depth[i] = below
+    return depth[expr.root]
+
+
+def _check_depth(expr, fold_constants: bool) -> int:
+    depth = expression_depth(expr, fold_constants=fold_constants)
+    if depth > MAX_EXPORT_DEPTH:
+        raise ValueError(f"the expression is {depth} operations deep, more than the {MAX_EXPORT_DEPTH} the SymPy "
+                         "and LaTeX exports take (SymPy recurses once per level): export it to c or casadi")
+    return depth
+
+
+def _run_deep(fn, depth: int):
+    """``fn()`` with room for recursion ``depth`` levels deep (module docstring, *Depth*).
+
+    A shallow call runs here; a deep one on a thread with a :data:`_STACK_BYTES` stack while the
+    recursion limit is raised to about :data:`_FRAMES_PER_LEVEL` frames a level (and restored after).
+    A ``RecursionError`` all the same (a Python whose C-level limit is lower) becomes a one-line
+    ``ValueError`` naming the depth.
+    """
+    if depth <= _SHALLOW:
+        return _no_recursion_error(fn, depth)
+    outcome: dict[str, object] = {}
+
+    def target():
+        try:
+            outcome["value"] = _no_recursion_error(fn, depth)
+        except BaseException as exc:  # handed to the caller's thread, re-raised there
+            outcome["error"] = exc
+
+    # one deep export at a time: the recursion limit is the interpreter's, not the thread's
+    with _DEEP_LOCK:
+        old_limit = sys.getrecursionlimit()
+        sys.setrecursionlimit(max(old_limit, _FRAMES_PER_LEVEL * depth + 2000))
+        try:
+            old_stack = threading.stack_size(_STACK_BYTES)
+            try:
+                thread = threading.Thread(target=target, name="casadi_sngp-export", daemon=True)
+                thread.start()
+            finally:
+                threading.stack_size(old_stack)
+            thread.join()
+        finally:
+            sys.setrecursionlimit(old_limit)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
+def _no_recursion_error(fn, depth: int):
+    try:
+        return fn()
+    except RecursionError:
+        raise ValueError(f"the expression ({depth} operations deep) is too deep for SymPy on this Python "
+                         "(RecursionError): export it to c or casadi") from None
 
 
 def _ite_to_and_or(e):
@@ -131,9 +237,19 @@ def to_sympy(model, *, fold_constants: bool = True, simplify: bool = False) -> s
     Returns
     -------
     sympy.Expr
+
+    Raises
+    ------
+    ValueError
+        One line, for a graph deeper than :data:`MAX_EXPORT_DEPTH` (nothing is built then).
     """
     expr = as_expression(model)
     symbols = sympy_symbols(expr)
+    depth = _check_depth(expr, fold_constants)
+    return _run_deep(lambda: _build(expr, symbols, fold_constants, simplify), depth)
+
+
+def _build(expr, symbols, fold_constants: bool, simplify: bool) -> sympy.Expr:
     result = build_graph(
         expr,
         SYMPY_OPS,
@@ -145,6 +261,34 @@ def to_sympy(model, *, fold_constants: bool = True, simplify: bool = False) -> s
     if simplify:
         result = _verified_simplify(result, symbols)
     return result
+
+
+def to_sympy_text(model, *, fold_constants: bool = True) -> str:
+    """``str(to_sympy(model))``, for an expression of any depth up to :data:`MAX_EXPORT_DEPTH`.
+
+    ``str`` of a deep SymPy expression overflows Python's recursion limit; this prints it with room
+    for the expression's depth (module docstring, *Depth*).
+
+    Parameters
+    ----------
+    model : Expression, SNGPRegressor or Proxy
+        The expression (or a fitted regressor / proxy: its expression).
+    fold_constants : bool, default True
+        Replace constant sub-expressions by their values.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        One line, for a graph deeper than :data:`MAX_EXPORT_DEPTH`.
+    """
+    expr = as_expression(model)
+    symbols = sympy_symbols(expr)
+    depth = _check_depth(expr, fold_constants)
+    return _run_deep(lambda: str(_build(expr, symbols, fold_constants, False)), depth)
 
 
 def sympy_callable(e: sympy.Expr, symbols) -> Callable[[np.ndarray], np.ndarray]:
