@@ -5,8 +5,12 @@ ranks, a CasADi export and a versioned NPZ file. The value layer imports only th
 
 from __future__ import annotations
 
+import io
 import math
+import os
+import stat
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,10 +19,11 @@ import numpy as np
 
 from .. import _json
 from .._checks import as_batch
+from .._io import FileError, _describe, write_atomic
 from ..plants.plant import Plant
 from .basis import Grid, make_grid
 
-__all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION", "MAX_GRID_POINTS"]
+__all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION", "MAX_GRID_POINTS", "MAX_RESIDUALS", "MAX_FILE_BYTES"]
 
 #: the ``format`` entry of a value-function file's metadata
 FORMAT = "casadi_sngp.value_function"
@@ -26,8 +31,18 @@ FORMAT = "casadi_sngp.value_function"
 FORMAT_VERSION = 1
 #: most grid points (θ entries) a value-function file may hold
 MAX_GRID_POINTS = 50_000_000
+#: most residuals (sweeps or policy steps) a value-function file may hold
+MAX_RESIDUALS = 10_000_000
 #: most bytes of the file's JSON metadata
 _MAX_META_BYTES = 16 * 2**20
+#: most bytes a value-function file may hold: θ of :data:`MAX_GRID_POINTS` doubles, :data:`MAX_RESIDUALS`
+#: doubles, the metadata (4 bytes a character in the NPZ) and room for the zip structure
+MAX_FILE_BYTES = 8 * MAX_GRID_POINTS + 8 * MAX_RESIDUALS + 4 * _MAX_META_BYTES + 2**20
+#: deflate's largest expansion (zlib: 1032 to 1): a member declaring more uncompressed bytes than this
+#: times its compressed ones is lying, whatever its header says
+_MAX_DEFLATE_RATIO = 1032
+#: the NPZ's members, each read only after its .npy header has been checked
+_MEMBERS = ("meta.npy", "residuals.npy", "theta.npy")
 _METHODS = ("plain", "policy")
 
 
@@ -222,6 +237,11 @@ class ValueFunction:
         -------
         pathlib.Path
             ``path``.
+
+        Raises
+        ------
+        casadi_sngp._io.FileError
+            One line when the file cannot be written (the previous file, if any, is left as it was).
         """
         path = Path(path)
         meta = {
@@ -241,8 +261,10 @@ class ValueFunction:
             },
             "metadata": self.metadata,
         }
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, theta=self.theta, residuals=self.residuals, meta=np.array(_json.dumps(meta)))
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, theta=self.theta, residuals=self.residuals, meta=np.array(_json.dumps(meta)))
+        # temporary file + rename: a reader (or a crash) sees the old file or the new one, never a part
+        write_atomic(path, buffer.getvalue())
         return path
 
     @classmethod
@@ -251,6 +273,14 @@ class ValueFunction:
         0 < γ < 1, ε > 0, the grid's size (at most :data:`MAX_GRID_POINTS` points, checked before θ is
         read); with ``plant``, that the file was computed for it (:meth:`check_plant` with
         ``strict=True``).
+
+        Memory is bounded by the file, not by what it claims: only a regular file of at most
+        :data:`MAX_FILE_BYTES` bytes is opened (a device, a FIFO or a symlink to one is refused by its
+        type, without blocking); each array's ``.npy`` header (shape, dtype, order) is checked before
+        the array is read — θ must have the metadata grid's point count, the residuals at most
+        :data:`MAX_RESIDUALS` entries, no object dtype — and the size it declares must agree with the
+        zip member's sizes (uncompressed, and at most deflate's 1032:1 expansion of the compressed).
+        So a small file declaring 10¹⁰ entries is refused with one line, having allocated nothing.
 
         Parameters
         ----------
@@ -268,16 +298,17 @@ class ValueFunction:
         ValueError
             Naming the file and the bad field.
         """
-        if not Path(path).is_file():
-            raise ValueError(f"{path}: no such value-function file")
+        # the file and every array's .npy header are checked before anything is allocated for it: at
+        # most MAX_FILE_BYTES are read, and no array larger than the grid (or MAX_RESIDUALS) is made
+        fh = _open_regular(path)
         try:
-            with np.load(Path(path), allow_pickle=False) as data:
-                if sorted(data.files) != ["meta", "residuals", "theta"]:
-                    raise ValueError(f"arrays {sorted(data.files)}, expected meta, residuals, theta")
-                raw = data["meta"]
-                if raw.dtype.kind != "U" or raw.shape != () or raw.nbytes > 4 * _MAX_META_BYTES:
-                    raise ValueError("'meta' must be one JSON string")
-                meta = _json.loads(str(raw), where="meta", max_bytes=_MAX_META_BYTES)
+            with fh, zipfile.ZipFile(fh) as z:
+                members = {info.filename: info for info in z.infolist()}
+                if sorted(members) != list(_MEMBERS) or len(z.infolist()) != len(_MEMBERS):
+                    names = sorted(name[:-4] if name.endswith(".npy") else name for name in members)
+                    raise ValueError(f"arrays {names}, expected meta, residuals, theta")
+                raw = _read_member(z, members["meta.npy"], _meta_header)
+                meta = _json.loads(str(raw[()]), where="meta", max_bytes=_MAX_META_BYTES)
                 if not isinstance(meta, dict):
                     raise ValueError("'meta' must be a JSON object")
                 if meta.get("format") != FORMAT:
@@ -285,8 +316,9 @@ class ValueFunction:
                 if meta.get("version") != FORMAT_VERSION:
                     raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FORMAT_VERSION})")
                 grid = _grid(meta)
-                theta, residuals = np.asarray(data["theta"]), np.asarray(data["residuals"])
-        except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+                theta = _read_member(z, members["theta.npy"], lambda shape, dtype: _theta_header(shape, dtype, grid))
+                residuals = _read_member(z, members["residuals.npy"], _residuals_header)
+        except (ValueError, OSError, zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
             raise ValueError(f"{path}: not a casadi_sngp value-function file ({exc})") from exc
         except KeyError as exc:
             raise ValueError(f"{path}: missing field {exc}") from exc
@@ -311,6 +343,84 @@ class ValueFunction:
             f"ValueFunction({self.plant_name!r}, grid={self.grid.counts}, gamma={self.gamma}, "
             f"method={self.method!r}, iterations={self.iterations}, converged={self.converged})"
         )
+
+
+# ---------------------------------------------------------------------- bounded reading of load()
+def _open_regular(path):
+    """A binary file object of ``path`` if it is a regular file of at most :data:`MAX_FILE_BYTES`."""
+    try:
+        # O_NONBLOCK: a FIFO with no writer would otherwise block the open before fstat can refuse it
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such value-function file") from None
+    except OSError as exc:
+        raise FileError(f"cannot read value-function file {str(path)!r}: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise FileError(f"cannot read value-function file {str(path)!r}: {_describe(info.st_mode)}, not a regular file")
+        if info.st_size > MAX_FILE_BYTES:
+            raise FileError(f"value-function file {str(path)!r} holds {info.st_size} bytes, more than the "
+                            f"{MAX_FILE_BYTES} it may hold")
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, check) -> np.ndarray:
+    """The array of NPZ member ``info``, read only after ``check(shape, dtype)`` accepted its header
+    and the size the header declares agrees with the member's sizes."""
+    name = info.filename[:-4]
+    if info.compress_type == zipfile.ZIP_STORED:
+        most = info.compress_size
+    elif info.compress_type == zipfile.ZIP_DEFLATED:
+        most = info.compress_size * _MAX_DEFLATE_RATIO + 1024
+    else:
+        raise ValueError(f"array {name!r} is compressed with method {info.compress_type} (stored or deflated expected)")
+    if info.file_size > most:
+        raise ValueError(f"array {name!r} declares {info.file_size} bytes, more than its {info.compress_size} "
+                         "compressed bytes can hold")
+    with z.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"array {name!r} has .npy format version {version} (1.0 or 2.0 expected)")
+        if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
+            raise ValueError(f"array {name!r} has dtype {dtype} (plain numbers or text expected; no objects)")
+        if fortran and len(shape) > 1:
+            raise ValueError(f"array {name!r} is stored in Fortran order (C order expected)")
+        check(shape, dtype)
+        nbytes = math.prod(shape) * dtype.itemsize
+        header = f.tell()
+        if header + nbytes != info.file_size:
+            raise ValueError(f"array {name!r} declares {nbytes} bytes of data, its zip member holds "
+                             f"{info.file_size - header}")
+        data = f.read(nbytes)
+        if len(data) != nbytes or f.read(1):
+            raise ValueError(f"array {name!r} holds {len(data)} bytes of data, its header declares {nbytes}")
+    # read-only view of the bytes just read: load() converts θ and the residuals to new float arrays
+    return np.frombuffer(data, dtype=dtype).reshape(shape)
+
+
+def _meta_header(shape, dtype) -> None:
+    if dtype.kind != "U" or shape != () or dtype.itemsize > 4 * _MAX_META_BYTES:
+        raise ValueError("'meta' must be one JSON string")
+
+
+def _theta_header(shape, dtype, grid: Grid) -> None:
+    if dtype.kind not in "fiu" or dtype.itemsize > 8 or shape != (grid.n_points,):
+        raise ValueError(f"theta has shape {shape}, grid has {grid.n_points} points (numbers expected, got {dtype})")
+
+
+def _residuals_header(shape, dtype) -> None:
+    if dtype.kind not in "fiu" or dtype.itemsize > 8 or len(shape) != 1:
+        raise ValueError(f"residuals must be a 1-D array of numbers (no NaN); got shape {shape}, dtype {dtype}")
+    if shape[0] > MAX_RESIDUALS:
+        raise ValueError(f"residuals: {shape[0]} entries, at most {MAX_RESIDUALS}")
 
 
 # ---------------------------------------------------------------------- field checks of load()
