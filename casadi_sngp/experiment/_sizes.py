@@ -10,32 +10,31 @@ certainly not fit; a run that passes may still need more (the proxies' intermedi
   grid of ``grid_points``^n_u actions, a training-stream task ``training_sims`` states on the grid;
 - the results of every proxy stay in memory until results.json is written: per method (4) and
   initial state (2·sims), its return, P_r, switch count and input variation per action dimension;
-- every local worker process holds a Python interpreter with NumPy and CasADi, :data:`WORKER_BYTES`.
+- every local worker process holds a Python interpreter with NumPy and CasADi, :data:`WORKER_BYTES`;
+- before all that, fuzzy V-iteration on the plant's grid (its ``defaults["grid"]``, else 21 points per
+  state dimension): :func:`casadi_sngp.value.grid_memory`. A grid that cannot fit is refused first, by
+  :func:`casadi_sngp.value.check_grid_fits`, naming the most points per axis that fit.
 """
 
 from __future__ import annotations
 
 import os
 
+from ..value.memory import FALLBACK_MEMORY, check_grid_fits, format_bytes, grid_memory, memory_limit, physical_memory
 from .config import ReproduceConfig
 from .simulate import horizon_steps
 
-__all__ = ["WORKER_BYTES", "FALLBACK_MEMORY", "physical_memory", "run_memory", "check_run_size"]
+__all__ = ["WORKER_BYTES", "FALLBACK_MEMORY", "physical_memory", "value_grid", "run_memory", "check_run_size"]
 
 #: what one worker process holds at least before its first task (measured: ~80 MB on Linux, Python 3.12)
 WORKER_BYTES = 64 * 2**20
-#: the memory assumed where the operating system does not say (os.sysconf)
-FALLBACK_MEMORY = 64 * 2**30
 #: the counts the check can name, with the smallest value each takes
 _COUNTS = {"sims": 1, "training_sims": 1, "grid_points": 2, "proxies": 1, "jobs": 1}
 
 
-def physical_memory() -> int:
-    """This machine's physical memory in bytes (:data:`FALLBACK_MEMORY` where it cannot be read)."""
-    try:
-        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (AttributeError, ValueError, OSError):
-        return FALLBACK_MEMORY
+def value_grid(plant) -> tuple[int, ...]:
+    """The grid fuzzy V-iteration of a run uses on ``plant`` (its default: ``defaults["grid"]``, else 21 a dimension)."""
+    return tuple(plant.defaults.get("grid", (21,) * plant.n_states))
 
 
 def _batch(n: int, T: int, M: int, nx: int, nu: int) -> int:
@@ -54,15 +53,12 @@ def run_memory(plant, cfg: ReproduceConfig, **counts) -> int:
     results = c["proxies"] * 4 * 2 * c["sims"] * 8 * (3 + nu)
     # a Dask cluster at --scheduler runs elsewhere; a local one has --jobs worker processes
     local = 0 if cfg.scheduler is not None else (c["jobs"] if c["jobs"] is not None else (os.cpu_count() or 1))
-    return task + results + local * WORKER_BYTES
+    # V-iteration runs first, in this process; its transitions are gone before the proxies are evaluated
+    vgrid = grid_memory(value_grid(plant), len(plant.actions), nu)
+    return max(task, vgrid) + results + local * WORKER_BYTES
 
 
-def _size(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
-        if n < 1000 or unit == "PB":
-            return f"{n:.3g} {unit}"
-        n /= 1000
-    return f"{n:.3g} PB"
+_size = format_bytes
 
 
 def _largest(plant, cfg, name: str, limit: int) -> int | None:
@@ -77,9 +73,13 @@ def _largest(plant, cfg, name: str, limit: int) -> int | None:
 
 
 def check_run_size(plant, cfg: ReproduceConfig, memory: int | None = None) -> None:
-    """A ``ValueError`` saying the limits when the run cannot fit in ``memory`` bytes (default: this
-    machine's physical memory)."""
-    limit = physical_memory() if memory is None else int(memory)
+    """A ``ValueError`` saying the limits when the run cannot fit in ``memory`` bytes (default: the
+    memory this process may use, :func:`casadi_sngp.value.memory.memory_limit`): first the V-iteration
+    grid alone (:class:`casadi_sngp.value.GridMemoryError`, naming the most points per axis that fit),
+    then the whole run, naming the largest value of each count that fits."""
+    limit = memory_limit() if memory is None else int(memory)
+    check_grid_fits(value_grid(plant), len(plant.actions), action_dims=plant.n_actions, memory=limit,
+                    what=f"fuzzy V-iteration of {plant.name}")
     need = run_memory(plant, cfg)
     if need <= limit:
         return

@@ -4,6 +4,7 @@ the Baseline policy maximises and the proxy's training set ranks. Imports only t
 
 from .basis import Grid, make_grid
 from .fuzzy_v_iteration import METHODS, ConvergenceWarning, GridTransitions, fuzzy_v_iteration, grid_transitions
+from .memory import GridMemoryError, check_grid_fits, grid_memory, largest_grid
 from .value_function import ValueFunction
 
 __all__ = [
@@ -15,4 +16,8 @@ __all__ = [
     "GridTransitions",
     "ConvergenceWarning",
     "METHODS",
+    "grid_memory",
+    "largest_grid",
+    "check_grid_fits",
+    "GridMemoryError",
 ]

@@ -18,6 +18,7 @@ import scipy.sparse.linalg as spla
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from ..plants.plant import NonFiniteError, Plant
 from .basis import Grid, make_grid
+from .memory import check_grid_fits
 from .value_function import ValueFunction
 
 __all__ = ["fuzzy_v_iteration", "GridTransitions", "grid_transitions", "ConvergenceWarning", "METHODS"]
@@ -211,6 +212,8 @@ def fuzzy_v_iteration(
     ValueError
         For a bad argument, or ``transitions`` of another grid; an unknown keyword gets a "did you
         mean" hint.
+    GridMemoryError
+        When the grid cannot fit in memory (:func:`~casadi_sngp.value.check_grid_fits`), before any work.
     NonFiniteError
         When a reward or next state is NaN or inf.
 
@@ -229,6 +232,8 @@ def fuzzy_v_iteration(
     max_iter = check_positive_int(max_iter, "max_iter")
     g = _plant_grid(plant, counts)
     if transitions is None:
+        # before simulating anything: a grid that cannot fit is one line naming the largest that does
+        check_grid_fits(g.counts, len(plant.actions), action_dims=plant.n_actions)
         transitions = grid_transitions(plant, g)
     elif transitions.grid.counts != g.counts:
         raise ValueError(f"transitions were computed on grid {transitions.grid.counts}, not {g.counts}")
