@@ -32,7 +32,8 @@ def no_work(monkeypatch):
 # ----------------------------------------------------------------------------- sizes
 @pytest.mark.parametrize(
     "flag, value",
-    [("--sims", "1e9"), ("--proxies", "1e9"), ("--training-sims", "1e9"), ("--grid-points", "1e9"),
+    # (--grid-points beyond 10^6 is refused by the configuration: tests/test_memory_bounds.py)
+    [("--sims", "1e9"), ("--proxies", "1e9"), ("--training-sims", "1e9"),
      ("--jobs", "1e9"), ("--sims", "1000000000")],
 )
 def test_counts_beyond_memory_fail_before_any_work_naming_the_limit(no_work, tmp_path, capsys, flag, value):
@@ -53,9 +54,10 @@ def test_scientific_notation_must_be_a_whole_number(capsys):
 @pytest.mark.parametrize("name, minimum", [("sims", 1), ("proxies", 1), ("training_sims", 1), ("grid_points", 2)])
 def test_the_named_limit_is_the_largest_count_that_fits(name, minimum):
     plant = get_plant("magman")
-    cfg = ReproduceConfig.make("magman", **{name: 10**7}, jobs=2)
+    now = 10**6 if name == "grid_points" else 10**7  # (the configuration takes at most 10^6 grid points)
+    cfg = ReproduceConfig.make("magman", **{name: now}, jobs=2)
     memory = run_memory(plant, cfg, **{name: 12345})
-    with pytest.raises(ValueError, match=rf"at most --{name.replace('_', '-')} (\d+) \(now 10000000\)") as info:
+    with pytest.raises(ValueError, match=rf"at most --{name.replace('_', '-')} (\d+) \(now {now}\)") as info:
         check_run_size(plant, cfg, memory=memory)
     best = int(info.value.args[0].split(f"--{name.replace('_', '-')} ")[1].split()[0])
     assert run_memory(plant, cfg, **{name: best}) <= memory < run_memory(plant, cfg, **{name: best + 1})

@@ -63,7 +63,7 @@ import numpy as np
 from .._checks import check_choice, check_number
 from ..export.c import c_literal, to_c
 from ..plants.plant import Plant
-from ..policy.proxy_policies import HybridPolicy, action_grid
+from ..policy.proxy_policies import HybridPolicy, action_grid, check_action_grid
 from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.training import DEFAULT_WEIGHTING, action_span
 from ..value.value_function import ValueFunction
@@ -238,7 +238,9 @@ def generate_controller(
         The Hybrid kinds' value function V̂, training states (on a grid) and their boolean fitted flags,
         exactly as :class:`~casadi_sngp.policy.HybridPolicy` takes them.
     grid_points : int or tuple of int
-        Points per action dimension of the grid kinds' default candidates.
+        Points per action dimension of the grid kinds' default candidates: at most
+        :data:`~casadi_sngp.policy.proxy_policies.MAX_ACTION_CANDIDATES` candidates in all (else a
+        one-line ``ValueError`` before anything is allocated).
     rate_penalty : float
         λ ≥ 0; λ > 0 makes it the :class:`~casadi_sngp.policy.RatePenaltyPolicy` of that policy,
         declared :data:`DECLARATION_RATE`; λ = 0 keeps :data:`DECLARATION`.
@@ -254,6 +256,9 @@ def generate_controller(
     """
     check_choice(kind, POLICY_KINDS, "policy kind")
     check_choice(rate_norm, RATE_NORMS, "rate_norm")
+    # grid_points comes from a results.json: at most MAX_ACTION_CANDIDATES candidates, before any allocation
+    if actions is None and kind.endswith("grid"):
+        check_action_grid(plant, grid_points)
     rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
     scale = check_number(scale, "scale", minimum=0.0, strict_minimum=True)
     rated = rate_penalty > 0
@@ -388,6 +393,9 @@ def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction
     from ..proxy.calibration import proxy_scale
 
     check_choice(kind, POLICY_KINDS, "policy kind")
+    if kind.endswith("grid"):
+        # before the training set's flags are computed: a results.json's grid_points may be huge
+        check_action_grid(plant, grid_points)
     rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
     states = fitted = None
     if kind.startswith("hybrid") or (rate_penalty > 0 and scale is None):

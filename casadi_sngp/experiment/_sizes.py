@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 
 from ..value.memory import FALLBACK_MEMORY, check_grid_fits, format_bytes, grid_memory, memory_limit, physical_memory
+from ..policy.proxy_policies import check_action_grid
 from .config import ReproduceConfig
 from .simulate import horizon_steps
 
@@ -76,12 +77,15 @@ def check_run_size(plant, cfg: ReproduceConfig, memory: int | None = None) -> No
     """A ``ValueError`` saying the limits when the run cannot fit in ``memory`` bytes (default: the
     memory this process may use, :func:`casadi_sngp.value.memory.memory_limit`): first the V-iteration
     grid alone (:class:`casadi_sngp.value.GridMemoryError`, naming the most points per axis that fit),
-    then the whole run, naming the largest value of each count that fits."""
+    then the whole run, naming the largest value of each count that fits; last the action grid's
+    candidates (:func:`casadi_sngp.policy.proxy_policies.check_action_grid`)."""
     limit = memory_limit() if memory is None else int(memory)
     check_grid_fits(value_grid(plant), len(plant.actions), action_dims=plant.n_actions, memory=limit,
                     what=f"fuzzy V-iteration of {plant.name}")
     need = run_memory(plant, cfg)
     if need <= limit:
+        # the candidates of the action grid are bounded whatever the memory (every step scores them all)
+        check_action_grid(plant, cfg.grid_points)
         return
     hints = []
     for name in _COUNTS:

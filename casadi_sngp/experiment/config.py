@@ -13,6 +13,7 @@ from typing import Any
 from .._checks import check_choice, check_kwargs, check_number, check_positive_int
 from .._settings import (document_settings, int_at_least, nonnegative_int, number, positive_int, rate_value, setting,
                          settings_to_dict)
+from ..policy.proxy_policies import MAX_ACTION_CANDIDATES
 from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.evolve import LEAST_SQUARES_FITNESSES, PROXY_FITNESSES, SEARCH_FEATURES
 from ..proxy.training import DEFAULT_WEIGHTING, WEIGHTINGS
@@ -197,6 +198,9 @@ class ReproduceConfig:
         object.__setattr__(self, "rate_max", check_number(self.rate_max, "rate_max", minimum=0.0, strict_minimum=True))
         check_choice(self.rate_norm, RATE_NORMS, "rate_norm")
         check_positive_int(self.grid_points, "grid_points", minimum=2)
+        if self.grid_points > MAX_ACTION_CANDIDATES:  # a results.json's value: bounded before any grid is built
+            raise ValueError(f"grid_points must be at most {MAX_ACTION_CANDIDATES} (the most candidates an action "
+                             f"grid may hold); got {self.grid_points}")
         object.__setattr__(self, "seed", check_positive_int(self.seed, "seed", minimum=0))
         if not isinstance(self.sngp, SNGPConfig):
             raise ValueError(f"sngp must be an SNGPConfig; got {type(self.sngp).__name__}")

@@ -165,6 +165,9 @@ class Run:
             raise ValueError(f"plant must be a casadi_sngp Plant; got {type(plant).__name__}")
         if plant.name != results.benchmark:
             raise ValueError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
+        from ..policy.proxy_policies import check_action_grid  # grid_points^n_u candidates, before any is built
+
+        check_action_grid(plant, config.grid_points)
         # with the plant: the value function must have been computed for it (domain, actions, parameters)
         value_function = ValueFunction.load(directory / "value_function.npz", plant)
         # the policies use this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)

@@ -11,15 +11,57 @@ from ..value.value_function import ValueFunction
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy
 
-__all__ = ["RawPolicy", "HybridPolicy", "action_grid", "subgrid_indices", "raw_policy", "hybrid_policy", "hybrid_grid_policy"]
+__all__ = ["RawPolicy", "HybridPolicy", "MAX_ACTION_CANDIDATES", "check_action_grid", "action_grid", "subgrid_indices", "raw_policy", "hybrid_policy", "hybrid_grid_policy"]
 
 
-def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
-    """The fine action grid Ū_1 × … × Ū_m: ``points`` equidistant values per action dimension."""
+#: most candidates of an action grid (``grid_points`` to the power n_u): a policy scores every one at every
+#: step of every initial state, and the C controller stores them all (10⁶ doubles a dimension: 8 MB)
+MAX_ACTION_CANDIDATES = 10**6
+
+
+def check_action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> tuple[int, ...]:
+    """The per-dimension counts of ``action_grid(plant, points)``, refused (one line) before anything is
+    allocated if the grid would hold more than :data:`MAX_ACTION_CANDIDATES` candidates.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (its action dimension n_u).
+    points : int or tuple of int
+        Points per action dimension (an int: the same for all), each at least 2.
+
+    Returns
+    -------
+    tuple of int
+
+    Raises
+    ------
+    ValueError
+        A count that is not an integer >= 2, the wrong number of counts, or too many candidates (the
+        message names the most points per dimension that fit).
+    """
     pts = (points,) * plant.n_actions if np.isscalar(points) else tuple(points)
     if len(pts) != plant.n_actions:
         raise ValueError(f"points must give one count per action dimension ({plant.n_actions}); got {points!r}")
-    pts = [check_positive_int(p, "points", minimum=2) for p in pts]
+    pts = tuple(check_positive_int(p, "points", minimum=2) for p in pts)
+    total = 1
+    for p in pts:
+        total *= p
+    if total > MAX_ACTION_CANDIDATES:
+        most = 1
+        while (most + 1) ** len(pts) <= MAX_ACTION_CANDIDATES:
+            most += 1
+        shown = f"{pts[0]}^{len(pts)}" if len(set(pts)) == 1 else "x".join(map(str, pts))
+        raise ValueError(f"an action grid of {shown} = {total} candidates is more than the {MAX_ACTION_CANDIDATES} a "
+                         f"policy may score at each step: at most {most} grid points per action dimension "
+                         f"for {len(pts)} action dimension(s)")
+    return pts
+
+
+def action_grid(plant: Plant, points: int | tuple[int, ...] = 11) -> np.ndarray:
+    """The fine action grid Ū_1 × … × Ū_m: ``points`` equidistant values per action dimension (at most
+    :data:`MAX_ACTION_CANDIDATES` candidates, checked first by :func:`check_action_grid`)."""
+    pts = check_action_grid(plant, points)
     axes = [np.linspace(lo, hi, p) for lo, hi, p in zip(plant.action_lower, plant.action_upper, pts)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1)
