@@ -53,15 +53,16 @@ def test_scientific_notation_must_be_a_whole_number(capsys):
 
 @pytest.mark.parametrize("name, minimum", [("sims", 1), ("proxies", 1), ("training_sims", 1), ("grid_points", 2)])
 def test_the_named_limit_is_the_largest_count_that_fits(name, minimum):
-    plant = get_plant("magman")
-    now = 10**6 if name == "grid_points" else 10**7  # (the configuration takes at most 10^6 grid points)
-    cfg = ReproduceConfig.make("magman", **{name: now}, jobs=2)
+    # (at most 10^6 action-grid candidates: grid_points on a plant of one action dimension)
+    bench, now = ("pendulum", 10**6) if name == "grid_points" else ("magman", 10**7)
+    plant = get_plant(bench)
+    cfg = ReproduceConfig.make(bench, **{name: now}, jobs=2)
     memory = run_memory(plant, cfg, **{name: 12345})
     with pytest.raises(ValueError, match=rf"at most --{name.replace('_', '-')} (\d+) \(now {now}\)") as info:
         check_run_size(plant, cfg, memory=memory)
     best = int(info.value.args[0].split(f"--{name.replace('_', '-')} ")[1].split()[0])
     assert run_memory(plant, cfg, **{name: best}) <= memory < run_memory(plant, cfg, **{name: best + 1})
-    check_run_size(plant, ReproduceConfig.make("magman", **{name: best}, jobs=2), memory=memory)  # fits
+    check_run_size(plant, ReproduceConfig.make(bench, **{name: best}, jobs=2), memory=memory)  # fits
 
 
 def test_memory_grows_with_every_count():

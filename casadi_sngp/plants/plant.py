@@ -48,6 +48,11 @@ class NonFiniteError(ValueError):
     """
 
 
+#: most RK4 steps per sampling period :func:`make_plant` takes (each is unrolled into the transition's
+#: graph, which is built once: 1000 steps take about 2 s (10 000 about 20 s), 10**9 would never finish)
+MAX_SUBSTEPS = 1000
+
+
 def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
     """Fixed-step RK4 over ``ts`` with ``substeps`` equal steps, as an SX ``casadi.Function`` (x, u) -> x'.
 
@@ -556,7 +561,7 @@ def make_plant(
     stop_velocity : mapping of int to int, optional
         For each "stop" dimension j, the state set to 0 when the bound is hit.
     substeps : int, optional
-        RK4 steps per period (default 10); only with ``ode``.
+        RK4 steps per period (default 10, at most :data:`MAX_SUBSTEPS`); only with ``ode``.
     params : mapping, optional
         Physical parameters, for provenance.
     defaults : mapping, optional
@@ -591,6 +596,9 @@ def make_plant(
         raise ValueError("substeps applies to an ode only: a discrete transition is one map per period")
     # the RK4 default of 10 steps per period; a discrete map is evaluated once per period
     substeps = check_positive_int(10 if substeps is None else substeps, "substeps") if ode is not None else 1
+    if substeps > MAX_SUBSTEPS:  # the RK4 graph unrolls every substep: 10**9 would never finish building
+        raise ValueError(f"substeps must be at most {MAX_SUBSTEPS} (RK4 steps per sampling period, each "
+                         f"unrolled into the transition's graph); got {substeps}")
     boundary = tuple(boundary) if boundary is not None else ("clip",) * nx
     if len(boundary) != nx or any(b not in BOUNDARY_RULES for b in boundary):
         raise ValueError(f"boundary must give one of {BOUNDARY_RULES} for each of the {nx} states; got {boundary}")
