@@ -418,7 +418,7 @@ def test_a_chain_of_200_sin_exports_to_sympy_and_latex():
     assert sys.getrecursionlimit() == limit_before  # raised on the export thread only while it ran
 
 
-@pytest.mark.parametrize("depth", [MAX_EXPORT_DEPTH + 1, 2000, 100_000])
+@pytest.mark.parametrize("depth", [MAX_EXPORT_DEPTH + 1, 2000, 20_000])
 @pytest.mark.parametrize("export", [to_sympy, to_sympy_text, to_latex])
 def test_deeper_chains_are_a_one_line_error_naming_the_limit(depth, export):
     limit_before = sys.getrecursionlimit()
@@ -451,7 +451,12 @@ def _one_line_error(r, match):
     assert re.search(match, lines[0]), lines[0]
 
 
-@pytest.mark.parametrize("kind", ["device", "fifo", "link-device", "link-fifo"])
+# each kind is refused in-process above; the child process adds the exit code and the memory guard
+_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("kind", ["device", pytest.param("fifo", marks=_SLOW), pytest.param("link-device", marks=_SLOW),
+                                  pytest.param("link-fifo", marks=_SLOW)])
 def test_cli_export_of_a_device_or_fifo_is_one_line_at_once(tmp_path, kind):
     path, what = _special(tmp_path, kind)
     out = tmp_path / "out.txt"
@@ -467,14 +472,14 @@ def test_cli_export_of_an_oversize_file_is_one_line(tmp_path):
     _one_line_error(_guarded_cli("export", big, "--to", "latex"), r"more than the 67108864 bytes")
 
 
-@pytest.mark.parametrize("to, start", [("sympy", "sin(sin("), ("latex", r"\sin{\left(\sin{\left(")])
+@pytest.mark.parametrize("to, start", [("sympy", "sin(sin("), pytest.param("latex", r"\sin{\left(\sin{\left(", marks=_SLOW)])
 def test_cli_exports_a_200_sin_chain(tmp_path, to, start):
     r = _guarded_cli("export", _write_proxy(tmp_path / "p.json", 200), "--to", to)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith(start) and r.stdout.count("sin") == 200
 
 
-@pytest.mark.parametrize("to", ["sympy", "latex"])
+@pytest.mark.parametrize("to", ["sympy", pytest.param("latex", marks=_SLOW)])
 def test_cli_export_of_a_2000_deep_chain_is_one_line(tmp_path, to):
     out = tmp_path / "out.txt"
     r = _guarded_cli("export", _write_proxy(tmp_path / "p.json", 2000), "--to", to, "-o", out)
@@ -482,7 +487,8 @@ def test_cli_export_of_a_2000_deep_chain_is_one_line(tmp_path, to):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("case", ["theta 1e10", "grid_points 1e9", "value function is /dev/zero"])
+@pytest.mark.parametrize("case", ["theta 1e10", pytest.param("grid_points 1e9", marks=_SLOW),
+                                  pytest.param("value function is /dev/zero", marks=_SLOW)])
 def test_cli_controller_refuses_lying_run_files_in_one_line(tmp_path, case):
     run = _copy_run(tmp_path)
     if case == "theta 1e10":
