@@ -527,11 +527,12 @@ def _ceiling(plant, X_all, base, best_hybrid_grid, split: int, cfg: ReproduceCon
 
 
 def _proxy_record(ev: EvolvedProxy, evals: dict, split: int, rate_choices: dict | None = None) -> ProxyRecord:
-    from ..export.sympy import to_sympy
+    from ..export.sympy import to_sympy_text
 
     return ProxyRecord(
         seed=ev.seed,
-        expression=str(to_sympy(ev.proxy.expression)),
+        # str(to_sympy(...)) of an evolved chain deeper than ~150 raised RecursionError after all the work
+        expression=to_sympy_text(ev.proxy.expression),
         expression_graph=ev.proxy.to_dict(),
         coverage=ev.coverage,
         fitness=ev.fitness,
