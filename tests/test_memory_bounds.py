@@ -520,3 +520,27 @@ def test_saving_a_proxy_for_the_export_round_trips(tmp_path):
     path = tmp_path / "e.json"
     save_json(_chain(3), path)
     assert load_json(path).nodes == _chain(3).nodes
+
+
+SIX_STATES = '''
+import casadi as ca
+from casadi_sngp.plants.plant import make_plant
+
+
+def six():
+    names = tuple(f"s{k}" for k in range(6))
+    return make_plant(name="six", ode=lambda x, u: ca.vertcat(*[x[(k + 1) % 6] for k in range(5)], u[0]),
+                      state_names=names, action_names=("a",), state_bounds=[(-1, 1)] * 6, action_bounds=[(-1, 1)],
+                      actions=[[-1], [0], [1]], goal=[0] * 6, ts=0.1, reward=lambda x, u, xn: -xn[0] ** 2)
+'''
+
+
+def test_cli_design_of_a_six_state_plant_names_the_grid_that_fits_before_any_work(tmp_path):
+    # in the child the address space is capped at 2 GiB: the check uses that limit, not the machine's
+    (tmp_path / "six_states.py").write_text(SIX_STATES)
+    out = tmp_path / "run"
+    r = _guarded_cli("design", "six_states:six", "--out", out, "--no-progress", cwd=tmp_path)
+    best = largest_grid(6, 3, 2 * GiB)
+    _one_line_error(r, rf"fuzzy V-iteration of six on a 21\^6 grid \(85766121 states, 3 actions\) needs at least "
+                       rf"416 GB of memory; at most {best} points per axis fit in the 2.15 GB here")
+    assert not (out / "results.json").exists() and not list(out.glob("*.npz"))

@@ -62,7 +62,7 @@ __all__ = ["to_sympy", "to_sympy_text", "expression_depth", "MAX_EXPORT_DEPTH", 
 
 
 #: deepest graph (operations on the longest path from the root to a leaf) the SymPy and LaTeX exports
-#: build: a chain of 1000 ``sin`` takes about 30 s to build in SymPy 1.12 (its assumption queries walk the
+#: build: a chain of 1000 ``sin`` took 38 s to build and print with SymPy 1.14 (2 shared cores) (its assumption queries walk the
 #: chain at every level), a proxy evolved by SNGP is a few tens deep
 MAX_EXPORT_DEPTH = 1000
 #: Python frames allowed per level of the graph on the export thread (measured: building takes about 3 per
