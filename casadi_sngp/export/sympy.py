@@ -62,8 +62,9 @@ __all__ = ["to_sympy", "to_sympy_text", "expression_depth", "MAX_EXPORT_DEPTH", 
 
 
 #: deepest graph (operations on the longest path from the root to a leaf) the SymPy and LaTeX exports
-#: build: a chain of 1000 ``sin`` took 38 s to build and print with SymPy 1.14 (2 shared cores) (its assumption queries walk the
-#: chain at every level), a proxy evolved by SNGP is a few tens deep
+#: build: a chain of 1000 ``sin`` took 38 s to build and print with SymPy 1.14 on 2 shared cores (its
+#: assumption queries walk the chain at every level); an SNGP proxy is at most its population (default
+#: 200 nodes) deep
 MAX_EXPORT_DEPTH = 1000
 #: Python frames allowed per level of the graph on the export thread (measured: building takes about 3 per
 #: level of a ``sin`` chain, ``str`` about 6, ``sympy.latex`` about 3; a protected operator is 2-3 SymPy
