@@ -46,8 +46,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -55,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _json
+from .._io import write_atomic
 from ..proxy.evolve import EvolvedProxy
 from ..proxy.fitness import OrderClassFitness, fitted_flags
 
@@ -98,8 +97,9 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
         if getattr(cfg, name):
             key[name] = int(getattr(cfg, name))
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
-    # round-trip through JSON so tuples and lists compare equal after loading
-    return json.loads(json.dumps(key))
+    # round-trip through strict JSON so tuples and lists compare equal after loading, and a NaN
+    # parameter (the string "nan") equals itself: a run of such a plant resumes from its checkpoints
+    return json.loads(_json.dumps(key))
 
 
 def _is_builtin(plant) -> bool:
@@ -133,22 +133,15 @@ def checkpoint_digest(data: dict) -> str:
 def save_checkpoint(path: Path, key: dict, evolved: EvolvedProxy) -> None:
     """Write ``evolved`` to ``path`` under the run's ``key`` (:func:`checkpoint_key`) with its SHA-256.
 
-    The file is written to a temporary file beside it and renamed, so an interrupted write never
-    leaves a half-written checkpoint; :func:`load_checkpoint` reads it back.
+    The file is written atomically in UTF-8 (:func:`casadi_sngp._io.write_atomic`: a temporary file
+    beside it, synced and renamed), so an interrupted write never leaves a half-written checkpoint and
+    a full disk is a one-line :class:`~casadi_sngp._io.FileError`; :func:`load_checkpoint` reads it back.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = _json.encode({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "key": key, "evolved": evolved.to_dict()})
     data["sha256"] = checkpoint_digest(data)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a checkpoint is a plain result file
-        with os.fdopen(fd, "w") as fh:
-            fh.write(_json.dumps(data))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, _json.dumps(data))
 
 
 class _Rejected(ValueError):

@@ -141,25 +141,59 @@ def format_table(results: ExperimentResults) -> str:
 
 
 def write_report(run, out: Path) -> None:
-    """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``."""
+    """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``.
+
+    Every file is written atomically and in UTF-8 (:func:`casadi_sngp._io.write_atomic`: a temporary file
+    beside it, synced, renamed over the old one), and results.json LAST, as the run's commit record: it
+    carries the SHA-256 of every other file of the run (its ``manifest``, with the run's checkpoints when
+    ``out`` is the run's own folder). A process killed in the middle leaves the old results.json, whose
+    manifest the new files fail (:func:`~casadi_sngp.experiment.results.check_manifest`: readers refuse
+    the mix and say to run the same command again, which completes it), or the new complete run. A full
+    disk or a read-only folder stops it with a one-line :class:`~casadi_sngp._io.FileError` and leaves
+    results.json as it was.
+    """
+    from dataclasses import replace
+
+    from .._io import write_atomic
     from ..export.c import to_c
     from ..export.latex import to_latex
+    from .checkpoint import checkpoint_path
+    from .results import file_sha256
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: ExperimentResults = run.results
     validate_results(results.to_dict())
-    results.save(out / "results.json")
-    (out / "table.md").write_text(format_table(results))
+    names = ["table.md", "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz"]
+    write_atomic(out / "table.md", format_table(results))
 
     best = run.evolved[results.best]
     best.proxy.save(out / "best_proxy.json")
-    (out / "best_proxy.tex").write_text(to_latex(best.proxy.expression) + "\n")
+    write_atomic(out / "best_proxy.tex", to_latex(best.proxy.expression) + "\n")
     # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
     c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
-    (out / "best_proxy.c").write_text(to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
+    write_atomic(out / "best_proxy.c", to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
     run.value_function.save(out / "value_function.npz")
-    _figures(run, best, out)
+    global _saved
+    _saved = []
+    try:
+        _figures(run, best, out)
+        names += [p.name for p in _saved]
+    finally:
+        _saved = None
+    own = run.config.out is not None and Path(run.config.out).resolve() == out.resolve()
+    if own:  # the checkpoints the run's proxies came from (written, or resumed, by this run)
+        for k in range(len(run.evolved)):
+            path = checkpoint_path(out, k)
+            if path.is_file():
+                names.append(path.relative_to(out).as_posix())
+    manifest = {name: file_sha256(out / name) for name in names}
+    run.results = results = replace(results, manifest=manifest)
+    results.save(out / "results.json")
+
+
+#: the figures :func:`_save` wrote during :func:`write_report` (for the manifest); None outside it
+_saved: list | None = None
 
 
 def _figures(run, best, out: Path) -> None:
@@ -181,4 +215,13 @@ def _figures(run, best, out: Path) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    fig.savefig(path, dpi=110)
+    import io
+
+    from .._io import write_atomic
+
+    # drawn in memory, then written atomically: a kill or a full disk never leaves half a PNG
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=110)
+    write_atomic(path, buf.getvalue())
+    if _saved is not None:
+        _saved.append(path)

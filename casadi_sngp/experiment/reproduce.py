@@ -10,7 +10,7 @@ The settings are :class:`~casadi_sngp.experiment.config.ReproduceConfig`; the re
 
 from __future__ import annotations
 
-import json
+import contextlib
 import re
 import sys
 import time
@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import _json
 from .._checks import check_output_dir
+from .._io import folder_lock
 from ..plants import PLANTS, get_plant
 from ..plants.plant import Plant
 from ..policy.baseline import BaselinePolicy
@@ -33,7 +34,7 @@ from ..proxy.trivial import trivial_proxies
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from ._parallel import Workers, run_tasks, sigterm_raises
 from ._sizes import check_run_size
-from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, save_checkpoint
+from .checkpoint import checkpoint_key, checkpoint_path, load_checkpoint, plant_fingerprint, save_checkpoint
 from .config import QUICK, ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
@@ -78,8 +79,12 @@ def _check_other_run(plant, cfg: ReproduceConfig) -> None:
         differ = cfg.differences(other)
         if data.get("benchmark") != plant.name:
             differ.insert(0, "plant")
-        elif data.get("plant_params") != json.loads(json.dumps(dict(plant.params))):
+        # as strict JSON both sides: a NaN parameter is the string "nan" in either, so a run resumes itself
+        elif _json.encode(data.get("plant_params")) != _json.encode(dict(plant.params)):
             differ.insert(0, "plant parameters")
+        # (a run that recorded no fingerprint, written before issue #26, is compared by name and parameters)
+        elif data.get("plant_fingerprint") not in (None, plant_fingerprint(plant)):
+            differ.insert(0, "plant dynamics (another ODE, reward or domain under the same name and parameters)")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{str(path)!r} holds results this run cannot read ({type(exc).__name__}: {exc}); "
                          f"{give}") from exc
@@ -365,16 +370,51 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     # counts need, the backend (connecting to a Dask scheduler is part of the check)
     if cfg.out is not None:
         check_output_dir(cfg.out)
-        _check_other_run(plant, cfg)
-    check_run_size(plant, cfg)
-    with sigterm_raises(), Workers(cfg.jobs, cfg.backend, cfg.scheduler) as workers:
-        out = _run(plant, cfg, workers, paper)
-    if write and cfg.out is not None:
-        from .report import write_report
+    # the output folder is locked for the whole run (checkpoints, then the final files): a second writer
+    # is refused at once, naming the first (FolderInUseError); the lock of a killed run is stale and taken over
+    with folder_lock(cfg.out) if cfg.out is not None else contextlib.nullcontext():
+        if cfg.out is not None:
+            _check_other_run(plant, cfg)
+            if write:
+                _check_replaceable(Path(cfg.out))
+            _remove_temporaries(Path(cfg.out))
+        check_run_size(plant, cfg)
+        with sigterm_raises(), Workers(cfg.jobs, cfg.backend, cfg.scheduler) as workers:
+            out = _run(plant, cfg, workers, paper)
+        if write and cfg.out is not None:
+            from .report import write_report
 
-        write_report(out, Path(cfg.out))
-        _log(cfg, f"wrote {cfg.out}")
+            write_report(out, Path(cfg.out))
+            _log(cfg, f"wrote {cfg.out}")
     return out
+
+
+#: the files :func:`~.report.write_report` replaces (figures: ``fig_*.png``)
+_REPORT_FILES = ("results.json", "table.md", "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz")
+#: a temporary file of :func:`casadi_sngp._io.write_atomic` (``.<name>.<8 random characters>.tmp``)
+_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+
+
+def _check_replaceable(out: Path) -> None:
+    """Refuse, before any work, a run whose final files could not replace read-only ones in ``out``.
+
+    The files are replaced by a rename, which a writable folder allows even over a read-only file; a
+    file made read-only is taken as one its owner wants kept, so the run stops here rather than replace
+    it (or fail after all the work)."""
+    import os
+
+    for path in [out / name for name in _REPORT_FILES] + sorted(out.glob("fig_*.png")):
+        if path.is_file() and not os.access(path, os.W_OK):
+            raise ValueError(f"cannot write {str(path)!r}: it is read-only (make it writable, or use another --out)")
+
+
+def _remove_temporaries(out: Path) -> None:
+    """Delete the temporary files a killed run left in ``out`` and its checkpoints (under the folder's
+    lock, so no live writer owns them)."""
+    for folder in (out, out / "checkpoints"):
+        for path in sorted(folder.iterdir()) if folder.is_dir() else ():
+            if _TEMPORARY.match(path.name) and path.is_file() and not path.is_symlink():
+                path.unlink(missing_ok=True)
 
 
 def run_training_set(plant: Plant, value_function, cfg: ReproduceConfig):
@@ -473,6 +513,7 @@ def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | Non
         ablations=ablations,
         selection=selection,
         environment=run_environment(),
+        plant_fingerprint=plant_fingerprint(plant),
     )
     return ReproduceRun(cfg, results, plant, vf, training, evolved, X_eval, X_held, showcase)
 

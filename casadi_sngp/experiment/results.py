@@ -25,6 +25,7 @@ strings of a loaded file are safe for :func:`casadi_sngp.export.sympy.parse_expr
 from __future__ import annotations
 
 import numbers
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,8 @@ from .selection import RateChoice
 __all__ = [
     "METHODS", "RESULTS_FORMAT", "RESULTS_VERSION", "SUPPORTED_VERSIONS", "RunSummary", "SplitSummary",
     "CeilingSummary", "ProxyRecord", "AblationRecord", "ExperimentResults", "validate_results", "load_results",
-    "VERSION_1_METHODS", "MAX_RESULTS_BYTES", "run_environment",
+    "VERSION_1_METHODS", "MAX_RESULTS_BYTES", "run_environment", "MAX_RUN_FILE_BYTES", "file_sha256",
+    "RunMismatchError", "RERUN_HINT", "check_manifest",
 ]
 
 #: most bytes a results.json may hold
@@ -394,6 +396,12 @@ class ExperimentResults:
     environment : dict, optional
         What computed the run (:func:`run_environment`): package versions and the machine, so that a
         rerun elsewhere can tell library drift from a change of code (older files lack it).
+    plant_fingerprint : str, optional
+        SHA-256 (hex) of the plant's dynamics, reward and domain
+        (:func:`~casadi_sngp.experiment.checkpoint.plant_fingerprint`); None: not recorded (older files).
+    manifest : dict of str to str, optional
+        SHA-256 (hex) of every other file of the run, by its path relative to the run directory (``/``
+        separated), as written just before this results.json; None: not recorded (older files).
     version : int
         The results.json format version (:data:`RESULTS_VERSION` when written).
     """
@@ -417,6 +425,8 @@ class ExperimentResults:
     ablations: dict[str, AblationRecord] = field(default_factory=dict)
     selection: dict | None = None
     environment: dict | None = None
+    plant_fingerprint: str | None = None
+    manifest: dict | None = None
     version: int = field(default=RESULTS_VERSION)
 
     @property
@@ -467,6 +477,10 @@ class ExperimentResults:
             out["selection"] = self.selection
         if self.environment is not None:
             out["environment"] = dict(self.environment)
+        if self.plant_fingerprint is not None:
+            out["plant_fingerprint"] = self.plant_fingerprint
+        if self.manifest is not None:
+            out["manifest"] = dict(self.manifest)
         return out
 
     @classmethod
@@ -518,6 +532,13 @@ class ExperimentResults:
             bad = [k for k, v in environment.items() if not isinstance(k, str) or not isinstance(v, str)]
             if bad:
                 raise ValueError(f"results.json: environment must map names to strings; not {bad[0]!r}")
+        fingerprint = _digest(data["plant_fingerprint"], "plant_fingerprint") if "plant_fingerprint" in data else None
+        manifest = None
+        if "manifest" in data:  # optional: every other file's SHA-256 (issue #26)
+            manifest = _need(data, "manifest", dict, "")
+            for name, digest in manifest.items():
+                _manifest_name(name)
+                _digest(digest, f"manifest[{name!r}]")
         # optional: the optimal-control ceiling of `--ceiling`
         ceiling = CeilingSummary.from_dict(_need(data, "ceiling", dict, "")) if "ceiling" in data else None
         return cls(
@@ -540,14 +561,17 @@ class ExperimentResults:
             ablations=ablations,
             selection=selection,
             environment=environment,
+            plant_fingerprint=fingerprint,
+            manifest=manifest,
             version=version,
         )
 
     def save(self, path) -> Path:
-        """Write ``results.json`` as strict JSON (non-finite numbers as "inf"/"-inf"/"nan")."""
-        path = Path(path)
-        path.write_text(_json.dumps(self.to_dict(), indent=1))
-        return path
+        """Write ``results.json`` as strict JSON (non-finite numbers as "inf"/"-inf"/"nan"), atomically
+        and in UTF-8 (:func:`casadi_sngp._io.write_atomic`)."""
+        from .._io import write_atomic
+
+        return write_atomic(path, _json.dumps(self.to_dict(), indent=1))
 
 
 def load_results(path) -> ExperimentResults:
@@ -576,6 +600,78 @@ def _need(obj, key, kind, where):
     if not ok:
         raise ValueError(f"results.json: {where}{key} must be {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
     return value
+
+
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+#: a manifest entry: a path relative to the run directory, downwards only (no "..", no absolute path)
+_MANIFEST_NAME = re.compile(r"^(?!/)(?:[\w.-]+/)*[\w.-]+$")
+
+
+def _digest(value, where: str) -> str:
+    if not isinstance(value, str) or not _HEX64.match(value):
+        raise ValueError(f"results.json: {where} must be a SHA-256 hex digest")
+    return value
+
+
+def _manifest_name(name) -> str:
+    if (not isinstance(name, str) or not _MANIFEST_NAME.match(name) or {".", ".."} & set(name.split("/"))
+            or len(name) > 200):
+        raise ValueError(f"results.json: manifest entry {str(name)[:80]!r} is not a file of the run directory")
+    return name
+
+
+#: most bytes a file of a run may hold for :func:`file_sha256` (it reads the file whole: a V̂ of
+#: :data:`~casadi_sngp.value.value_function.MAX_GRID_POINTS` points holds about 400 MB)
+MAX_RUN_FILE_BYTES = 2**30
+
+
+def file_sha256(path) -> str:
+    """SHA-256 (hex) of the regular file ``path`` (at most :data:`MAX_RUN_FILE_BYTES`; a device, a FIFO or
+    a larger file is a one-line :class:`~casadi_sngp._io.FileError`)."""
+    import hashlib
+
+    from .._io import read_bounded
+
+    return hashlib.sha256(read_bounded(path, MAX_RUN_FILE_BYTES, what="run file")).hexdigest()
+
+
+class RunMismatchError(ValueError):
+    """The files of a run directory do not belong together (or not to the plant given): one line."""
+
+
+#: what every message about a run whose files do not match its results.json ends with
+RERUN_HINT = ("a run interrupted while writing its files, or a file changed since: run the same command "
+              "again to complete it")
+
+
+def check_manifest(directory, results: "ExperimentResults", names=None) -> None:
+    """Check that the files of the run in ``directory`` are those its ``results.json`` records.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The run directory.
+    results : ExperimentResults
+        Its ``results.json``; without a ``manifest`` (older runs, the shipped models) nothing is checked.
+    names : iterable of str, optional
+        Check only these entries of the manifest (default: every one).
+
+    Raises
+    ------
+    RunMismatchError
+        A file of the manifest is missing or has other content; the message names it and says to run
+        the same command again (:data:`RERUN_HINT`).
+    """
+    manifest = results.manifest
+    if manifest is None:
+        return
+    directory = Path(directory)
+    for name in (manifest if names is None else [n for n in names if n in manifest]):
+        path = directory / name
+        if not path.exists():
+            raise RunMismatchError(f"{str(path)!r} is missing but its results.json records it ({RERUN_HINT})")
+        if file_sha256(path) != manifest[name]:
+            raise RunMismatchError(f"{str(path)!r} is not the file its results.json records ({RERUN_HINT})")
 
 
 def validate_results(data: dict) -> dict:

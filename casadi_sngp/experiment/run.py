@@ -10,7 +10,6 @@ its own training set, the rate penalty it recorded). :func:`build_policies` is w
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from functools import cached_property
 from pathlib import Path
@@ -27,9 +26,9 @@ from ..proxy.fitness import fitted_flags
 from ..proxy.proxy import Proxy
 from ..value.value_function import ValueFunction
 from .config import ReproduceConfig
-from .results import METHODS, ExperimentResults, ProxyRecord, load_results
+from .results import METHODS, ExperimentResults, ProxyRecord, RunMismatchError, check_manifest, load_results
 
-__all__ = ["Run", "build_policies", "RUN_FILES"]
+__all__ = ["Run", "build_policies", "RUN_FILES", "check_run_plant", "check_proxy_variables"]
 
 #: the files a complete run directory holds (besides its reports, figures and checkpoints)
 RUN_FILES = ("results.json", "best_proxy.json", "value_function.npz")
@@ -155,6 +154,9 @@ class Run:
             if not (directory / name).is_file():
                 raise ValueError(f"{str(directory)!r} has no {name}: not a complete run directory")
         results = load_results(directory / "results.json")
+        # results.json is written last with every other file's SHA-256: a run killed while writing them,
+        # or a file changed since, is refused here before anything is read from those files
+        check_manifest(directory, results)
         config = ReproduceConfig.from_dict(results.config)
         proxy = _load_proxy(directory / "best_proxy.json")
         if plant is None:
@@ -164,15 +166,15 @@ class Run:
         elif not isinstance(plant, Plant):
             raise ValueError(f"plant must be a casadi_sngp Plant; got {type(plant).__name__}")
         if plant.name != results.benchmark:
-            raise ValueError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
+            raise RunMismatchError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
+        check_run_plant(results, plant)
         # with the plant: the value function must have been computed for it (domain, actions, parameters)
         value_function = ValueFunction.load(directory / "value_function.npz", plant)
-        # the policies use this plant's dynamics: they must be the run's (a JSON round trip makes both comparable)
-        if json.loads(json.dumps(dict(plant.params))) != results.plant_params:
-            raise ValueError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
+        _check_value_function(directory / "value_function.npz", value_function, results)
         if proxy.to_dict() != results.best_proxy.expression_graph:
-            raise ValueError(f"{str(directory / 'best_proxy.json')!r} is not the best proxy of its results.json "
-                             f"(proxy {results.best})")
+            raise RunMismatchError(f"{str(directory / 'best_proxy.json')!r} is not the best proxy of its results.json "
+                                   f"(proxy {results.best})")
+        check_proxy_variables(proxy, plant, config.proxy_inputs, f"{str(directory / 'best_proxy.json')!r}")
         return cls(directory, results, config, plant, value_function, proxy)
 
     def __repr__(self) -> str:
@@ -242,6 +244,72 @@ def run_policies(results: ExperimentResults, config: ReproduceConfig, plant: Pla
                 for m in METHODS}
     return build_policies(plant, value_function, training_set, proxy, grid_points=config.grid_points, rate=rate,
                           rate_norm=config.rate_norm)
+
+
+def check_run_plant(results: ExperimentResults, plant: Plant) -> None:
+    """Check that ``plant`` is the plant of the run that wrote ``results``: its state and action names
+    and parameters (a NaN parameter equals itself) and, when the run recorded one, its fingerprint
+    (:func:`~casadi_sngp.experiment.checkpoint.plant_fingerprint`: another ODE, reward or domain under the
+    same name and parameters is refused). A fingerprint recorded under another CasADi version (whose
+    serialisation it hashes may differ) cannot be compared: a ``RuntimeWarning`` says so.
+
+    Raises
+    ------
+    RunMismatchError
+        One line saying what differs.
+    """
+    import warnings
+
+    import casadi
+
+    from .. import _json
+    from .checkpoint import plant_fingerprint
+
+    if tuple(plant.state_names) != tuple(results.state_names) or (
+            results.action_names and tuple(plant.action_names) != tuple(results.action_names)):
+        raise RunMismatchError(f"plant {plant.name!r} has states {list(plant.state_names)} and actions "
+                               f"{list(plant.action_names)}; the run's are {list(results.state_names)} and "
+                               f"{list(results.action_names)}")
+    # the policies use this plant's dynamics: they must be the run's (as strict JSON both sides: comparable)
+    if _json.encode(dict(plant.params)) != _json.encode(results.plant_params):
+        raise RunMismatchError(f"plant {plant.name!r} has parameters other than the run's ({results.plant_params})")
+    if results.plant_fingerprint is None:
+        return  # not recorded (runs before issue #26, the shipped models)
+    recorded = (results.environment or {}).get("casadi")
+    if recorded is not None and recorded != casadi.__version__:
+        warnings.warn(f"cannot compare plant {plant.name!r}'s dynamics with the run's: its fingerprint was taken "
+                      f"with CasADi {recorded}, this is {casadi.__version__}", RuntimeWarning, stacklevel=3)
+    elif plant_fingerprint(plant) != results.plant_fingerprint:
+        raise RunMismatchError(f"plant {plant.name!r} is not the run's plant: same name and parameters, but other "
+                               "dynamics, reward or domain (its fingerprint differs from results.json's)")
+
+
+def check_proxy_variables(proxy: Proxy, plant: Plant, proxy_inputs: str, what: str = "the proxy") -> None:
+    """Check that ``proxy`` reads what a run's proxies read: inputs ``proxy_inputs`` and variables named,
+    in order, as ``plant``'s states (then, for ``"state_action"``, its actions) — a proxy of another plant,
+    or with its variables swapped, would read ``x[0]`` as the wrong state.
+
+    Raises
+    ------
+    RunMismatchError
+        One line naming ``what`` and the variables.
+    """
+    names = tuple(plant.state_names) + (tuple(plant.action_names) if proxy_inputs == "state_action" else ())
+    if proxy.inputs != proxy_inputs:
+        raise RunMismatchError(f"{what} reads {proxy.inputs!r}; the run's proxies read {proxy_inputs!r}")
+    if tuple(proxy.expression.variables) != names:
+        raise RunMismatchError(f"{what} has variables {list(proxy.expression.variables)}, not plant "
+                               f"{plant.name!r}'s {list(names)} in that order")
+
+
+def _check_value_function(path: Path, vf: ValueFunction, results: ExperimentResults) -> None:
+    """V̂ must be the one results.json records: its grid, γ and ε (older files record what they record)."""
+    recorded = results.value_function or {}
+    have = {"grid": list(vf.grid.counts), "gamma": vf.gamma, "epsilon": vf.epsilon}
+    for name, value in have.items():
+        if name in recorded and recorded[name] != value:
+            raise RunMismatchError(f"{str(path)!r} has {name} {value}, but its results.json records {recorded[name]} "
+                                   f"(the V̂ of another run)")
 
 
 def _load_proxy(path: Path) -> Proxy:

@@ -123,10 +123,11 @@ class Proxy:
         return cls(expression=expression, inputs=inputs, info=dict(info))
 
     def save(self, path) -> Path:
-        """Write :meth:`to_dict` as strict JSON (non-finite numbers in ``info`` as "inf"/"-inf"/"nan")."""
-        path = Path(path)
-        path.write_text(_json.dumps(self.to_dict(), indent=1))
-        return path
+        """Write :meth:`to_dict` as strict JSON (non-finite numbers in ``info`` as "inf"/"-inf"/"nan"),
+        atomically and in UTF-8 (:func:`casadi_sngp._io.write_atomic`)."""
+        from .._io import write_atomic
+
+        return write_atomic(path, _json.dumps(self.to_dict(), indent=1))
 
     @classmethod
     def load(cls, path) -> "Proxy":

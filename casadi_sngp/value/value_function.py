@@ -211,7 +211,7 @@ class ValueFunction:
     # ------------------------------------------------------------------ files
     def save(self, path) -> Path:
         """Write a versioned NPZ: θ, the residuals and the metadata as strict JSON (non-finite numbers
-        as the strings "inf"/"-inf"/"nan").
+        as the strings "inf"/"-inf"/"nan"), atomically, the same bytes for the same content.
 
         Parameters
         ----------
@@ -241,9 +241,20 @@ class ValueFunction:
             },
             "metadata": self.metadata,
         }
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, theta=self.theta, residuals=self.residuals, meta=np.array(_json.dumps(meta)))
-        return path
+        # np.savez_compressed's layout, but every entry dated 1980-01-01 (np.savez stamps the clock), so a
+        # seeded run writes the same bytes; then written atomically (a kill or a full disk leaves the old file)
+        import io
+
+        from .._io import write_atomic
+
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, array in (("theta", self.theta), ("residuals", self.residuals), ("meta", np.array(_json.dumps(meta)))):
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with zf.open(info, "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(array), allow_pickle=False)
+        return write_atomic(path, buf.getvalue())
 
     @classmethod
     def load(cls, path, plant: Plant | None = None) -> "ValueFunction":
