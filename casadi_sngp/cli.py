@@ -210,7 +210,10 @@ def _export(args) -> int:
 
     if args.output is not None:
         check_output_file(args.output)
+        if _same_file(args.proxy, args.output):
+            raise ValueError(f"refusing to write {args.output!r} over its own input {args.proxy!r}: give another -o")
     proxy = load_proxy_file(args.proxy)
+    _check_run_proxy(Path(args.proxy))
     if args.to == "sympy":
         from .export.sympy import to_sympy
 
@@ -237,10 +240,30 @@ def _export(args) -> int:
 
 
 def _write(path, text: str) -> None:
+    from ._io import write_atomic
+
+    # atomic: a full disk or a kill leaves the previous file as it was (a one-line FileError)
+    write_atomic(path, text)
+
+
+def _same_file(a, b) -> bool:
+    import os
+
     try:
-        path.write_text(text)
-    except OSError as exc:
-        raise ValueError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): not the same file
+        return False
+
+
+def _check_run_proxy(path) -> None:
+    """A run's ``best_proxy.json`` (a results.json beside it) must be the file the run recorded
+    (its manifest): a run interrupted while writing its files is refused, not exported."""
+    from .experiment.results import check_manifest, load_results
+
+    results_path = path.parent / "results.json"
+    if path.name != "best_proxy.json" or not results_path.exists():
+        return
+    check_manifest(path.parent, load_results(results_path), names=["best_proxy.json"])
 
 
 #: the controller's policy kinds as the methods of results.json
@@ -260,13 +283,14 @@ def _controller(args) -> int:
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{str(run_dir)!r} is not a run directory")
-    out = check_output_dir(args.output if args.output is not None else run_dir / f"controller_{args.policy}")
-    # Run.load checks the files against each other and the plant (name, parameters, V̂'s plant)
+    # Run.load checks the files against each other and the plant (manifest, name, parameters, fingerprint,
+    # the proxy's variables, V̂'s plant, grid, γ and ε), before anything is written
     try:
         run = Run.load(run_dir, plant=None if args.plant is None else load_plant(args.plant))
     except _PlantNotBuiltIn as exc:
         raise ValueError(f"the run is of plant {exc.plant_name!r}, which is not built in: give --plant "
                          "MODULE:FACTORY") from None
+    out = check_output_dir(args.output if args.output is not None else run_dir / f"controller_{args.policy}")
     cfg, results = run.config, run.results
     # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
     # the λ the run evaluated this policy of its best proxy with (chosen on the training stream by auto)

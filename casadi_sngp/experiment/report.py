@@ -13,7 +13,7 @@ import numpy as np
 
 from .results import ExperimentResults, RunSummary, validate_results
 
-__all__ = ["write_report", "format_table", "ceiling_share"]
+__all__ = ["write_report", "format_table", "ceiling_share", "STAGING"]
 
 
 def _pct(x: float) -> str:
@@ -140,60 +140,69 @@ def format_table(results: ExperimentResults) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the folder inside a run directory where :func:`write_report` stages the new files before it renames
+#: them into place (a killed writer's is removed by the next one)
+STAGING = ".casadi_sngp.staging"
+
+
 def write_report(run, out: Path) -> None:
     """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``.
 
-    Every file is written atomically and in UTF-8 (:func:`casadi_sngp._io.write_atomic`: a temporary file
-    beside it, synced, renamed over the old one), and results.json LAST, as the run's commit record: it
-    carries the SHA-256 of every other file of the run (its ``manifest``, with the run's checkpoints when
-    ``out`` is the run's own folder). A process killed in the middle leaves the old results.json, whose
-    manifest the new files fail (:func:`~casadi_sngp.experiment.results.check_manifest`: readers refuse
-    the mix and say to run the same command again, which completes it), or the new complete run. A full
-    disk or a read-only folder stops it with a one-line :class:`~casadi_sngp._io.FileError` and leaves
-    results.json as it was.
+    In two phases, results.json last as the run's commit record. First every file is written, in
+    UTF-8 and synced, into a staging folder in ``out`` (:data:`STAGING`): a full disk or a read-only
+    folder stops the run there with a one-line :class:`~casadi_sngp._io.FileError`, and the previous
+    run in ``out`` is untouched. Then the files are renamed into place, and results.json is written
+    (atomically, :func:`casadi_sngp._io.write_atomic`) with the SHA-256 of every other file (its
+    ``manifest``). A process killed in the middle leaves the previous run whole, or the previous
+    results.json beside files its manifest does not record (readers refuse that mix,
+    :func:`~casadi_sngp.experiment.results.check_manifest`, and say to run the same command again,
+    which completes the run), or the new complete run. The checkpoints are not in the manifest: each is
+    checked by its own content address and key.
+
+    The caller holds ``out``'s lock (:func:`casadi_sngp._io.folder_lock`; :func:`~.reproduce.design`
+    does): no other writer may stage into it meanwhile.
     """
+    import os
+    import shutil
     from dataclasses import replace
 
-    from .._io import write_atomic
+    from .._io import FileError, write_atomic
     from ..export.c import to_c
     from ..export.latex import to_latex
-    from .checkpoint import checkpoint_path
     from .results import file_sha256
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: ExperimentResults = run.results
     validate_results(results.to_dict())
-    names = ["table.md", "best_proxy.json", "best_proxy.tex", "best_proxy.c", "value_function.npz"]
-    write_atomic(out / "table.md", format_table(results))
-
-    best = run.evolved[results.best]
-    best.proxy.save(out / "best_proxy.json")
-    write_atomic(out / "best_proxy.tex", to_latex(best.proxy.expression) + "\n")
-    # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
-    c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
-    write_atomic(out / "best_proxy.c", to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
-    run.value_function.save(out / "value_function.npz")
-    global _saved
-    _saved = []
+    stage = out / STAGING
+    shutil.rmtree(stage, ignore_errors=True)  # a killed writer's
     try:
-        _figures(run, best, out)
-        names += [p.name for p in _saved]
+        stage.mkdir()
+    except OSError as exc:
+        raise FileError(f"cannot write into {str(out)!r}: {exc.strerror or exc}") from None
+    try:
+        write_atomic(stage / "table.md", format_table(results))
+        best = run.evolved[results.best]
+        best.proxy.save(stage / "best_proxy.json")
+        write_atomic(stage / "best_proxy.tex", to_latex(best.proxy.expression) + "\n")
+        # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
+        c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
+        write_atomic(stage / "best_proxy.c", to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
+        run.value_function.save(stage / "value_function.npz")
+        _figures(run, best, stage)
+        names = sorted(p.name for p in stage.iterdir())
+        manifest = {name: file_sha256(stage / name) for name in names}
+        for name in names:
+            try:
+                os.replace(stage / name, out / name)
+            except OSError as exc:
+                raise FileError(f"cannot write {str(out / name)!r}: {exc.strerror or exc}") from None
     finally:
-        _saved = None
-    own = run.config.out is not None and Path(run.config.out).resolve() == out.resolve()
-    if own:  # the checkpoints the run's proxies came from (written, or resumed, by this run)
-        for k in range(len(run.evolved)):
-            path = checkpoint_path(out, k)
-            if path.is_file():
-                names.append(path.relative_to(out).as_posix())
-    manifest = {name: file_sha256(out / name) for name in names}
+        shutil.rmtree(stage, ignore_errors=True)
+    # the commit record; its folder sync makes the renames above durable too
     run.results = results = replace(results, manifest=manifest)
     results.save(out / "results.json")
-
-
-#: the figures :func:`_save` wrote during :func:`write_report` (for the manifest); None outside it
-_saved: list | None = None
 
 
 def _figures(run, best, out: Path) -> None:
@@ -223,5 +232,3 @@ def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=110)
     write_atomic(path, buf.getvalue())
-    if _saved is not None:
-        _saved.append(path)

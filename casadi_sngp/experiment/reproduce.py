@@ -409,8 +409,14 @@ def _check_replaceable(out: Path) -> None:
 
 
 def _remove_temporaries(out: Path) -> None:
-    """Delete the temporary files a killed run left in ``out`` and its checkpoints (under the folder's
-    lock, so no live writer owns them)."""
+    """Delete the temporary files a killed run left in ``out`` and its checkpoints, and its staging
+    folder (:data:`.report.STAGING`); under the folder's lock, so no live writer owns them."""
+    import shutil
+
+    from .report import STAGING
+
+    if (out / STAGING).is_dir() and not (out / STAGING).is_symlink():
+        shutil.rmtree(out / STAGING, ignore_errors=True)
     for folder in (out, out / "checkpoints"):
         for path in sorted(folder.iterdir()) if folder.is_dir() else ():
             if _TEMPORARY.match(path.name) and path.is_file() and not path.is_symlink():

@@ -167,9 +167,9 @@ class Run:
             raise ValueError(f"plant must be a casadi_sngp Plant; got {type(plant).__name__}")
         if plant.name != results.benchmark:
             raise RunMismatchError(f"the run is of plant {results.benchmark!r}, not {plant.name!r}")
-        check_run_plant(results, plant)
         # with the plant: the value function must have been computed for it (domain, actions, parameters)
         value_function = ValueFunction.load(directory / "value_function.npz", plant)
+        check_run_plant(results, plant)
         _check_value_function(directory / "value_function.npz", value_function, results)
         if proxy.to_dict() != results.best_proxy.expression_graph:
             raise RunMismatchError(f"{str(directory / 'best_proxy.json')!r} is not the best proxy of its results.json "
