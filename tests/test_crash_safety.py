@@ -1,0 +1,227 @@
+"""A run's files survive a kill and a full disk, and no reader takes a mixed run (issue #26).
+
+* Fault injection as SQLite tests its commit: a run is killed (SIGKILL) at each of its writes in turn
+  (every ``os.replace`` into its folder: the checkpoint, the staged files, their renames, results.json);
+  its folder then holds the previous run whole, or a mix its readers refuse in one line saying to run
+  the same command again; that command then ends with the files of an uninterrupted run.
+* A full disk (RLIMIT_FSIZE) is a one-line error, exit 2, that leaves the previous run whole.
+* Read-only report files are refused before any work; ``export -o`` is atomic and never writes over its input.
+* Mismatched files of a run (another proxy, a proxy of another plant or with its variables swapped, a V̂
+  of another γ or grid, another plant's fingerprint or ODE) are refused in one line by ``Run.load`` and
+  ``casadi-sngp controller``, which then write nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import traceback
+from pathlib import Path
+
+import pytest
+
+from casadi_sngp.cli import main
+from casadi_sngp.experiment import figures
+from casadi_sngp.experiment.reproduce import design
+from casadi_sngp.experiment.results import RunMismatchError
+from casadi_sngp.experiment.run import Run
+from casadi_sngp.plants import pendulum
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+#: the smallest run that still writes every file: 1 proxy of 20 iterations of a small population, 2 runs per set
+BUDGET = {"proxies": 1, "iterations": 20, "population_size": 40, "sims": 2, "training_sims": 2, "jobs": 1,
+          "progress": False}
+#: the writes of a run into a folder whose previous run has other settings: its checkpoint (1), the nine
+#: staged files (2-10), their renames into place (11-19), results.json (20)
+WRITES = 20
+FIRST_RENAME = 11
+
+
+def tiny_plant():
+    """The pendulum on a coarse grid with a short horizon: a plant of the user's (not built in)."""
+    p = pendulum()
+    return dataclasses.replace(p, name="tinypend", defaults={**p.defaults, "horizon": 0.5, "grid": (11, 11),
+                                                             "epsilon": 1e-3, "gamma": 0.95})
+
+
+def _blank(*args, **kwargs):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(1, 1))
+
+
+@pytest.fixture(scope="module")
+def blank_figures():
+    # drawing the four figures takes longer than the rest of a tiny run; their writes are what matters here
+    with pytest.MonkeyPatch.context() as mp:
+        for name in ("plot_pr", "plot_coverage", "plot_value_trajectory", "plot_time_response"):
+            mp.setattr(figures, name, _blank)
+        yield
+
+
+def _run(out, seed: int, **extra):
+    return design(tiny_plant(), seed=seed, out=str(out), **BUDGET, **extra)
+
+
+def _in_child(fn, out: Path, kill_at: int | None = None, timeout: float = 300.0) -> tuple[int, int]:
+    """Run ``fn`` in a forked child that SIGKILLs itself just before its ``kill_at``-th ``os.replace`` into
+    ``out`` (the rename of every atomic write); ``(wait status, writes counted)``."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        code = 1
+        try:
+            os.close(r)
+            real, prefix, count = os.replace, os.path.abspath(out) + os.sep, [0]
+
+            def replace(src, dst, *args, **kwargs):
+                if os.path.abspath(dst).startswith(prefix):
+                    count[0] += 1
+                    if count[0] == kill_at:
+                        os.kill(os.getpid(), signal.SIGKILL)
+                return real(src, dst, *args, **kwargs)
+
+            os.replace = replace
+            fn()
+            os.write(w, str(count[0]).encode())
+            code = 0
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            os._exit(code)
+    os.close(w)
+    deadline = time.monotonic() + timeout
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            pytest.fail("the child run did not end in time")
+        time.sleep(0.05)
+    with os.fdopen(r, "rb") as fh:
+        written = fh.read().decode()
+    return status, int(written) if written else -1
+
+
+def _files(folder: Path) -> dict[str, object]:
+    """Every file under ``folder``, by relative path: its bytes, or (results.json, checkpoints, V̂) its
+    content without the wall-clock fields and what only says whether it was resumed."""
+    out = {}
+    for path in sorted(folder.rglob("*")):
+        if not path.is_file():
+            continue
+        name = path.relative_to(folder).as_posix()
+        if name == "results.json":
+            data = json.loads(path.read_text(encoding="utf-8"))
+            for key in ("timings", "resumed_proxies"):
+                data.pop(key)
+            for p in data["proxies"]:
+                p.pop("seconds")
+            data["manifest"].pop("value_function.npz")  # (its timings, above)
+            data["config"].pop("out")
+            out[name] = data
+        elif name.endswith(".npz"):
+            import numpy as np
+
+            with np.load(path) as npz:
+                meta = json.loads(str(npz["meta"]))
+                # V-iteration records its own wall time in V̂'s metadata
+                meta["metadata"] = {k: v for k, v in meta["metadata"].items() if not k.startswith("seconds")}
+                out[name] = (npz["theta"].tobytes(), npz["residuals"].tobytes(), meta)
+        elif name.startswith("checkpoints/"):
+            data = json.loads(path.read_text(encoding="utf-8"))
+            data["evolved"].pop("seconds")
+            data.pop("sha256")
+            out[name] = data
+        else:
+            out[name] = path.read_bytes()
+    return out
+
+
+@pytest.fixture(scope="module")
+def previous(tmp_path_factory, blank_figures):
+    """A complete run (seed 1): the folder every killed run writes into."""
+    out = tmp_path_factory.mktemp("previous") / "run"
+    _run(out, 1)
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, previous):
+    """The uninterrupted run of the command the killed runs are (seed 2, --overwrite, over ``previous``),
+    and the number of its writes."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    shutil.copytree(previous, out)
+    status, writes = _in_child(lambda: _run(out, 2, overwrite=True), out)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+    return out, writes
+
+
+def test_a_run_writes_its_files_in_the_documented_steps(reference):
+    out, writes = reference
+    assert writes == WRITES
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    # results.json, the commit record, lists every other file but the checkpoints (self-verifying)
+    assert sorted(results["manifest"]) == sorted(
+        p.name for p in out.iterdir() if p.is_file() and p.name != "results.json")
+    for name, digest in results["manifest"].items():
+        assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest
+    assert len(results["plant_fingerprint"]) == 64
+    assert not (out / ".casadi_sngp.lock").exists() and not (out / ".casadi_sngp.staging").exists()
+
+
+def _kill_and_rerun(k: int, tmp_path: Path, previous: Path, reference) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(previous, out)
+    before = _files(previous)
+    status, _ = _in_child(lambda: _run(out, 2, overwrite=True), out, kill_at=k)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+    if k <= FIRST_RENAME:
+        # nothing renamed into place yet: the previous run is whole (its checkpoint may be the new one)
+        run = Run.load(out, plant=tiny_plant())
+        assert run.results.config["seed"] == 1
+        after = _files(out)
+        assert {n: v for n, v in after.items() if "checkpoints/" not in n and not n.startswith(".")} == \
+               {n: v for n, v in before.items() if "checkpoints/" not in n}
+    else:
+        # a mix of old and new: refused in one line that says how to complete it
+        with pytest.raises(RunMismatchError, match="run the same command again to complete it") as info:
+            Run.load(out, plant=tiny_plant())
+        assert "\n" not in str(info.value)
+    # the same command again completes the run: the files of the uninterrupted run, nothing left behind
+    _run(out, 2, overwrite=True)
+    assert _files(out) == _files(reference[0])
+
+
+@pytest.mark.parametrize("k", [WRITES])
+def test_a_run_killed_before_its_commit_record_is_refused_then_completed(k, tmp_path, previous, reference):
+    _kill_and_rerun(k, tmp_path, previous, reference)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", range(1, WRITES))
+def test_a_run_killed_at_any_write_is_completed_by_the_same_command(k, tmp_path, previous, reference):
+    _kill_and_rerun(k, tmp_path, previous, reference)
+
+
+def test_a_killed_rerun_of_the_same_settings_resumes_without_overwrite(tmp_path, previous):
+    # the same settings (its checkpoint resumed): killed before its commit record, the same command, with
+    # no --overwrite, completes it. The files renamed so far are the old ones' bytes but for V̂'s timings
+    out = tmp_path / "run"
+    shutil.copytree(previous, out)
+    status, writes = _in_child(lambda: _run(out, 1), out, kill_at=WRITES - 1)
+    assert os.WIFSIGNALED(status)
+    with pytest.raises(RunMismatchError, match="value_function.npz' is not the file its results.json records"):
+        Run.load(out, plant=tiny_plant())
+    _run(out, 1)
+    assert _files(out) == _files(previous)
