@@ -225,3 +225,224 @@ def test_a_killed_rerun_of_the_same_settings_resumes_without_overwrite(tmp_path,
         Run.load(out, plant=tiny_plant())
     _run(out, 1)
     assert _files(out) == _files(previous)
+
+
+# ----------------------------------------------------------------------------- through the command line
+_PLANT_MODULE = '''
+import dataclasses
+
+from casadi_sngp.plants import pendulum
+
+
+def plant():
+    p = pendulum()
+    return dataclasses.replace(p, name="tinypend", defaults={**p.defaults, "horizon": 0.5, "grid": (11, 11),
+                                                             "epsilon": 1e-3, "gamma": 0.95})
+
+
+def other_ode():
+    # the same name, parameters and domain, other dynamics (no boundary rules inside the raw transition)
+    p = plant()
+    return dataclasses.replace(p, raw_transition=p.transition)
+'''
+#: the command line of BUDGET (``design tinyplants:plant ...``)
+CLI_BUDGET = ["--proxies", "1", "--iterations", "20", "--population-size", "40", "--sims", "2", "--training-sims", "2",
+              "--jobs", "1", "--no-progress"]
+
+
+def plant_module(folder: Path, name: str) -> str:
+    """Write the tiny plants as module ``name`` into ``folder``; the ``--plant``/``design`` spec prefix."""
+    (folder / f"{name}.py").write_text(_PLANT_MODULE, encoding="utf-8")
+    return name
+
+
+def _listing(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_full_disk_is_a_one_line_error_and_leaves_the_previous_run_whole(tmp_path, previous):
+    # RLIMIT_FSIZE stands in for a full disk: any write past 16 kB fails (the first figure, in the staging folder)
+    out = tmp_path / "run"
+    shutil.copytree(previous, out)
+    before = _listing(out)
+    module = plant_module(tmp_path, "fulldisk_plants")
+    script = textwrap.dedent(f"""
+        import resource, sys
+        from casadi_sngp.cli import main
+        import casadi_sngp.experiment.reproduce, casadi_sngp.experiment.report, casadi_sngp.experiment.figures
+        import matplotlib.figure, matplotlib.backends.backend_agg
+        resource.setrlimit(resource.RLIMIT_FSIZE, (16384, 16384))
+        sys.exit(main(sys.argv[1:]))
+    """)
+    r = subprocess.run([sys.executable, "-c", script, "design", f"{module}:plant", *CLI_BUDGET, "--seed", "2",
+                        "--overwrite", "--out", str(out)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.startswith("casadi-sngp:")]
+    assert len(lines) == 1 and "File too large" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    # nothing partial, nothing left behind; every file of the previous run as it was (its checkpoint is
+    # replaced by the new run's: checkpoints are not part of a run's record)
+    after = _listing(out)
+    assert {n: b for n, b in after.items() if not n.startswith("checkpoints/")} == \
+           {n: b for n, b in before.items() if not n.startswith("checkpoints/")}
+    assert Run.load(out, plant=tiny_plant()).results.config["seed"] == 1
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write a read-only file")
+def test_a_read_only_results_file_is_refused_before_any_work(tmp_path, previous):
+    out = tmp_path / "run"
+    shutil.copytree(previous, out)
+    (out / "table.md").chmod(0o444)
+    with pytest.raises(ValueError, match=r"cannot write '.*table.md': it is read-only"):
+        _run(out, 1)
+
+
+def test_export_never_writes_over_its_input_and_keeps_the_old_file_on_a_full_disk(tmp_path, capsys):
+    proxy = tmp_path / "p.json"
+    shutil.copy(MODELS / "pendulum" / "best_proxy.json", proxy)
+    original = proxy.read_bytes()
+    link = tmp_path / "link.json"
+    link.symlink_to(proxy)
+    for target in (proxy, link):  # the same file by any name
+        assert main(["export", str(proxy), "--to", "sympy", "-o", str(target)]) == 2
+        assert "over its own input" in capsys.readouterr().err
+    assert proxy.read_bytes() == original
+    old = tmp_path / "old.c"
+    old.write_text("previous\n")
+    r = subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+        import resource, sys
+        from casadi_sngp.cli import main
+        import casadi_sngp.export.c
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100, 100))
+        sys.exit(main(["export", {str(proxy)!r}, "--to", "c", "-o", {str(old)!r}]))
+    """)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "File too large" in r.stderr, r.stderr
+    assert old.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "old.c", "p.json"]
+
+
+# ----------------------------------------------------------------------------- mismatched files of a run
+def _results(run: Path) -> dict:
+    return json.loads((run / "results.json").read_text(encoding="utf-8"))
+
+
+def _reseal(run: Path, **changes) -> None:
+    """Record the run's files as they are now in its results.json (as a crafted run would), with ``changes``."""
+    data = {**_results(run), **changes}
+    data["manifest"] = {n: hashlib.sha256((run / n).read_bytes()).hexdigest() for n in data["manifest"]}
+    (run / "results.json").write_text(json.dumps(data, indent=1), encoding="utf-8")
+
+
+def _proxy_into_run(run: Path, proxy: dict) -> None:
+    """``proxy`` as the run's best proxy in best_proxy.json and in results.json, consistently."""
+    (run / "best_proxy.json").write_text(json.dumps(proxy, indent=1), encoding="utf-8")
+    data = _results(run)
+    from casadi_sngp.export.sympy import to_sympy
+    from casadi_sngp.proxy import Proxy
+
+    data["proxies"][data["best"]]["expression_graph"] = proxy
+    data["proxies"][data["best"]]["expression"] = str(to_sympy(Proxy.from_dict(proxy).expression))
+    (run / "results.json").write_text(json.dumps(data, indent=1), encoding="utf-8")
+    _reseal(run)
+
+
+def _other_proxy(run: Path) -> None:
+    shutil.copy(MODELS / "pendulum" / "best_proxy.json", run / "best_proxy.json")
+
+
+def _other_proxy_resealed(run: Path) -> None:
+    _other_proxy(run)
+    _reseal(run)
+
+
+def _magman_proxy(run: Path) -> None:
+    _proxy_into_run(run, json.loads((MODELS / "magman" / "best_proxy.json").read_text(encoding="utf-8")))
+
+
+def _swapped_variables(run: Path) -> None:
+    proxy = json.loads((run / "best_proxy.json").read_text(encoding="utf-8"))
+    proxy["expression"]["variables"] = proxy["expression"]["variables"][::-1]
+    _proxy_into_run(run, proxy)
+
+
+def _value_function(run: Path, **changes) -> None:
+    from casadi_sngp.value import ValueFunction, fuzzy_v_iteration
+
+    if "grid" in changes:
+        vf = fuzzy_v_iteration(tiny_plant(), grid=changes["grid"], warn=False)
+    else:
+        vf = ValueFunction.load(run / "value_function.npz")
+        for name, value in changes.items():
+            setattr(vf, name, value)
+    vf.save(run / "value_function.npz")
+    _reseal(run)
+
+
+def _missing_figure(run: Path) -> None:
+    (run / "fig_pr.png").unlink()
+
+
+MISMATCHED = [
+    pytest.param(_other_proxy, "plant", r"best_proxy.json' is not the file its results.json records \(a run "
+                 r"interrupted while writing its files, or a file changed since: run the same command again", id="another-proxy"),
+    pytest.param(_other_proxy_resealed, "plant", r"best_proxy.json' is not the best proxy of its results.json \(proxy 0\)",
+                 id="another-proxy-recorded"),
+    pytest.param(_magman_proxy, "plant", r"best_proxy.json' has variables \['y', 'v'\], not plant 'tinypend''s "
+                 r"\['alpha', 'omega'\]", id="magman-proxy"),
+    pytest.param(_swapped_variables, "plant", r"has variables \['omega', 'alpha'\], not plant 'tinypend''s "
+                 r"\['alpha', 'omega'\] in that order", id="variables-swapped"),
+    pytest.param(lambda run: _value_function(run, gamma=0.9), "plant",
+                 r"value_function.npz' has gamma 0.9, but its results.json records 0.95", id="value-gamma"),
+    pytest.param(lambda run: _value_function(run, epsilon=0.01), "plant",
+                 r"value_function.npz' has epsilon 0.01, but its results.json records 0.001", id="value-epsilon"),
+    pytest.param(lambda run: _value_function(run, grid=(7, 7)), "plant",
+                 r"value_function.npz' has grid \[7, 7\], but its results.json records \[11, 11\]", id="value-grid"),
+    pytest.param(lambda run: _reseal(run, plant_fingerprint="0" * 64), "plant",
+                 r"plant 'tinypend' is not the run's plant: same name and parameters, but other dynamics", id="fingerprint"),
+    pytest.param(lambda run: None, "other_ode",
+                 r"plant 'tinypend' is not the run's plant: same name and parameters, but other dynamics", id="other-ode"),
+    pytest.param(_missing_figure, "plant", r"fig_pr.png' is missing but its results.json records it", id="missing-file"),
+]
+
+
+@pytest.mark.parametrize(("craft", "factory", "match"), MISMATCHED)
+def test_a_mismatched_run_is_refused_in_one_line_and_nothing_is_written(craft, factory, match, tmp_path, previous,
+                                                                        monkeypatch, capsys):
+    import importlib
+
+    run = tmp_path / "run"
+    shutil.copytree(previous, run)
+    craft(run)
+    before = _listing(run)
+    module = plant_module(tmp_path, f"mismatch_plants_{tmp_path.name}")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    plant = getattr(importlib.import_module(module), factory)()
+    with pytest.raises(ValueError, match=match) as info:
+        Run.load(run, plant=plant)
+    assert "\n" not in str(info.value)
+    assert main(["controller", str(run), "--policy", "hybridgrid", "--plant", f"{module}:{factory}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("casadi-sngp: error: "), err
+    assert re_search(match, err)
+    assert _listing(run) == before  # no controller folder, nothing changed
+
+
+def re_search(pattern: str, text: str) -> bool:
+    import re
+
+    return re.search(pattern, text) is not None
+
+
+def test_export_of_a_run_best_proxy_checks_it_against_the_run(tmp_path, previous, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(previous, run)
+    assert main(["export", str(run / "best_proxy.json"), "--to", "sympy"]) == 0
+    capsys.readouterr()
+    _other_proxy(run)
+    assert main(["export", str(run / "best_proxy.json"), "--to", "sympy"]) == 2
+    assert "is not the file its results.json records" in capsys.readouterr().err
+
+
+def test_shipped_runs_without_fingerprint_or_manifest_still_load():
+    for name in ("pendulum", "magman"):
+        run = Run.load(MODELS / name)
+        assert run.results.plant_fingerprint is None and run.results.manifest is None
