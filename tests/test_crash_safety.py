@@ -446,3 +446,13 @@ def test_shipped_runs_without_fingerprint_or_manifest_still_load():
     for name in ("pendulum", "magman"):
         run = Run.load(MODELS / name)
         assert run.results.plant_fingerprint is None and run.results.manifest is None
+
+
+def test_a_run_of_a_plant_with_a_nan_parameter_resumes_itself(tmp_path, blank_figures):
+    # NaN never equals itself as a float: compared as strict JSON ("nan"), the run is its own
+    plant = dataclasses.replace(tiny_plant(), params={**tiny_plant().params, "unused": float("nan")})
+    out = tmp_path / "run"
+    for resumed in (0, 1):
+        run = design(plant, seed=1, out=str(out), **BUDGET)
+        assert run.results.resumed_proxies == resumed
+    assert Run.load(out, plant=plant).results.resumed_proxies == 1

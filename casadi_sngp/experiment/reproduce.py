@@ -82,8 +82,10 @@ def _check_other_run(plant, cfg: ReproduceConfig) -> None:
         # as strict JSON both sides: a NaN parameter is the string "nan" in either, so a run resumes itself
         elif _json.encode(data.get("plant_params")) != _json.encode(dict(plant.params)):
             differ.insert(0, "plant parameters")
-        # (a run that recorded no fingerprint, written before issue #26, is compared by name and parameters)
-        elif data.get("plant_fingerprint") not in (None, plant_fingerprint(plant)):
+        # (a run that recorded no fingerprint, written before issue #26, or one under another CasADi version,
+        # whose serialisation the fingerprint hashes, is compared by name and parameters)
+        elif (data.get("plant_fingerprint") not in (None, plant_fingerprint(plant))
+              and (data.get("environment") or {}).get("casadi") in (None, _casadi_version())):
             differ.insert(0, "plant dynamics (another ODE, reward or domain under the same name and parameters)")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{str(path)!r} holds results this run cannot read ({type(exc).__name__}: {exc}); "
@@ -91,6 +93,12 @@ def _check_other_run(plant, cfg: ReproduceConfig) -> None:
     if differ:
         raise ValueError(f"{str(Path(cfg.out))!r} holds the results of a run with other settings "
                          f"({', '.join(differ)}); {give}")
+
+
+def _casadi_version() -> str:
+    import casadi
+
+    return casadi.__version__
 
 
 def _log(cfg: ReproduceConfig, msg: str) -> None:
