@@ -29,6 +29,7 @@ def cluster():
 def _results(out):
     data = json.loads((out / "results.json").read_text())
     data.pop("timings")
+    data.pop("manifest")  # the files' SHA-256: V̂'s file records its wall time
     data["config"] = {k: v for k, v in data["config"].items() if k not in EXECUTION}
     data["proxies"] = [{k: v for k, v in p.items() if k != "seconds"} for p in data["proxies"]]
     return data

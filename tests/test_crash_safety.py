@@ -456,3 +456,13 @@ def test_a_run_of_a_plant_with_a_nan_parameter_resumes_itself(tmp_path, blank_fi
         run = design(plant, seed=1, out=str(out), **BUDGET)
         assert run.results.resumed_proxies == resumed
     assert Run.load(out, plant=plant).results.resumed_proxies == 1
+
+
+def test_a_run_of_another_ode_under_the_same_name_is_not_replaced_without_overwrite(tmp_path, previous):
+    out = tmp_path / "run"
+    shutil.copytree(previous, out)
+    before = _listing(out)
+    other = dataclasses.replace(tiny_plant(), raw_transition=tiny_plant().transition)
+    with pytest.raises(ValueError, match=r"holds the results of a run with other settings \(plant dynamics"):
+        design(other, seed=1, out=str(out), **BUDGET)
+    assert _listing(out) == before

@@ -80,7 +80,8 @@ def _evolved(out: Path, k: int) -> dict:
 
 def _results(out: Path) -> dict:
     data = json.loads((out / "results.json").read_text())
-    for name in ("timings", "resumed_proxies", "config"):
+    # (the manifest holds the files' SHA-256, and V̂'s file records its wall time)
+    for name in ("timings", "resumed_proxies", "config", "manifest"):
         data.pop(name)
     data["proxies"] = [{k: v for k, v in p.items() if k != "seconds"} for p in data["proxies"]]
     return data

@@ -200,9 +200,9 @@ def write_report(run, out: Path) -> None:
                 raise FileError(f"cannot write {str(out / name)!r}: {exc.strerror or exc}") from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    # the commit record; its folder sync makes the renames above durable too
-    run.results = results = replace(results, manifest=manifest)
-    results.save(out / "results.json")
+    # the commit record; its folder sync makes the renames above durable too. (The manifest is a record of
+    # the files, not a result: the run's own ExperimentResults stay as computed.)
+    replace(results, manifest=manifest).save(out / "results.json")
 
 
 def _figures(run, best, out: Path) -> None:
