@@ -39,10 +39,10 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 #: the smallest run that still writes every file: 1 proxy of 20 iterations of a small population, 2 runs per set
 BUDGET = {"proxies": 1, "iterations": 20, "population_size": 40, "sims": 2, "training_sims": 2, "jobs": 1,
           "progress": False}
-#: the writes of a run into a folder whose previous run has other settings: its checkpoint (1), the nine
-#: staged files (2-10), their renames into place (11-19), results.json (20)
-WRITES = 20
-FIRST_RENAME = 11
+#: the writes of a run into a folder whose previous run has other settings: its checkpoint (1), the ten
+#: staged files (2-11: nine, then results.json), their renames into place (12-21, results.json last)
+WRITES = 21
+FIRST_RENAME = 12
 
 
 def tiny_plant():

@@ -149,11 +149,11 @@ def write_report(run, out: Path) -> None:
     """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``.
 
     In two phases, results.json last as the run's commit record. First every file is written, in
-    UTF-8 and synced, into a staging folder in ``out`` (:data:`STAGING`): a full disk or a read-only
-    folder stops the run there with a one-line :class:`~casadi_sngp._io.FileError`, and the previous
-    run in ``out`` is untouched. Then the files are renamed into place, and results.json is written
-    (atomically, :func:`casadi_sngp._io.write_atomic`) with the SHA-256 of every other file (its
-    ``manifest``). A process killed in the middle leaves the previous run whole, or the previous
+    UTF-8 and synced (:func:`casadi_sngp._io.write_atomic`), into a staging folder in ``out``
+    (:data:`STAGING`), results.json with the SHA-256 of every other file (its ``manifest``): a full disk
+    or a read-only folder stops the run there with a one-line :class:`~casadi_sngp._io.FileError`, and
+    the previous run in ``out`` is untouched. Then the files are renamed into place, results.json last.
+    A process killed in the middle leaves the previous run whole, or the previous
     results.json beside files its manifest does not record (readers refuse that mix,
     :func:`~casadi_sngp.experiment.results.check_manifest`, and say to run the same command again,
     which completes the run), or the new complete run. The checkpoints are not in the manifest: each is
@@ -166,7 +166,7 @@ def write_report(run, out: Path) -> None:
     import shutil
     from dataclasses import replace
 
-    from .._io import FileError, write_atomic
+    from .._io import FileError, _sync_folder, write_atomic
     from ..export.c import to_c
     from ..export.latex import to_latex
     from .results import file_sha256
@@ -192,17 +192,17 @@ def write_report(run, out: Path) -> None:
         run.value_function.save(stage / "value_function.npz")
         _figures(run, best, stage)
         names = sorted(p.name for p in stage.iterdir())
-        manifest = {name: file_sha256(stage / name) for name in names}
-        for name in names:
+        # the commit record is staged too, so that a full disk stops the run before anything is replaced.
+        # (The manifest is a record of the files, not a result: the run's ExperimentResults stay as computed.)
+        replace(results, manifest={name: file_sha256(stage / name) for name in names}).save(stage / "results.json")
+        for name in [*names, "results.json"]:  # results.json last
             try:
                 os.replace(stage / name, out / name)
             except OSError as exc:
                 raise FileError(f"cannot write {str(out / name)!r}: {exc.strerror or exc}") from None
+        _sync_folder(out)  # the renames are durable once the folder's entries are on disk
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    # the commit record; its folder sync makes the renames above durable too. (The manifest is a record of
-    # the files, not a result: the run's own ExperimentResults stay as computed.)
-    replace(results, manifest=manifest).save(out / "results.json")
 
 
 def _figures(run, best, out: Path) -> None:
