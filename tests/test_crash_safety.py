@@ -287,13 +287,19 @@ def test_a_full_disk_is_a_one_line_error_and_leaves_the_previous_run_whole(tmp_p
     assert Run.load(out, plant=tiny_plant()).results.config["seed"] == 1
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write a read-only file")
-def test_a_read_only_results_file_is_refused_before_any_work(tmp_path, previous):
+@pytest.mark.parametrize("name", ["results.json", "table.md"])
+def test_a_read_only_report_file_is_refused_before_any_work(name, tmp_path, previous, monkeypatch):
     out = tmp_path / "run"
     shutil.copytree(previous, out)
-    (out / "table.md").chmod(0o444)
-    with pytest.raises(ValueError, match=r"cannot write '.*table.md': it is read-only"):
+    (out / name).chmod(0o444)
+    before = _listing(out)
+    if os.geteuid() == 0:  # root may write any file: the check asks os.access, which says so
+        real = os.access
+        monkeypatch.setattr(os, "access", lambda path, mode, *a, **k: False if Path(path).name == name and mode & os.W_OK
+                            else real(path, mode, *a, **k))
+    with pytest.raises(ValueError, match=rf"cannot write '.*{name}': it is read-only \(make it writable, or use another --out\)"):
         _run(out, 1)
+    assert _listing(out) == before
 
 
 def test_export_never_writes_over_its_input_and_keeps_the_old_file_on_a_full_disk(tmp_path, capsys):
