@@ -256,14 +256,21 @@ def _same_file(a, b) -> bool:
 
 
 def _check_run_proxy(path) -> None:
-    """A run's ``best_proxy.json`` (a results.json beside it) must be the file the run recorded
-    (its manifest): a run interrupted while writing its files is refused, not exported."""
+    """A run's ``best_proxy.json`` (a results.json beside it) must be the file the run recorded (its
+    manifest) and its best proxy: a run interrupted while writing its files is refused, not exported."""
     from .experiment.results import check_manifest, load_results
+
+    from .experiment.results import RunMismatchError
+    from .proxy.proxy import Proxy
 
     results_path = path.parent / "results.json"
     if path.name != "best_proxy.json" or not results_path.exists():
         return
-    check_manifest(path.parent, load_results(results_path), names=["best_proxy.json"])
+    results = load_results(results_path)
+    check_manifest(path.parent, results, names=["best_proxy.json"])
+    # a run written before the manifest: the proxy must still be the one results.json calls best
+    if Proxy.load(path).to_dict() != results.best_proxy.expression_graph:
+        raise RunMismatchError(f"{str(path)!r} is not the best proxy of its results.json (proxy {results.best})")
 
 
 #: the controller's policy kinds as the methods of results.json

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 from casadi_sngp._io import LOCK_NAME
@@ -42,12 +41,11 @@ def test_a_second_run_into_the_same_folder_is_refused_naming_the_first(tmp_path,
         assert (out / LOCK_NAME).read_text().startswith(f"process {first.pid} ")
         monkeypatch.chdir(tmp_path)
         monkeypatch.syspath_prepend(str(tmp_path))
-        start = time.monotonic()
-        # the second run (another seed) is refused before any work, and writes nothing
+        # the second run (another seed) is refused before any work (the first still waits), and writes nothing
         assert main(["design", f"{module}:plant", *CLI_BUDGET, "--seed", "2", "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"is in use by process {first.pid} on " in err, err
-        assert time.monotonic() - start < 60  # refused at once, not after a run (a generous bound)
+        assert first.poll() is None
         assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME, "checkpoints"]
     finally:
         first.stdin.write("\n")

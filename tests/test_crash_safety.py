@@ -446,6 +446,19 @@ def test_export_of_a_run_best_proxy_checks_it_against_the_run(tmp_path, previous
     _other_proxy(run)
     assert main(["export", str(run / "best_proxy.json"), "--to", "sympy"]) == 2
     assert "is not the file its results.json records" in capsys.readouterr().err
+    _reseal(run)  # recorded, but not the run's best proxy
+    assert main(["export", str(run / "best_proxy.json"), "--to", "sympy"]) == 2
+    assert "best_proxy.json' is not the best proxy of its results.json (proxy 0)" in capsys.readouterr().err
+
+
+def test_a_fingerprint_of_another_casadi_version_is_not_compared_and_says_so(tmp_path, previous):
+    run = tmp_path / "run"
+    shutil.copytree(previous, run)
+    results = _results(run)
+    _reseal(run, plant_fingerprint="0" * 64, environment={**results["environment"], "casadi": "0.0.1"})
+    with pytest.warns(RuntimeWarning, match=r"cannot compare plant 'tinypend''s dynamics with the run's: its "
+                      r"fingerprint was taken with CasADi 0.0.1"):
+        assert Run.load(run, plant=tiny_plant()).results.plant_fingerprint == "0" * 64
 
 
 def test_shipped_runs_without_fingerprint_or_manifest_still_load():
