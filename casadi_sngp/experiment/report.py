@@ -13,7 +13,7 @@ import numpy as np
 
 from .results import ExperimentResults, RunSummary, validate_results
 
-__all__ = ["write_report", "format_table", "ceiling_share"]
+__all__ = ["write_report", "format_table", "ceiling_share", "STAGING"]
 
 
 def _pct(x: float) -> str:
@@ -140,26 +140,69 @@ def format_table(results: ExperimentResults) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the folder inside a run directory where :func:`write_report` stages the new files before it renames
+#: them into place (a killed writer's is removed by the next one)
+STAGING = ".casadi_sngp.staging"
+
+
 def write_report(run, out: Path) -> None:
-    """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``."""
+    """results.json, table.md, the best proxy (JSON, LaTeX, C), V̂ (NPZ) and the figures into ``out``.
+
+    In two phases, results.json last as the run's commit record. First every file is written, in
+    UTF-8 and synced (:func:`casadi_sngp._io.write_atomic`), into a staging folder in ``out``
+    (:data:`STAGING`), results.json with the SHA-256 of every other file (its ``manifest``): a full disk
+    or a read-only folder stops the run there with a one-line :class:`~casadi_sngp._io.FileError`, and
+    the previous run in ``out`` is untouched. Then the files are renamed into place, results.json last.
+    A process killed in the middle leaves the previous run whole, or the previous
+    results.json beside files its manifest does not record (readers refuse that mix,
+    :func:`~casadi_sngp.experiment.results.check_manifest`, and say to run the same command again,
+    which completes the run), or the new complete run. The checkpoints are not in the manifest: each is
+    checked by its own content address and key.
+
+    The caller holds ``out``'s lock (:func:`casadi_sngp._io.folder_lock`; :func:`~.reproduce.design`
+    does): no other writer may stage into it meanwhile.
+    """
+    import os
+    import shutil
+    from dataclasses import replace
+
+    from .._io import FileError, _sync_folder, write_atomic
     from ..export.c import to_c
     from ..export.latex import to_latex
+    from .results import file_sha256
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: ExperimentResults = run.results
     validate_results(results.to_dict())
-    results.save(out / "results.json")
-    (out / "table.md").write_text(format_table(results))
-
-    best = run.evolved[results.best]
-    best.proxy.save(out / "best_proxy.json")
-    (out / "best_proxy.tex").write_text(to_latex(best.proxy.expression) + "\n")
-    # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
-    c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
-    (out / "best_proxy.c").write_text(to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
-    run.value_function.save(out / "value_function.npz")
-    _figures(run, best, out)
+    stage = out / STAGING
+    shutil.rmtree(stage, ignore_errors=True)  # a killed writer's
+    try:
+        stage.mkdir()
+    except OSError as exc:
+        raise FileError(f"cannot write into {str(out)!r}: {exc.strerror or exc}") from None
+    try:
+        write_atomic(stage / "table.md", format_table(results))
+        best = run.evolved[results.best]
+        best.proxy.save(stage / "best_proxy.json")
+        write_atomic(stage / "best_proxy.tex", to_latex(best.proxy.expression) + "\n")
+        # a plant name such as "gym-pendulum" is no C identifier: its other characters become "_"
+        c_name = re.sub(r"\W", "_", run.plant.name) + "_proxy"
+        write_atomic(stage / "best_proxy.c", to_c(best.proxy.expression, name=c_name if c_name[0].isalpha() else f"p_{c_name}"))
+        run.value_function.save(stage / "value_function.npz")
+        _figures(run, best, stage)
+        names = sorted(p.name for p in stage.iterdir())
+        # the commit record is staged too, so that a full disk stops the run before anything is replaced.
+        # (The manifest is a record of the files, not a result: the run's ExperimentResults stay as computed.)
+        replace(results, manifest={name: file_sha256(stage / name) for name in names}).save(stage / "results.json")
+        for name in [*names, "results.json"]:  # results.json last
+            try:
+                os.replace(stage / name, out / name)
+            except OSError as exc:
+                raise FileError(f"cannot write {str(out / name)!r}: {exc.strerror or exc}") from None
+        _sync_folder(out)  # the renames are durable once the folder's entries are on disk
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def _figures(run, best, out: Path) -> None:
@@ -186,4 +229,11 @@ def _figures(run, best, out: Path) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    fig.savefig(path, dpi=110)
+    import io
+
+    from .._io import write_atomic
+
+    # drawn in memory, then written atomically: a kill or a full disk never leaves half a PNG
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=110)
+    write_atomic(path, buf.getvalue())

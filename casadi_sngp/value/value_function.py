@@ -237,7 +237,7 @@ class ValueFunction:
     # ------------------------------------------------------------------ files
     def save(self, path) -> Path:
         """Write a versioned NPZ: θ, the residuals and the metadata as strict JSON (non-finite numbers
-        as the strings "inf"/"-inf"/"nan").
+        as the strings "inf"/"-inf"/"nan"), atomically, the same bytes for the same content.
 
         Parameters
         ----------
@@ -272,11 +272,16 @@ class ValueFunction:
             },
             "metadata": self.metadata,
         }
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, theta=self.theta, residuals=self.residuals, meta=np.array(_json.dumps(meta)))
-        # temporary file + rename: a reader (or a crash) sees the old file or the new one, never a part
-        write_atomic(path, buffer.getvalue())
-        return path
+        # np.savez_compressed's layout, but every entry dated 1980-01-01 (np.savez stamps the clock), so a
+        # seeded run writes the same bytes; then written atomically (a kill or a full disk leaves the old file)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, array in (("theta", self.theta), ("residuals", self.residuals), ("meta", np.array(_json.dumps(meta)))):
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with zf.open(info, "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(array), allow_pickle=False)
+        return write_atomic(path, buf.getvalue())
 
     @classmethod
     def load(cls, path, plant: Plant | None = None) -> "ValueFunction":
