@@ -285,10 +285,10 @@ def test_templates_are_package_data_found_from_an_installed_layout(tmp_path):
     import sys
     import tomllib
 
-    import casadi_sngp
     from casadi_sngp.controller import TEMPLATES, template
 
-    checkout = Path(casadi_sngp.__file__).resolve().parent.parent
+    # the source tree beside this test (CI tests an installed, non-editable copy of the package)
+    checkout = Path(__file__).resolve().parent.parent
     package_data = tomllib.loads((checkout / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     site = tmp_path / "site"
     files = [p for p in (checkout / "casadi_sngp").rglob("*.py") if "__pycache__" not in p.parts]
