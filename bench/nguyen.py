@@ -301,15 +301,17 @@ def main(argv=None) -> int:
     from bench.common import command_line, machine_line
 
     engines = args.engines.split(",")
+    skipped = []
     if args.smoke:
         args.budget, args.seeds, args.problems = 0.3, 1, "1,8"
         skipped = [e for e in engines if e not in installed_engines(engines)]
         engines = installed_engines(engines)
-        if skipped:
-            print(f"# skipped (not installed): {', '.join(skipped)}")
     problems = [f"Nguyen-{int(k)}" for k in args.problems.split(",")]
+    # the header first, as every benchmark prints it; then what --smoke left out
     print(machine_line())
     print(command_line())
+    if skipped:
+        print(f"# skipped (not installed): {', '.join(skipped)}")
     t0 = time.perf_counter()
     result = run_nguyen_comparison(args.budget, range(args.seeds), problems=problems,
                                    engines=engines, verbose=args.verbose)
