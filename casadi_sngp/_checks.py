@@ -104,9 +104,15 @@ def check_choice(value, choices: Iterable[str], name: str) -> None:
         raise ValueError(f"{name} must be one of {choices}; got {value!r}")
 
 
-def check_output_dir(path) -> Path:
-    """``path`` as a directory this process can write (created if missing), checked before any work."""
+def check_output_dir(path, *, create: bool = True) -> Path:
+    """``path`` as a directory this process can write (created if missing, or with ``create=False``
+    left alone if missing), checked before any work."""
+    if isinstance(path, str) and not path.strip():
+        # Path("") is ".": the files would land in the working directory, unasked
+        raise ValueError(f"output directory {path!r} is empty: give a folder (\".\" for the working directory)")
     out = Path(path)
+    if not create and not os.path.lexists(out):
+        return out
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):

@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_raises():
             return commands[args.command](args)
     except ValueError as exc:
-        print(f"casadi-sngp: error: {exc}", file=sys.stderr)
+        print(f"casadi-sngp: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         import signal
@@ -118,12 +118,15 @@ def _run_pipeline(args, run, target, name: str) -> int:
     from .experiment.report import format_table
     from .sngp.config import SNGPConfig
 
+    from ._names import check_plant_name
+
     settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
-    settings.setdefault("out", f"runs/{name}")
+    # the default folder is named after the plant: a name that is a path would lead it elsewhere
+    settings.setdefault("out", f"runs/{check_plant_name(name)}")
     args.out_dir = settings["out"]  # for the message of an interrupted run
     result = run(target, **settings)
     print(format_table(result.results))
-    print(f"artifacts in {settings['out']}/")
+    print(f"artifacts in {str(settings['out']).rstrip('/')}/")
     return 0
 
 
@@ -156,19 +159,81 @@ def load_plant(spec: str):
             return get_plant(spec)
         raise ValueError(f"unknown plant {spec!r}: give a built-in name ({', '.join(sorted(PLANTS))}) or MODULE:FACTORY")
     module_name, _, factory_name = spec.partition(":")
+    # importlib would take "..m" as a relative import (a TypeError) and "a b" as a path: names only
+    if not all(part.isidentifier() for part in module_name.split(".")) or not factory_name.isidentifier():
+        raise ValueError(f"plant {spec!r} is not MODULE:FACTORY (a dotted module name importable from the current "
+                         "directory, a colon, a function name)")
     if "" not in sys.path:
         sys.path.insert(0, "")  # like `python -m`: modules next to the user's working directory
     try:
         module = importlib.import_module(module_name)
-    except ImportError as exc:
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not (module_name + ".").startswith(exc.name + "."):
+            raise _UserCodeError(exc, f"while importing module {module_name!r}") from exc
         raise ValueError(f"cannot import module {module_name!r} of {spec!r}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - the user's module may raise anything; say where, in one line
+        raise _UserCodeError(exc, f"while importing module {module_name!r}") from exc
     factory = getattr(module, factory_name, None)
     if not callable(factory):
         raise ValueError(f"module {module_name!r} has no callable {factory_name!r}")
-    plant = factory()
+    try:
+        plant = factory()
+    except Exception as exc:  # noqa: BLE001 - as above, for the factory's own code
+        raise _UserCodeError(exc, f"in factory {factory_name}()", factory) from exc
     if not isinstance(plant, Plant):
-        raise ValueError(f"{spec} returned {type(plant).__name__}, not a casadi_sngp Plant (build one with make_plant)")
+        raise ValueError(f"{_where(None, factory)}factory {factory_name}() of {spec} returned {type(plant).__name__}, "
+                         "not a casadi_sngp Plant (build one with make_plant)")
     return plant
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line (a user's exception message may span several)."""
+    return " ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _where(exc: BaseException | None, function=None) -> str:
+    """``"file.py:12: "``: the innermost line of the user's own code in ``exc``'s traceback (not the
+    standard library's, an installed package's or casadi_sngp's: the user's line that called into them),
+    else where ``function`` is defined; ``""`` if neither is known."""
+    import inspect
+    import os
+    import sysconfig
+    import traceback
+    from pathlib import Path
+
+    library = {str(Path(__file__).resolve().parent)}
+    library |= {str(Path(p).resolve()) for k, p in sysconfig.get_paths().items() if k in ("stdlib", "platstdlib", "purelib", "platlib")}
+
+    def shown(path: str, line: int | None) -> str:
+        try:
+            path = os.path.relpath(path)
+        except ValueError:  # another drive (Windows)
+            pass
+        return f"{path}:{line}: " if line else f"{path}: "
+
+    if isinstance(exc, SyntaxError) and exc.filename and not exc.filename.startswith("<"):
+        return shown(exc.filename, exc.lineno)
+    frames = traceback.extract_tb(exc.__traceback__) if exc is not None else []
+    for frame in reversed(frames):
+        if frame.filename.startswith("<"):
+            continue
+        resolved = str(Path(frame.filename).resolve())
+        if not any(resolved == d or resolved.startswith(d + os.sep) for d in library):
+            return shown(frame.filename, frame.lineno)
+    if function is not None:
+        try:
+            return shown(inspect.getsourcefile(function), inspect.getsourcelines(function)[1])
+        except (TypeError, OSError):
+            pass
+    return ""
+
+
+class _UserCodeError(ValueError):
+    """An exception of the user's plant module or factory, as one line: where, what, and when."""
+
+    def __init__(self, exc: BaseException, when: str, function=None):
+        message = _one_line(exc)
+        super().__init__(f"{_where(exc, function)}{type(exc).__name__}{': ' + message if message else ''} {when}")
 
 
 def _design(args) -> int:

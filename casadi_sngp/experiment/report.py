@@ -17,12 +17,21 @@ __all__ = ["write_report", "format_table", "ceiling_share"]
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:.2f} %"
+    # nan: a ratio that does not exist (x/0 with x != 0)
+    return "—" if np.isnan(x) else f"{100 * x:.2f} %"
+
+
+def _return_ratio(baseline: float, method: float) -> float:
+    """Baseline's average return over the method's; 0/0 (neither collects any cost) is a tie, 1, as
+    :func:`~casadi_sngp.experiment.evaluate.performance_ratio` treats a run; x/0 has none (nan)."""
+    if method == 0:
+        return 1.0 if baseline == 0 else float("nan")
+    return baseline / method
 
 
 def _ratio(baseline: RunSummary, method: RunSummary) -> str:
     # return ratio: Baseline's average return over the method's; > 100 % is better
-    return _pct(baseline.average_return / method.average_return) if method.average_return != 0 else "—"
+    return _pct(_return_ratio(baseline.average_return, method.average_return))
 
 
 def _tv(summary: RunSummary) -> str:
@@ -106,7 +115,8 @@ def format_table(results: ExperimentResults) -> str:
                 + [f"{pick(best.methods[m]).average_switches:.1f}" for m in methods])
         row("average return, median over proxies", [f"{base.average_return:.2f}"] + [f"{pick_median(med[m])['average_return']:.2f}" for m in methods])
         row("return ratio, median over proxies", ["100 %"] + [
-            _pct(float(np.median([base.average_return / pick(p.methods[m]).average_return for p in results.proxies])))
+            _pct(float(np.median([_return_ratio(base.average_return, pick(p.methods[m]).average_return)
+                                  for p in results.proxies])))
             for m in methods])
         row("average P_r, median over proxies", ["100 %"] + [_pct(pick_median(med[m])["average_pr"]) for m in methods])
         row("coverage, median over proxies", ["—"] + [_pct(med["coverage"])] * len(methods))
@@ -132,6 +142,10 @@ def format_table(results: ExperimentResults) -> str:
                 f"{_pct(ceil.median_pr)}; of the ceiling's gain in average return over the Baseline, {gains}.",
                 "",
             ]
+    if results.baseline.evaluation.average_return == 0 or results.baseline.heldout.average_return == 0:
+        # a reward that is zero everywhere (or a Baseline that never pays): the ratios above are 0/0
+        lines += ["The Baseline's average return is 0: a ratio of 0 to 0 (no cost at all for either) is a tie, "
+                  "shown as 100 %; a ratio of another return to 0 does not exist (—).", ""]
     if paper is not None:
         lines.append(
             "Absolute returns depend on details the paper does not give (initial-state distribution, domain, "

@@ -123,7 +123,11 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig, workers: Workers) -> 
 
     def keep(i: int, evolved: EvolvedProxy) -> None:
         if checkpoints[todo[i]] is not None:
-            save_checkpoint(*checkpoints[todo[i]], evolved)
+            try:
+                save_checkpoint(*checkpoints[todo[i]], evolved)
+            except OSError as exc:  # one line; the proxies checkpointed before stay for a resume
+                raise ValueError(f"cannot write the checkpoint {str(checkpoints[todo[i]][0])!r}: {exc.strerror or exc}; "
+                                 "the proxies checkpointed before it are kept for a resume") from exc
 
     done = run_tasks(_evolve_one, [(training_set, seeds[k], cfg) for k in todo], workers=workers, on_result=keep,
                      progress=cfg.progress, desc="evolving proxies", postfix=lambda ev: {"coverage": f"{ev.coverage:.3f}"})
@@ -365,6 +369,7 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     # counts need, the backend (connecting to a Dask scheduler is part of the check)
     if cfg.out is not None:
         check_output_dir(cfg.out)
+        check_output_dir(checkpoint_path(Path(cfg.out), 0).parent, create=False)  # else a proxy is lost after evolving
         _check_other_run(plant, cfg)
     check_run_size(plant, cfg)
     with sigterm_raises(), Workers(cfg.jobs, cfg.backend, cfg.scheduler) as workers:

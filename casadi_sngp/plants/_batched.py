@@ -6,8 +6,8 @@ CasADi generates C for the scalar function (``casadi.CodeGenerator``); a small d
 
 evaluates rows ``start <= i < end`` of C-ordered (n, width) arrays (row i of input k starts at
 ``a_k + i * width_k``). The file is compiled once per distinct function with the system C compiler in
-a private temporary folder (removed at exit; the files themselves as soon as the library is loaded) and
-loaded with :mod:`ctypes`; a call runs ``sngp_batch`` over all rows in one loop, on the calling thread.
+a private temporary folder of its own (removed as soon as the library is loaded, so even a process
+killed with SIGKILL leaves nothing behind) and loaded with :mod:`ctypes`; a call runs ``sngp_batch`` over all rows in one loop, on the calling thread.
 With the plant's flags (``-ffp-contract=off``, no fused multiply-add) the results have, in our runs,
 been bit-identical to CasADi's virtual machine (same libm).
 
@@ -18,7 +18,6 @@ calls :func:`compile_batched` with its flags.
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import os
 import shutil
@@ -35,23 +34,52 @@ _SYMBOL = "sngp_fn"
 
 
 # ----------------------------------------------------------------------------- compilation
-_DIR: str | None = None
-_DIR_OWNER = 0
+#: the prefix of a build folder in the temporary directory: ``casadi_sngp_jit_<pid>_<random>``
+_PREFIX = "casadi_sngp_jit_"
+_SWEPT = False
 
 
 def build_directory() -> str:
-    """A private temporary folder for generated C and shared objects (removed when the process exits)."""
-    global _DIR, _DIR_OWNER
-    if _DIR is None or _DIR_OWNER != os.getpid() or not os.path.isdir(_DIR):
-        _DIR = tempfile.mkdtemp(prefix="casadi_sngp_jit_")
-        _DIR_OWNER = os.getpid()
-    return _DIR
+    """A new private folder for one build's generated C and shared object, in the temporary directory.
+
+    The caller removes it as soon as the library is loaded (a loaded library needs no file), so a
+    process killed with SIGKILL leaves one behind only if it dies during a compilation; such a folder
+    carries its process id, and the first build of a later process removes those of dead processes.
+    """
+    global _SWEPT
+    if not _SWEPT:
+        _SWEPT = True
+        _remove_stale_directories()
+    return tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}_")
 
 
-@atexit.register
-def _remove_build_directory() -> None:
-    if _DIR is not None and _DIR_OWNER == os.getpid():
-        shutil.rmtree(_DIR, ignore_errors=True)
+def _remove_stale_directories() -> None:
+    """Remove this user's build folders whose process has ended (killed during a compilation)."""
+    try:
+        entries = list(os.scandir(tempfile.gettempdir()))
+    except OSError:
+        return
+    for entry in entries:
+        pid = entry.name[len(_PREFIX):].partition("_")[0]
+        if not entry.name.startswith(_PREFIX) or not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False) or entry.stat(follow_symlinks=False).st_uid != os.getuid():
+                continue
+        except (OSError, AttributeError):  # AttributeError: no os.getuid (Windows)
+            continue
+        if not _alive(int(pid)):
+            shutil.rmtree(entry.path, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. PermissionError: another user's live process
+        return True
+    return True
 
 
 def supported(fn: ca.Function) -> bool:
@@ -185,24 +213,23 @@ def _build(fn: ca.Function, compiler: str, flags: tuple, serial: int) -> Batched
     gen = ca.CodeGenerator("sngp_batched", {"with_header": False})
     gen.add(renamed)
     source = gen.dump() + _driver(renamed)
-    stem = os.path.join(build_directory(), f"batched_{serial}_{os.getpid()}")
-    with open(stem + ".c", "w") as fh:
-        fh.write(source)
-    cmd = [compiler, *flags, "-shared", "-fPIC", "-o", stem + ".so", stem + ".c", "-lm"]
+    folder = build_directory()
+    stem = os.path.join(folder, f"batched_{serial}_{os.getpid()}")
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    except OSError as exc:
-        raise RuntimeError(f"cannot run the C compiler {compiler!r}: {exc}") from exc
-    if proc.returncode != 0:
-        raise RuntimeError(f"compiling {fn.name()!r} failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
-    try:
-        return BatchedC(fn, stem + ".so", flags, compiler)
-    except OSError as exc:
-        raise RuntimeError(f"cannot load the compiled {fn.name()!r}: {exc}") from exc
+        with open(stem + ".c", "w", encoding="utf-8") as fh:
+            fh.write(source)
+        cmd = [compiler, *flags, "-shared", "-fPIC", "-o", stem + ".so", stem + ".c", "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, errors="backslashreplace", check=False)
+        except OSError as exc:
+            raise RuntimeError(f"cannot run the C compiler {compiler!r}: {exc}") from exc
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {fn.name()!r} failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
+        try:
+            return BatchedC(fn, stem + ".so", flags, compiler)
+        except OSError as exc:
+            raise RuntimeError(f"cannot load the compiled {fn.name()!r}: {exc}") from exc
     finally:
-        # a loaded library needs no file (POSIX); a worker killed before atexit then leaves nothing behind
-        for path in (stem + ".c", stem + ".so"):
-            try:
-                os.remove(path)
-            except OSError:
-                pass
+        # a loaded library needs no file (POSIX): the folder goes at once, and a process killed later
+        # (SIGKILL runs no atexit) leaves nothing behind
+        shutil.rmtree(folder, ignore_errors=True)

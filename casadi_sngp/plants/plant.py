@@ -128,6 +128,9 @@ class Plant:
                                         compare=False, hash=False)
 
     def __post_init__(self):
+        from .._names import check_plant_name  # the name is a folder's (runs/<name>): never a path
+
+        check_plant_name(self.name)
         _check_plant_names(self.state_names, self.action_names)
 
     # ----------------------------------------------------------------- sizes

@@ -495,11 +495,17 @@ class SNGPRegressor:
         float
             1 − SS_res / SS_tot (1.0 for a perfect fit; for a constant ``y``, 1.0 if matched exactly,
             else 0.0).
+
+        Raises
+        ------
+        ValueError
+            If ``y`` has the wrong length or contains NaN or inf.
         """
         p = self.predict(X)
         y = np.asarray(y, dtype=float).ravel()
         if y.shape != p.shape:
             raise ValueError(f"y must have {p.shape[0]} values; got shape {y.shape}")
+        check_finite(y, "y")  # as fit: a NaN target would make R² nan rather than an error
         ss_res = float(np.sum((y - p) ** 2))
         ss_tot = float(np.sum((y - y.mean()) ** 2))
         if ss_tot == 0.0:
