@@ -89,8 +89,16 @@ def main(argv: list[str] | None = None) -> int:
         The exit status: 0, 2 for a user error (one line on stderr, no traceback), 128 + the signal's
         number after Ctrl-C or SIGTERM (the finished proxies are kept for a resume).
     """
-    from .experiment._parallel import Terminated, sigterm_raises
+    from .experiment._parallel import ClusterLost, Terminated, sigterm_raises
 
+    # a terminal or pipe that cannot show a character (PYTHONIOENCODING=ascii, LANG=C on old Pythons)
+    # gets an escape for it, not a UnicodeEncodeError after every file was written
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            try:
+                stream.reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # a closed or detached stream: nothing to show anyway
+                pass
     args = _parser().parse_args(argv)
     commands = {"reproduce": _reproduce, "export": _export, "design": _design, "controller": _controller,
                 "value": _value}
@@ -99,7 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_raises():
             return commands[args.command](args)
     except ValueError as exc:
-        print(f"casadi-sngp: error: {_one_line(exc)}", file=sys.stderr)
+        out = getattr(args, "out_dir", None)
+        kept = (f"; finished proxies are kept in {out}/checkpoints: run the same command again to resume"
+                if out and isinstance(exc, ClusterLost) else "")
+        print(f"casadi-sngp: error: {_one_line(exc)}{kept}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         import signal

@@ -9,19 +9,23 @@ parent, which is also the only process that needs the output directory).
 On any exception while tasks run — ``KeyboardInterrupt`` from SIGINT, :class:`Terminated` from SIGTERM
 (see :func:`sigterm_raises`) or a task's own error — the pending tasks are cancelled and the workers
 this module started are killed before the exception propagates: no worker outlives an interrupted run.
+A parent killed with SIGKILL runs no clean-up; its loky workers notice and exit by themselves
+(:func:`exit_with_parent`).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["BACKENDS", "DASK_EXTRA", "Terminated", "Workers", "worker_count", "run_tasks", "progress_bar",
-           "sigterm_raises", "require_backend"]
+__all__ = ["BACKENDS", "DASK_EXTRA", "PARENT_POLL", "NO_WORKER_TIMEOUT", "ClusterLost", "Terminated", "Workers", "worker_count", "run_tasks",
+           "progress_bar", "sigterm_raises", "require_backend", "exit_with_parent"]
 
 #: ``--backend``: joblib's loky process pool on this machine, or a Dask (distributed) cluster
 BACKENDS = ("joblib", "dask")
@@ -54,6 +58,31 @@ def sigterm_raises() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+#: seconds between a worker's checks that the process that started it is alive
+PARENT_POLL = 0.5
+
+
+def exit_with_parent(parent: int) -> None:
+    """End this (worker) process as soon as its parent ``parent`` is gone: a thread checks every
+    :data:`PARENT_POLL` seconds whether the process has been re-parented.
+
+    The initializer of the loky workers. A parent killed with SIGKILL cannot stop its workers, and a
+    worker in the middle of a task would otherwise run it to the end (and wait for the next) without
+    anyone to take its result.
+
+    Parameters
+    ----------
+    parent : int
+        The process id of the parent (``os.getpid()`` there).
+    """
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)  # the parent's clean-up is gone with it: nothing here is worth unwinding for
+
+    threading.Thread(target=watch, name="casadi_sngp-exit-with-parent", daemon=True).start()
 
 
 def require_backend(backend: str) -> None:
@@ -194,7 +223,8 @@ class Workers:
 
         if self._executor is None:
             threads = str(max(1, (os.cpu_count() or 1) // self._jobs))
-            self._executor = ProcessPoolExecutor(max_workers=self._jobs, env={v: threads for v in _THREAD_VARIABLES})
+            self._executor = ProcessPoolExecutor(max_workers=self._jobs, env={v: threads for v in _THREAD_VARIABLES},
+                                                 initializer=exit_with_parent, initargs=(os.getpid(),))
         futures = {self._executor.submit(function, *args): k for k, args in enumerate(tasks)}
         try:
             for future in as_completed(futures):
@@ -208,8 +238,6 @@ class Workers:
             raise
 
     def _dask(self, function, tasks) -> Iterator[tuple[int, Any]]:
-        from distributed import as_completed
-
         client = self._client
         # an argument every task shares (the plant, the training set, ...) travels to the cluster once
         shared = {}
@@ -222,14 +250,89 @@ class Workers:
             args = tuple(shared.get(j, a) for j, a in enumerate(args))
             futures[client.submit(function, *args, pure=False)] = k
         try:
-            for future in as_completed(futures):
-                yield futures[future], future.result()
+            yield from _dask_completed(client, futures)
         except BaseException:
-            client.cancel(list(futures), force=True)
+            try:
+                client.cancel(list(futures), force=True)
+            except (OSError, RuntimeError, ValueError):  # the scheduler is gone: nothing left to cancel
+                pass
             raise
         finally:
             for future in shared.values():
                 future.release()
+
+
+#: seconds a Dask cluster may have no worker at all while tasks wait before the run stops with
+#: :class:`ClusterLost` (a nanny restarts a dead worker in seconds; an adaptive cluster may take longer to
+#: scale up); ``CASADI_SNGP_DASK_NO_WORKER_TIMEOUT`` sets it
+NO_WORKER_TIMEOUT = float(os.environ.get("CASADI_SNGP_DASK_NO_WORKER_TIMEOUT", "120"))
+#: seconds between the checks of the Dask cluster while tasks wait
+_DASK_POLL = 1.0
+
+
+class ClusterLost(ValueError):
+    """The Dask cluster stopped running the tasks: the scheduler's connection was lost, no worker was
+    left for :data:`NO_WORKER_TIMEOUT` seconds, or a task killed its workers (``KilledWorker``). The
+    results that had arrived were handed to ``on_result`` (a run's finished proxies are checkpointed)."""
+
+
+def _dask_completed(client, futures: dict) -> Iterator[tuple[int, Any]]:
+    """``(index, result)`` of Dask ``futures`` (future -> index) as they complete; a task's own exception
+    propagates as it is, a lost cluster as :class:`ClusterLost`."""
+    from concurrent.futures import CancelledError
+
+    from distributed import wait
+
+    try:
+        from distributed.scheduler import KilledWorker
+    except ImportError:  # pragma: no cover - moved in some version
+        KilledWorker = ()
+
+    pending, done_count, idle_since = set(futures), 0, None
+    address = getattr(client.scheduler, "address", None) or "?"
+
+    def lost(why: str) -> ClusterLost:
+        return ClusterLost(f"the Dask cluster at {address} stopped running the tasks ({why}) after {done_count} of "
+                           f"{len(futures)} had finished")
+
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=_DASK_POLL, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            try:
+                workers = client.nthreads()
+            except (OSError, TimeoutError, RuntimeError) as exc:
+                raise lost(f"the scheduler cannot be reached: {type(exc).__name__}: {exc}") from exc
+            if workers:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > NO_WORKER_TIMEOUT:
+                raise lost(f"no worker for {NO_WORKER_TIMEOUT:g} s") from None
+            continue
+        except CancelledError as exc:  # every pending future, e.g. "scheduler-connection-lost"
+            reason = re.search(r"for reason: ([\w-]+)", str(exc))
+            raise lost(reason.group(1) if reason else _first_line(exc)) from exc
+        except (OSError, RuntimeError) as exc:
+            raise lost(f"{type(exc).__name__}: {_first_line(exc)}") from exc
+        for future in sorted(done, key=futures.__getitem__):
+            if future.status == "cancelled":
+                try:
+                    future.result()
+                except (CancelledError, OSError) as exc:
+                    reason = re.search(r"for reason: ([\w-]+)", str(exc))
+                    raise lost(reason.group(1) if reason else _first_line(exc)) from exc
+                raise lost("a task was cancelled")
+            if future.status == "error" and isinstance(future.exception(), KilledWorker):
+                raise lost(f"a task ended every worker it ran on: {_first_line(future.exception())}") from None
+            result = future.result()  # a task's own exception propagates here
+            done_count += 1
+            yield futures[future], result
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def run_tasks(
