@@ -261,9 +261,26 @@ distributed = pytest.importorskip("distributed")
 def one_worker_cluster():
     import logging
 
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
+    import psutil
+
+    before = {p.pid for p in psutil.Process().children()}
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, silence_logs=logging.CRITICAL)
+    try:
         yield cluster
+    finally:
+        # after its scheduler was closed, a close waits for workers that cannot answer: give it 5 s, then
+        # end the worker processes it started
+        try:
+            cluster.close(timeout=5)
+        except Exception:  # noqa: BLE001 - a half-closed cluster may raise anything here
+            pass
+        for p in psutil.Process().children(recursive=True):
+            try:
+                if p.pid not in before and "resource_tracker" not in " ".join(p.cmdline()):
+                    p.kill()
+            except psutil.NoSuchProcess:
+                pass
 
 
 def _lose_on_first_result(cluster, what: str):
@@ -278,7 +295,7 @@ def _lose_on_first_result(cluster, what: str):
     return on_result
 
 
-@pytest.mark.parametrize("what, why", [("worker", r"no worker for 2 s"), ("scheduler", "scheduler-connection-lost")])
+@pytest.mark.parametrize("what, why", [("worker", r"no worker for 2 s"), ("scheduler", "lost the connection to the scheduler")])
 def test_a_lost_dask_worker_or_scheduler_is_one_line(one_worker_cluster, monkeypatch, what, why):
     monkeypatch.setattr(_parallel, "NO_WORKER_TIMEOUT", 2.0)
     on_result = _lose_on_first_result(one_worker_cluster, what)
@@ -308,9 +325,10 @@ def test_a_run_whose_scheduler_is_lost_keeps_its_finished_proxies(one_worker_clu
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 2, stderr
-    lines = [line for line in stderr.splitlines() if line.startswith("casadi-sngp")]
-    assert lines == [line for line in stderr.splitlines() if "Traceback" not in line][-1:]
-    assert len(lines) == 1 and "(scheduler-connection-lost)" in lines[0], stderr
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and "(lost the connection to the scheduler" in lines[0], stderr
+    assert lines[0].startswith(f"casadi-sngp: error: the Dask cluster at {one_worker_cluster.scheduler_address} "
+                               "stopped running the tasks")
     assert lines[0].endswith(f"; finished proxies are kept in {out}/checkpoints: run the same command again to resume")
     kept = sorted(out.glob("checkpoints/proxy_*.json"))
     assert kept and all(json.loads(p.read_text())["format"] == "casadi_sngp.checkpoint.proxy" for p in kept)

@@ -128,6 +128,7 @@ class Workers:
         self._executor = None
         self._client = None
         self._cluster = None
+        self._client_log_level = None
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> "Workers":
@@ -149,12 +150,23 @@ class Workers:
         if self._cluster is not None:
             cluster, self._cluster = self._cluster, None
             cluster.close()
+        if self._client_log_level is not None:
+            import logging
+
+            logging.getLogger("distributed.client").setLevel(self._client_log_level)
+            self._client_log_level = None
 
     def _connect(self) -> None:
         import logging
 
         from distributed import Client, LocalCluster
 
+        # the client's own log of a lost scheduler ("Failed to reconnect ...") would be a second line
+        # beside ClusterLost's one: quiet while this object is open (restored by close)
+        client_log = logging.getLogger("distributed.client")
+        if self._client_log_level is None:
+            self._client_log_level = client_log.level
+        client_log.setLevel(logging.CRITICAL)
         try:
             if self.scheduler is None:
                 self._cluster = LocalCluster(n_workers=self._jobs, threads_per_worker=1, processes=True,
@@ -310,24 +322,32 @@ def _dask_completed(client, futures: dict) -> Iterator[tuple[int, Any]]:
             elif time.monotonic() - idle_since > NO_WORKER_TIMEOUT:
                 raise lost(f"no worker for {NO_WORKER_TIMEOUT:g} s") from None
             continue
-        except CancelledError as exc:  # every pending future, e.g. "scheduler-connection-lost"
-            reason = re.search(r"for reason: ([\w-]+)", str(exc))
-            raise lost(reason.group(1) if reason else _first_line(exc)) from exc
-        except (OSError, RuntimeError) as exc:
-            raise lost(f"{type(exc).__name__}: {_first_line(exc)}") from exc
+        except CancelledError as exc:  # every pending future, e.g. for "scheduler-connection-lost"
+            raise lost(_cancelled_reason(exc)) from exc
+        except (OSError, RuntimeError) as exc:  # OSError: e.g. distributed's CommClosedError
+            raise lost(f"lost the connection to the scheduler: {type(exc).__name__}") from exc
         for future in sorted(done, key=futures.__getitem__):
-            if future.status == "cancelled":
-                try:
-                    future.result()
-                except (CancelledError, OSError) as exc:
-                    reason = re.search(r"for reason: ([\w-]+)", str(exc))
-                    raise lost(reason.group(1) if reason else _first_line(exc)) from exc
-                raise lost("a task was cancelled")
-            if future.status == "error" and isinstance(future.exception(), KilledWorker):
-                raise lost(f"a task ended every worker it ran on: {_first_line(future.exception())}") from None
-            result = future.result()  # a task's own exception propagates here
+            try:
+                if future.status == "error" and isinstance(future.exception(), KilledWorker):
+                    raise lost(f"a task ended every worker it ran on: {_first_line(future.exception())}") from None
+                result = future.result()  # a task's own exception propagates here
+            except (CancelledError, OSError) as exc:  # OSError: e.g. CommClosedError while fetching it
+                if future.status == "error":
+                    raise
+                raise lost(_cancelled_reason(exc) if isinstance(exc, CancelledError)
+                           else f"lost the connection to the scheduler: {type(exc).__name__}") from exc
             done_count += 1
             yield futures[future], result
+
+
+def _cancelled_reason(exc: BaseException) -> str:
+    """Why Dask cancelled a future, from its message ("... cancelled for reason: scheduler-connection-lost.")."""
+    reason = re.search(r"for reason: ([\w-]+)", str(exc))
+    if reason is None:
+        return _first_line(exc)
+    if reason.group(1) == "scheduler-connection-lost":
+        return "lost the connection to the scheduler"
+    return f"cancelled: {reason.group(1)}"
 
 
 def _first_line(exc: BaseException) -> str:
