@@ -124,12 +124,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run_pipeline(args, run, target, name: str) -> int:
     """``run(target, **settings)`` with the settings given on the command line; print the table."""
+    from ._names import check_plant_name
     from ._settings import given_arguments
     from .experiment.config import ReproduceConfig
     from .experiment.report import format_table
     from .sngp.config import SNGPConfig
-
-    from ._names import check_plant_name
 
     settings = {**given_arguments(args, ReproduceConfig), **given_arguments(args, SNGPConfig)}
     # the default folder is named after the plant: a name that is a path would lead it elsewhere
