@@ -26,7 +26,7 @@ from casadi_sngp.experiment import reproduce as reproduce_module
 from casadi_sngp.experiment._parallel import ClusterLost, Workers
 from casadi_sngp.experiment.checkpoint import checkpoint_path
 from casadi_sngp.experiment.report import _return_ratio, format_table
-from casadi_sngp.experiment.reproduce import design, reproduce
+from casadi_sngp.experiment.reproduce import design
 from casadi_sngp.plants import get_plant
 
 REPO = Path(__file__).resolve().parents[1]
