@@ -358,6 +358,13 @@ def _alive(processes) -> list:
     return out
 
 
+def _cmdline(process) -> str:
+    try:
+        return " ".join(process.cmdline())
+    except psutil.Error:  # ended meanwhile
+        return ""
+
+
 @pytest.mark.slow
 def test_loky_workers_exit_when_their_parent_is_killed(tmp_path):
     script = tmp_path / "parent.py"
@@ -366,7 +373,7 @@ def test_loky_workers_exit_when_their_parent_is_killed(tmp_path):
     try:
         parent = psutil.Process(proc.pid)
         deadline = time.monotonic() + 120
-        while sum("LokyProcess" in " ".join(c.cmdline()) for c in _alive(parent.children(recursive=True))) < 2:
+        while sum("LokyProcess" in _cmdline(c) for c in parent.children(recursive=True)) < 2:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         children = parent.children(recursive=True)
