@@ -306,6 +306,21 @@ def test_a_lost_dask_worker_or_scheduler_is_one_line(one_worker_cluster, monkeyp
     assert on_result.calls == 1
 
 
+def test_a_task_that_kills_its_worker_is_one_line():
+    import logging
+
+    import dask
+
+    # no retries: the first worker the task ends makes it a KilledWorker
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
+        with pytest.raises(ClusterLost, match=r"stopped running the tasks \(a task ended every worker it ran on: "
+                                              r".*\) after 0 of 1 had finished$"):
+            with Workers(backend="dask", scheduler=cluster.scheduler_address) as workers:
+                workers.map(os._exit, [(3,)])
+
+
 @pytest.mark.slow
 def test_a_run_whose_scheduler_is_lost_keeps_its_finished_proxies(one_worker_cluster, tmp_path):
     out = tmp_path / "run"
