@@ -24,8 +24,8 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["BACKENDS", "DASK_EXTRA", "PARENT_POLL", "NO_WORKER_TIMEOUT", "ClusterLost", "Terminated", "Workers", "worker_count", "run_tasks",
-           "progress_bar", "sigterm_raises", "require_backend", "exit_with_parent"]
+__all__ = ["BACKENDS", "DASK_EXTRA", "PARENT_POLL", "NO_WORKER_TIMEOUT", "ClusterLost", "Terminated", "Workers",
+           "worker_count", "run_tasks", "progress_bar", "sigterm_raises", "require_backend", "exit_with_parent"]
 
 #: ``--backend``: joblib's loky process pool on this machine, or a Dask (distributed) cluster
 BACKENDS = ("joblib", "dask")
@@ -277,7 +277,16 @@ class Workers:
 #: seconds a Dask cluster may have no worker at all while tasks wait before the run stops with
 #: :class:`ClusterLost` (a nanny restarts a dead worker in seconds; an adaptive cluster may take longer to
 #: scale up); ``CASADI_SNGP_DASK_NO_WORKER_TIMEOUT`` sets it
-NO_WORKER_TIMEOUT = float(os.environ.get("CASADI_SNGP_DASK_NO_WORKER_TIMEOUT", "120"))
+def _env_seconds(name: str, default: float) -> float:
+    # a malformed value must not break the import: the documented default then
+    try:
+        value = float(os.environ.get(name, default))
+    except ValueError:
+        return default
+    return value if value > 0 else default
+
+
+NO_WORKER_TIMEOUT = _env_seconds("CASADI_SNGP_DASK_NO_WORKER_TIMEOUT", 120.0)
 #: seconds between the checks of the Dask cluster while tasks wait
 _DASK_POLL = 1.0
 
