@@ -261,7 +261,9 @@ def _c_actions(fn, X: np.ndarray, n_u: int) -> np.ndarray:
 def _check_run_files(out: Path, plant, run) -> None:
     assert RUN_FILES <= {p.name for p in out.iterdir()}
     results = load_results(out / "results.json")
-    assert results.to_dict() == run.results.to_dict()
+    stored = results.to_dict()
+    assert set(stored.pop("manifest")) >= {"table.md", "best_proxy.json", "value_function.npz"}  # the file only
+    assert stored == run.results.to_dict()
     assert results.best_proxy.expression == run.results.best_proxy.expression
     table = (out / "table.md").read_text()
     assert table.startswith(f"# {plant.name}: 1 proxies") and "| coverage, best proxy |" in table

@@ -9,19 +9,23 @@ parent, which is also the only process that needs the output directory).
 On any exception while tasks run — ``KeyboardInterrupt`` from SIGINT, :class:`Terminated` from SIGTERM
 (see :func:`sigterm_raises`) or a task's own error — the pending tasks are cancelled and the workers
 this module started are killed before the exception propagates: no worker outlives an interrupted run.
+A parent killed with SIGKILL runs no clean-up; its loky workers notice and exit by themselves
+(:func:`exit_with_parent`).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["BACKENDS", "DASK_EXTRA", "Terminated", "Workers", "worker_count", "run_tasks", "progress_bar",
-           "sigterm_raises", "require_backend"]
+__all__ = ["BACKENDS", "DASK_EXTRA", "PARENT_POLL", "NO_WORKER_TIMEOUT", "ClusterLost", "Terminated", "Workers",
+           "worker_count", "run_tasks", "progress_bar", "sigterm_raises", "require_backend", "exit_with_parent"]
 
 #: ``--backend``: joblib's loky process pool on this machine, or a Dask (distributed) cluster
 BACKENDS = ("joblib", "dask")
@@ -54,6 +58,31 @@ def sigterm_raises() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+#: seconds between a worker's checks that the process that started it is alive
+PARENT_POLL = 0.5
+
+
+def exit_with_parent(parent: int) -> None:
+    """End this (worker) process as soon as its parent ``parent`` is gone: a thread checks every
+    :data:`PARENT_POLL` seconds whether the process has been re-parented.
+
+    The initializer of the loky workers. A parent killed with SIGKILL cannot stop its workers, and a
+    worker in the middle of a task would otherwise run it to the end (and wait for the next) without
+    anyone to take its result.
+
+    Parameters
+    ----------
+    parent : int
+        The process id of the parent (``os.getpid()`` there).
+    """
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)  # the parent's clean-up is gone with it: nothing here is worth unwinding for
+
+    threading.Thread(target=watch, name="casadi_sngp-exit-with-parent", daemon=True).start()
 
 
 def require_backend(backend: str) -> None:
@@ -99,6 +128,7 @@ class Workers:
         self._executor = None
         self._client = None
         self._cluster = None
+        self._client_log_level = None
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> "Workers":
@@ -120,12 +150,23 @@ class Workers:
         if self._cluster is not None:
             cluster, self._cluster = self._cluster, None
             cluster.close()
+        if self._client_log_level is not None:
+            import logging
+
+            logging.getLogger("distributed.client").setLevel(self._client_log_level)
+            self._client_log_level = None
 
     def _connect(self) -> None:
         import logging
 
         from distributed import Client, LocalCluster
 
+        # the client's own log of a lost scheduler ("Failed to reconnect ...") would be a second line
+        # beside ClusterLost's one: quiet while this object is open (restored by close)
+        client_log = logging.getLogger("distributed.client")
+        if self._client_log_level is None:
+            self._client_log_level = client_log.level
+        client_log.setLevel(logging.CRITICAL)
         try:
             if self.scheduler is None:
                 self._cluster = LocalCluster(n_workers=self._jobs, threads_per_worker=1, processes=True,
@@ -194,7 +235,8 @@ class Workers:
 
         if self._executor is None:
             threads = str(max(1, (os.cpu_count() or 1) // self._jobs))
-            self._executor = ProcessPoolExecutor(max_workers=self._jobs, env={v: threads for v in _THREAD_VARIABLES})
+            self._executor = ProcessPoolExecutor(max_workers=self._jobs, env={v: threads for v in _THREAD_VARIABLES},
+                                                 initializer=exit_with_parent, initargs=(os.getpid(),))
         futures = {self._executor.submit(function, *args): k for k, args in enumerate(tasks)}
         try:
             for future in as_completed(futures):
@@ -208,8 +250,6 @@ class Workers:
             raise
 
     def _dask(self, function, tasks) -> Iterator[tuple[int, Any]]:
-        from distributed import as_completed
-
         client = self._client
         # an argument every task shares (the plant, the training set, ...) travels to the cluster once
         shared = {}
@@ -222,14 +262,106 @@ class Workers:
             args = tuple(shared.get(j, a) for j, a in enumerate(args))
             futures[client.submit(function, *args, pure=False)] = k
         try:
-            for future in as_completed(futures):
-                yield futures[future], future.result()
+            yield from _dask_completed(client, futures)
         except BaseException:
-            client.cancel(list(futures), force=True)
+            try:
+                client.cancel(list(futures), force=True)
+            except (OSError, RuntimeError, ValueError):  # the scheduler is gone: nothing left to cancel
+                pass
             raise
         finally:
             for future in shared.values():
                 future.release()
+
+
+#: seconds a Dask cluster may have no worker at all while tasks wait before the run stops with
+#: :class:`ClusterLost` (a nanny restarts a dead worker in seconds; an adaptive cluster may take longer to
+#: scale up); ``CASADI_SNGP_DASK_NO_WORKER_TIMEOUT`` sets it
+def _env_seconds(name: str, default: float) -> float:
+    # a malformed value must not break the import: the documented default then
+    try:
+        value = float(os.environ.get(name, default))
+    except ValueError:
+        return default
+    return value if value > 0 else default
+
+
+NO_WORKER_TIMEOUT = _env_seconds("CASADI_SNGP_DASK_NO_WORKER_TIMEOUT", 120.0)
+#: seconds between the checks of the Dask cluster while tasks wait
+_DASK_POLL = 1.0
+
+
+class ClusterLost(ValueError):
+    """The Dask cluster stopped running the tasks: the scheduler's connection was lost, no worker was
+    left for :data:`NO_WORKER_TIMEOUT` seconds, or a task killed its workers (``KilledWorker``). The
+    results that had arrived were handed to ``on_result`` (a run's finished proxies are checkpointed)."""
+
+
+def _dask_completed(client, futures: dict) -> Iterator[tuple[int, Any]]:
+    """``(index, result)`` of Dask ``futures`` (future -> index) as they complete; a task's own exception
+    propagates as it is, a lost cluster as :class:`ClusterLost`."""
+    from concurrent.futures import CancelledError
+
+    from distributed import wait
+
+    try:
+        from distributed.scheduler import KilledWorker
+    except ImportError:  # pragma: no cover - moved in some version
+        KilledWorker = ()
+
+    pending, done_count, idle_since = set(futures), 0, None
+    address = getattr(client.scheduler, "address", None) or "?"
+
+    def lost(why: str) -> ClusterLost:
+        return ClusterLost(f"the Dask cluster at {address} stopped running the tasks ({why}) after {done_count} of "
+                           f"{len(futures)} had finished")
+
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=_DASK_POLL, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            try:
+                workers = client.nthreads()
+            except (OSError, TimeoutError, RuntimeError) as exc:
+                raise lost(f"the scheduler cannot be reached: {type(exc).__name__}: {exc}") from exc
+            if workers:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > NO_WORKER_TIMEOUT:
+                raise lost(f"no worker for {NO_WORKER_TIMEOUT:g} s") from None
+            continue
+        except CancelledError as exc:  # every pending future, e.g. for "scheduler-connection-lost"
+            raise lost(_cancelled_reason(exc)) from exc
+        except (OSError, RuntimeError) as exc:  # OSError: e.g. distributed's CommClosedError
+            raise lost(f"lost the connection to the scheduler: {type(exc).__name__}") from exc
+        for future in sorted(done, key=futures.__getitem__):
+            try:
+                if future.status == "error" and isinstance(future.exception(), KilledWorker):
+                    raise lost(f"a task ended every worker it ran on: {_first_line(future.exception())}") from None
+                result = future.result()  # a task's own exception propagates here
+            except (CancelledError, OSError) as exc:  # OSError: e.g. CommClosedError while fetching it
+                if future.status == "error":
+                    raise
+                raise lost(_cancelled_reason(exc) if isinstance(exc, CancelledError)
+                           else f"lost the connection to the scheduler: {type(exc).__name__}") from exc
+            done_count += 1
+            yield futures[future], result
+
+
+def _cancelled_reason(exc: BaseException) -> str:
+    """Why Dask cancelled a future, from its message ("... cancelled for reason: scheduler-connection-lost.")."""
+    reason = re.search(r"for reason: ([\w-]+)", str(exc))
+    if reason is None:
+        return _first_line(exc)
+    if reason.group(1) == "scheduler-connection-lost":
+        return "lost the connection to the scheduler"
+    return f"cancelled: {reason.group(1)}"
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def run_tasks(

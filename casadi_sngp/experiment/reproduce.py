@@ -136,7 +136,11 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig, workers: Workers) -> 
 
     def keep(i: int, evolved: EvolvedProxy) -> None:
         if checkpoints[todo[i]] is not None:
-            save_checkpoint(*checkpoints[todo[i]], evolved)
+            try:
+                save_checkpoint(*checkpoints[todo[i]], evolved)
+            except OSError as exc:  # one line; the proxies checkpointed before stay for a resume
+                raise ValueError(f"cannot write the checkpoint {str(checkpoints[todo[i]][0])!r}: {exc.strerror or exc}; "
+                                 "the proxies checkpointed before it are kept for a resume") from exc
 
     done = run_tasks(_evolve_one, [(training_set, seeds[k], cfg) for k in todo], workers=workers, on_result=keep,
                      progress=cfg.progress, desc="evolving proxies", postfix=lambda ev: {"coverage": f"{ev.coverage:.3f}"})
@@ -386,6 +390,8 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
     # is refused at once, naming the first (FolderInUseError); the lock of a killed run is stale and taken over
     with folder_lock(cfg.out) if cfg.out is not None else contextlib.nullcontext():
         if cfg.out is not None:
+            # else a proxy is lost after evolving
+            check_output_dir(checkpoint_path(Path(cfg.out), 0).parent, create=False)
             _check_other_run(plant, cfg)
             if write:
                 _check_replaceable(Path(cfg.out))
