@@ -97,6 +97,9 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     for name in ("fit_top", "fit_others", "fit_coarse"):
         if getattr(cfg, name):
             key[name] = int(getattr(cfg, name))
+    # the subsampled training states (issue #24): only when set, so the checkpoints of full sets still match
+    if getattr(cfg, "training_states", None) is not None:
+        key["training_states"] = int(cfg.training_states)
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through JSON so tuples and lists compare equal after loading
     return json.loads(json.dumps(key))

@@ -211,6 +211,7 @@ class ReproduceConfig:
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
         self._check_fit()
+        self._check_training_states()
 
     @classmethod
     def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, builtin: bool = True,
@@ -289,6 +290,15 @@ class ReproduceConfig:
     fit_coarse: int = setting(0, "with --fit-actions grid: points per action dimension of a coarse subgrid (through "
                               "the corners) that every training state is also fitted on (0: none)",
                               parse=nonnegative_int, group="advanced")
+    #: the search's cost grows with its training states, the dense grid's count with B^n: on a 4-state plant
+    #: a subsample keeps the search at the cost of a 2-state one (studies/value_scaling); None keeps them all
+    training_states: int | None = setting(None, "fit the proxies on this many of the value function's states, drawn "
+                                          "at random with the goal kept (seeded; default all of them)",
+                                          parse=int_at_least(2), metavar="N", group="advanced")
+
+    def _check_training_states(self) -> None:
+        if self.training_states is not None:
+            check_positive_int(self.training_states, "training_states", minimum=2)
 
     def _check_fit(self) -> None:
         check_choice(self.fit_actions, FIT_ACTIONS, "fit_actions")

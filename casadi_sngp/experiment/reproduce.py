@@ -28,7 +28,7 @@ from ..policy.rate_penalty import rate_penalised
 from ..proxy.calibration import proxy_scale, rate_scale
 from ..proxy.evolve import EvolvedProxy, evolve_proxy, proxy_seed
 from ..proxy.fitness import fitted_flags
-from ..proxy.training import action_span, make_training_set
+from ..proxy.training import action_span, make_training_set, subsample_training_set
 from ..proxy.trivial import trivial_proxies
 from ..value.fuzzy_v_iteration import fuzzy_v_iteration
 from ._parallel import Workers, run_tasks, sigterm_raises
@@ -380,8 +380,10 @@ def run_experiment(plant: Plant, cfg: ReproduceConfig, *, paper: dict | None = N
 def run_training_set(plant: Plant, value_function, cfg: ReproduceConfig):
     """The training set a run with ``cfg`` fits its proxies on — and takes its Hybrid policies' fitted
     flags and the rate penalty's proxy scale from (proxy inputs, fitted actions, input penalty, weights)."""
-    return make_training_set(plant, value_function, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
-                             input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
+    training = make_training_set(plant, value_function, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
+                                 input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
+    # a fixed subsample (seed 0: the training states are part of the problem, like the grid, not of a seed)
+    return subsample_training_set(training, cfg.training_states, seed=0)
 
 
 def _run(plant: Plant, cfg: ReproduceConfig, workers: Workers, paper: dict | None) -> ReproduceRun:

@@ -24,7 +24,7 @@ from ..value.value_function import ValueFunction
 from .proxy import PROXY_INPUTS
 
 __all__ = ["ProxyTrainingSet", "make_training_set", "sample_actions", "order_classes", "goal_weights", "action_penalty",
-           "TIE_RTOL", "WEIGHTINGS", "DEFAULT_WEIGHTING", "PROXY_INPUTS"]
+           "TIE_RTOL", "WEIGHTINGS", "DEFAULT_WEIGHTING", "PROXY_INPUTS", "subsample_training_set"]
 
 #: Two values closer than TIE_RTOL · max(1, |value|) share an order class. RHS values come out of the same
 #: floating-point computation, so only genuinely equal outcomes (e.g. two actions that drive the state
@@ -264,7 +264,7 @@ def make_training_set(
     actions = plant.actions if actions is None else plant.check_actions(actions, "actions")
     if sample is not None:
         _check_sample(sample, len(actions), _check_always(always, len(actions)).size)
-    X = value_function.grid.points if states is None else plant.check_states(states, "states")
+    X = _value_states(value_function) if states is None else plant.check_states(states, "states")
     Xn = plant.step_all_unchecked(X, actions)
     rhs = value_function.rhs_unchecked(plant, X, actions, next_states=Xn)
     if penalty:
@@ -286,3 +286,62 @@ def make_training_set(
         input_penalty=float(penalty),
         action_index=index,
     )
+
+
+# ---- training states subsampled (issue #24): the search's cost grows with the training states, the grid's
+# with B^n; a fixed-size subsample keeps the search's cost apart from the value function's resolution
+def _value_states(value_function) -> np.ndarray:
+    """The default training states of a value function: a grid V̂'s grid points, a fitted V̂'s samples."""
+    grid = getattr(value_function, "grid", None)
+    return grid.points if grid is not None else np.asarray(value_function.states)
+
+
+def subsample_training_set(training_set: ProxyTrainingSet, n: int | None, seed: int = 0) -> ProxyTrainingSet:
+    """``n`` of the training set's states, drawn uniformly without replacement (seeded), the goal state(s)
+    always among them, in their original order; every per-state array is taken along.
+
+    The weights follow the goal-weight rule of :func:`goal_weights` on the subsample itself: a state at
+    the goal weighs as the nearest non-goal state *kept* (the largest kept non-goal weight, which is what
+    recomputing the weights on the subsample gives for every weighting). Uniform draws keep the
+    fitness an unbiased estimate of the full set's, up to a common factor.
+
+    Parameters
+    ----------
+    training_set : ProxyTrainingSet
+        The full set.
+    n : int or None
+        States to keep (>= 2); None, or n >= the set's size, returns ``training_set`` itself.
+    seed : int, default 0
+        Seeds the draw (a pure function of it).
+
+    Returns
+    -------
+    ProxyTrainingSet
+
+    Raises
+    ------
+    ValueError
+        For n < 2 or a bad seed.
+    """
+    if n is None:
+        return training_set
+    n = check_positive_int(n, "training_states", minimum=2)
+    seed = check_positive_int(seed, "seed", minimum=0)
+    N = training_set.n_samples
+    if n >= N:
+        return training_set
+    plant = training_set.plant
+    at_goal = scaled_goal_distance(plant, training_set.states) < 1e-12
+    goal = np.flatnonzero(at_goal)[:n - 1]  # at least one non-goal state stays, or no weight is defined
+    rest = np.flatnonzero(~np.isin(np.arange(N), goal))
+    drawn = np.random.default_rng(seed).choice(rest, size=n - goal.size, replace=False)
+    keep = np.sort(np.concatenate([goal, drawn]))
+    weights = training_set.weights[keep].copy()
+    kept_goal = at_goal[keep]
+    weights[kept_goal] = weights[~kept_goal].max()
+    index = None if training_set.action_index is None else training_set.action_index[keep]
+    return ProxyTrainingSet(plant=plant, states=training_set.states[keep], actions=training_set.actions,
+                            next_states=training_set.next_states[keep], rhs=training_set.rhs[keep],
+                            classes=training_set.classes[keep], weights=weights,
+                            proxy_inputs=training_set.proxy_inputs, input_penalty=training_set.input_penalty,
+                            action_index=index)

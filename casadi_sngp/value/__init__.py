@@ -5,6 +5,7 @@ the Baseline policy maximises and the proxy's training set ranks. Imports only t
 from .basis import Grid, make_grid
 from .fuzzy_v_iteration import METHODS, ConvergenceWarning, GridTransitions, fuzzy_v_iteration, grid_transitions
 from .value_function import ValueFunction
+from .fitted import FittedValueFunction, fitted_value_iteration
 
 __all__ = [
     "Grid",
@@ -15,4 +16,6 @@ __all__ = [
     "GridTransitions",
     "ConvergenceWarning",
     "METHODS",
+    "FittedValueFunction",
+    "fitted_value_iteration",
 ]

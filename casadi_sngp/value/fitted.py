@@ -1,0 +1,757 @@
+"""Fitted value iteration on sampled states: a value function off the grid, for plants of 3–5 states.
+
+The dense grid of :func:`~casadi_sngp.value.fuzzy_v_iteration` has B^n points; here V̂ lives on N
+states drawn in the plant's box (a scrambled Halton sequence, seeded), N chosen freely. Every sample is
+simulated under every action once (N·M transitions, as the grid's N·M); then the Bellman update
+
+    y_i = max_u [ r(x_i, u) + γ V̂(f(x_i, u)) ],   V̂ ← fit of (x_i, y_i)
+
+is repeated until the values at the samples move by at most ε. Three regressions ``basis``:
+
+``"knn"`` (default)
+    A scattered-data averager: V̂(x) = Σ_j w_j(x) θ_j over the k nearest samples with Franke and
+    Nielson's modified Shepard weights w_j ∝ ((R − d_j)₊ / (R d_j))², R the distance of the (k+1)-th
+    (rows sum to 1, V̂(x_j) = θ_j, continuous in x). It is the paper's fuzzy V-iteration with the grid's
+    triangular memberships replaced by memberships on scattered centres, so the update is a γ-contraction
+    and converges like the grid's (Gordon 1995, "averagers"); θ is V̂ at the samples.
+``"rff"``
+    Least squares on random Fourier features cos(zW + b) of the scaled state z (angles as cos/sin), ridge
+    regularised. Not an averager: the update need not contract (it is stopped, and warns, on divergence).
+``"poly"``
+    Least squares on the monomials of z up to a total degree, ridge regularised; as ``"rff"``.
+
+Which one to use, and from which dimension on: studies/value_scaling (the bench is
+``python -m bench.value_scaling``). The result, :class:`FittedValueFunction`, offers what the pipeline
+uses of a :class:`~casadi_sngp.value.ValueFunction` (``__call__``, ``check_plant``, ``rhs``,
+``rhs_unchecked``, ``gamma``; its ``states`` are the default training states of
+:func:`~casadi_sngp.proxy.training.make_training_set`) and a versioned NPZ file without pickle.
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import math
+import os
+import time
+import warnings
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from .. import _json
+from .._checks import as_batch, check_choice, check_kwargs, check_number, check_positive_int
+from .._io import read_bounded, write_atomic
+from ..plants.plant import NonFiniteError, Plant
+from .fuzzy_v_iteration import ConvergenceWarning
+
+__all__ = ["FittedValueFunction", "fitted_value_iteration", "fitted_memory_bytes", "sample_states", "BASES",
+           "DEFAULT_SIZES", "FITTED_FORMAT", "FITTED_VERSION", "MAX_SAMPLES"]
+
+#: the regressions of :func:`fitted_value_iteration` (module docstring)
+BASES = ("knn", "rff", "poly")
+#: each basis's default ``size``: neighbours (knn), features (rff), total degree (poly)
+DEFAULT_SIZES = {"knn": 8, "rff": 400, "poly": 4}
+#: the ``format`` entry of a fitted value function's file
+FITTED_FORMAT = "casadi_sngp.fitted_value_function"
+#: its version (:meth:`FittedValueFunction.load` reads this one only)
+FITTED_VERSION = 1
+#: most samples (and coefficients) a file may hold
+MAX_SAMPLES = 10_000_000
+_MAX_META_BYTES = 16 * 2**20
+#: a file larger than this is refused before it is parsed
+_MAX_FILE_BYTES = 2 * 2**30
+_ARRAYS = ("meta", "states", "theta", "residuals", "frequencies", "phases", "exponents")
+
+
+# ---------------------------------------------------------------------------------------------- bases
+def _scaled(X: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrap: np.ndarray) -> np.ndarray:
+    """States in [0, 1) per dimension: wrapped dimensions modulo their period, the others clipped."""
+    Z = (X - lower) / (upper - lower)
+    Z = np.where(wrap, np.mod(Z, 1.0), np.clip(Z, 0.0, 1.0))
+    # mod can round up to exactly 1.0; the k-d tree's periodic box wants [0, 1)
+    return np.where(wrap, np.minimum(Z, np.nextafter(1.0, 0.0)), Z)
+
+
+def _embedded(X: np.ndarray, lower, upper, wrap) -> np.ndarray:
+    """The smooth bases' input: non-wrapping states scaled to [-1, 1], angles as (cos, sin) of their phase."""
+    Z = _scaled(X, lower, upper, wrap)
+    cols = []
+    for j in range(Z.shape[1]):
+        if wrap[j]:
+            phase = 2 * np.pi * Z[:, j]
+            cols += [np.cos(phase), np.sin(phase)]
+        else:
+            cols.append(2 * Z[:, j] - 1)
+    return np.column_stack(cols)
+
+
+def _knn_weights(tree: cKDTree, Z: np.ndarray, k: int, n_centres: int) -> sp.csr_matrix:
+    """Modified Shepard weights of the k nearest centres, a CSR (n, n_centres) with rows summing to 1."""
+    k = min(k, n_centres - 1) if n_centres > 1 else 1
+    d, idx = tree.query(Z, k=k + 1)
+    d = d.reshape(len(Z), k + 1)
+    idx = idx.reshape(len(Z), k + 1)
+    R = d[:, -1:]
+    near = d[:, :k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = (np.maximum(R - near, 0.0) / (R * near)) ** 2
+    # on a centre: that centre alone (the weight's limit); all k at distance R (ties): equal weights
+    exact = near[:, 0] <= 1e-12
+    w[exact] = 0.0
+    w[exact, 0] = 1.0
+    total = w.sum(axis=1)
+    flat = ~exact & ~(total > 0) | ~np.isfinite(total)
+    w[flat] = 1.0
+    w /= w.sum(axis=1, keepdims=True)
+    rows = np.repeat(np.arange(len(Z)), k)
+    out = sp.csr_matrix((w.ravel(), (rows, idx[:, :k].ravel())), shape=(len(Z), n_centres))
+    out.sum_duplicates()
+    return out
+
+
+def _monomials(width: int, degree: int) -> np.ndarray:
+    """Exponents of every monomial of ``width`` variables up to total ``degree``, (K, width), constant first."""
+    rows = [e for d in range(degree + 1) for e in itertools.product(range(d + 1), repeat=width) if sum(e) == d]
+    return np.asarray(rows, dtype=np.int64).reshape(-1, width)
+
+
+def _embedded_width(wrap) -> int:
+    return int(sum(2 if w else 1 for w in wrap))
+
+
+def _feature_count(basis: str, size: int, width: int) -> int:
+    if basis == "rff":
+        return size + 1
+    return math.comb(width + size, size)
+
+
+# ------------------------------------------------------------------------------------- value function
+@dataclass(eq=False)
+class FittedValueFunction:
+    """V̂ fitted on sampled states (:func:`fitted_value_iteration`), or read by :meth:`load`.
+
+    Offers what the policies and the proxy's training set use of a grid
+    :class:`~casadi_sngp.value.ValueFunction`: call it on a batch of states for V̂, :meth:`rhs` /
+    :meth:`rhs_unchecked` for the Bellman right-hand side, :meth:`check_plant`, ``gamma``.
+
+    Attributes
+    ----------
+    basis : str
+        ``"knn"``, ``"rff"`` or ``"poly"`` (:data:`BASES`).
+    size : int
+        Neighbours (knn), random features (rff) or total degree (poly).
+    states : numpy.ndarray of shape (N, n_x)
+        The sampled states the Bellman update ran on (the knn centres); the default training states.
+    theta : numpy.ndarray
+        knn: V̂ at ``states``, (N,); rff / poly: the coefficients of the features, (K,).
+    lower, upper : numpy.ndarray of shape (n_x,)
+        The state box (states outside are wrapped or clipped first, as on a grid).
+    wrap : tuple of bool
+        Per state, whether it wraps.
+    plant_name : str
+        The plant it was computed for.
+    gamma, epsilon : float
+        Discount factor and the solver's tolerance.
+    iterations : int
+        Bellman updates taken.
+    converged : bool
+        Whether ε was reached.
+    residuals : numpy.ndarray
+        max |ΔV̂| at the samples after every update.
+    seed : int
+        The seed of the samples (and of the random features).
+    frequencies, phases : numpy.ndarray
+        rff only: W (width, K − 1) and b (K − 1,); empty otherwise.
+    exponents : numpy.ndarray
+        poly only: the monomials' exponents (K, width); empty otherwise.
+    metadata : dict
+        The plant's parameters and actions, the timings, the ridge.
+    """
+
+    basis: str
+    size: int
+    states: np.ndarray
+    theta: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    wrap: tuple[bool, ...]
+    plant_name: str
+    gamma: float
+    epsilon: float
+    iterations: int
+    converged: bool
+    residuals: np.ndarray
+    seed: int
+    frequencies: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    phases: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    exponents: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self._wrap = np.asarray(self.wrap, dtype=bool)
+        self._tree = None
+
+    @property
+    def n_dims(self) -> int:
+        """Number of state dimensions."""
+        return self.lower.shape[0]
+
+    @property
+    def n_samples(self) -> int:
+        """N, the number of sampled states."""
+        return self.states.shape[0]
+
+    # the features of a batch: sparse weights (knn) or a dense matrix (rff, poly); V̂ = features @ theta
+    def features(self, X: np.ndarray):
+        """φ(X), V̂(X) = φ(X) @ θ: a CSR (n, N) of averaging weights (knn) or a dense (n, K) matrix.
+
+        Parameters
+        ----------
+        X : numpy.ndarray of shape (n, n_x)
+            States (wrapped or clipped into the box first).
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix or numpy.ndarray
+        """
+        if self.basis == "knn":
+            if self._tree is None:
+                self._tree = cKDTree(_scaled(self.states, self.lower, self.upper, self._wrap),
+                                     boxsize=np.where(self._wrap, 1.0, 0.0))
+            return _knn_weights(self._tree, _scaled(X, self.lower, self.upper, self._wrap), self.size, self.n_samples)
+        E = _embedded(X, self.lower, self.upper, self._wrap)
+        if self.basis == "rff":
+            scale = math.sqrt(2.0 / self.phases.shape[0])
+            return np.hstack([np.ones((E.shape[0], 1)), scale * np.cos(E @ self.frequencies + self.phases)])
+        return np.prod(E[:, None, :] ** self.exponents[None, :, :], axis=2)
+
+    def __call__(self, X) -> np.ndarray:
+        """V̂ at a batch of states.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, n_x) or (n_x,)
+            States; outside the box they are wrapped/clipped first.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n,)
+        """
+        X = as_batch(X, self.n_dims, "X")
+        # in chunks: a dense feature matrix of a large batch would otherwise be (n, K) at once
+        return _chunked(self, X, lambda F: F @ self.theta)
+
+    def evaluate(self, X) -> np.ndarray:
+        """V̂ at a batch of states (the same as calling it).
+
+        Parameters
+        ----------
+        X : array-like of shape (n, n_x) or (n_x,)
+
+        Returns
+        -------
+        numpy.ndarray of shape (n,)
+        """
+        return self(X)
+
+    def check_plant(self, plant: Plant, *, strict: bool = False) -> None:
+        """Refuse a plant this value function does not fit.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant to check.
+        strict : bool, default False
+            Also refuse a plant other than the one it was computed for (name, state box and wrapping,
+            parameters and actions when recorded); without it only the state dimension must match.
+
+        Raises
+        ------
+        ValueError
+            Naming the mismatch.
+        """
+        if self.n_dims != plant.n_states:
+            raise ValueError(f"value function has {self.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}")
+        if not strict:
+            return
+        if self.plant_name != plant.name:
+            raise ValueError(f"value function was computed for plant {self.plant_name!r}, not {plant.name!r}")
+        wrap = tuple(b == "wrap" for b in plant.boundary)
+        if not (np.array_equal(self.lower, plant.state_lower) and np.array_equal(self.upper, plant.state_upper)
+                and tuple(self.wrap) == wrap):
+            raise ValueError(f"value function's box ({self.lower.tolist()} .. {self.upper.tolist()}, wrap "
+                             f"{list(self.wrap)}) is not plant {plant.name!r}'s state domain")
+        params = self.metadata.get("params")
+        if params is not None and params != _json.encode(dict(plant.params)):
+            raise ValueError(f"value function was computed for parameters {params}, plant {plant.name!r} has {dict(plant.params)}")
+        actions = self.metadata.get("actions")
+        if actions is not None and actions != plant.actions.tolist():
+            raise ValueError(f"value function was computed for actions {actions}, plant {plant.name!r} has {plant.actions.tolist()}")
+
+    def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
+        """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)), as :meth:`ValueFunction.rhs`.
+
+        Parameters
+        ----------
+        plant : Plant
+        X : array-like of shape (n, n_x)
+        actions : array-like of shape (M, n_u)
+        next_states : array-like of shape (n, M, n_x), optional
+            f(x, u), when at hand.
+
+        Returns
+        -------
+        numpy.ndarray of shape (n, M)
+        """
+        self.check_plant(plant)
+        X = plant.check_states(X)
+        actions = plant.check_actions(actions, "actions")
+        if next_states is not None:
+            next_states = plant.check_next_states(next_states, X.shape[0], actions.shape[0])
+        return self.rhs_unchecked(plant, X, actions, next_states)
+
+    def rhs_unchecked(self, plant: Plant, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
+        """:meth:`rhs` without input validation.
+
+        Parameters
+        ----------
+        plant : Plant
+        X : numpy.ndarray of shape (n, n_x)
+        actions : numpy.ndarray of shape (M, n_u)
+        next_states : numpy.ndarray of shape (n, M, n_x), optional
+
+        Returns
+        -------
+        numpy.ndarray of shape (n, M)
+        """
+        Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
+        n, M = Xn.shape[:2]
+        return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
+
+    # ------------------------------------------------------------------------------------------ files
+    def save(self, path) -> Path:
+        """Write a versioned NPZ (no pickle): the arrays, and the metadata as one strict JSON string.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file (``.npz`` by convention); written atomically.
+
+        Returns
+        -------
+        pathlib.Path
+        """
+        meta = {"format": FITTED_FORMAT, "version": FITTED_VERSION, "basis": self.basis, "size": self.size,
+                "plant": self.plant_name, "gamma": self.gamma, "epsilon": self.epsilon, "iterations": self.iterations,
+                "converged": self.converged, "seed": self.seed, "lower": self.lower.tolist(),
+                "upper": self.upper.tolist(), "wrap": list(self.wrap), "metadata": self.metadata}
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, meta=np.array(_json.dumps(meta)), states=self.states, theta=self.theta,
+                            residuals=self.residuals, frequencies=self.frequencies, phases=self.phases,
+                            exponents=self.exponents)
+        return write_atomic(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path, plant: Plant | None = None) -> "FittedValueFunction":
+        """Read a file of :meth:`save`, checking every field before use (sizes before arrays are read).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+        plant : Plant, optional
+            The plant it must be for (:meth:`check_plant` with ``strict=True``).
+
+        Returns
+        -------
+        FittedValueFunction
+
+        Raises
+        ------
+        ValueError
+            One line naming the file and the bad field.
+        """
+        try:
+            raw = read_bounded(path, _MAX_FILE_BYTES, what="fitted value-function file")
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+        try:
+            arrays, meta = _read_npz(raw)
+            vf = _from_parts(arrays, meta)
+        except KeyError as exc:
+            raise ValueError(f"{path}: not a fitted value-function file (missing field {exc})") from None
+        except (ValueError, TypeError, OSError, zipfile.BadZipFile, EOFError) as exc:
+            raise ValueError(f"{path}: not a fitted value-function file ({exc})") from None
+        if plant is not None:
+            try:
+                vf.check_plant(plant, strict=True)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+        return vf
+
+    def __repr__(self) -> str:
+        return (f"FittedValueFunction({self.plant_name!r}, basis={self.basis!r}, size={self.size}, "
+                f"samples={self.n_samples}, gamma={self.gamma}, iterations={self.iterations}, converged={self.converged})")
+
+
+def _chunked(vf: FittedValueFunction, X: np.ndarray, use) -> np.ndarray:
+    """``use(features(chunk))`` stacked over chunks of X: a dense feature matrix of a large batch (and the
+    poly basis's (n, K, width) powers) would otherwise be built at once."""
+    per_row = vf.size if vf.basis == "knn" else vf.theta.shape[0] or _feature_count(vf.basis, vf.size, len(vf.lower) + sum(vf.wrap))
+    step = max(1, 2**22 // (max(1, per_row) * (1 if vf.basis != "poly" else _embedded_width(vf.wrap))))
+    parts = [use(vf.features(X[start:start + step])) for start in range(0, X.shape[0], step)]
+    if not parts:
+        return use(vf.features(X))
+    return np.concatenate(parts) if parts[0].ndim == 1 else np.vstack(parts)
+
+
+def _read_npz(raw: bytes) -> tuple[dict, dict]:
+    with zipfile.ZipFile(io.BytesIO(raw)) as zf:
+        names = sorted(n[:-4] for n in zf.namelist() if n.endswith(".npy"))
+        if names != sorted(_ARRAYS) or len(zf.namelist()) != len(_ARRAYS):
+            raise ValueError(f"arrays {names}, expected {', '.join(sorted(_ARRAYS))}")
+        # the sizes the archive declares bound what is decompressed (zipfile stops at the declared size)
+        declared = sum(info.file_size for info in zf.infolist())
+        if declared > 8 * (4 * MAX_SAMPLES * 8 + _MAX_META_BYTES):
+            raise ValueError(f"its arrays hold {declared} bytes, more than a fitted value function may")
+    with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+        arrays = {name: np.asarray(data[name]) for name in _ARRAYS}
+    text = arrays.pop("meta")
+    if text.dtype.kind != "U" or text.shape != ():
+        raise ValueError("'meta' must be one JSON string")
+    meta = _json.loads(str(text), where="meta", max_bytes=_MAX_META_BYTES)
+    if not isinstance(meta, dict):
+        raise ValueError("'meta' must be a JSON object")
+    if meta.get("format") != FITTED_FORMAT:
+        raise ValueError(f"format is {meta.get('format')!r}, expected {FITTED_FORMAT!r}")
+    if meta.get("version") != FITTED_VERSION:
+        raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FITTED_VERSION})")
+    return arrays, meta
+
+
+def _finite(a: np.ndarray, name: str, shape: tuple) -> np.ndarray:
+    if a.dtype.kind not in "fiu" or a.shape != shape:
+        raise ValueError(f"{name} must be numbers of shape {shape}; got {a.dtype} {a.shape}")
+    a = a.astype(float)
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} holds NaN or inf")
+    return a
+
+
+def _from_parts(arrays: dict, meta: dict) -> FittedValueFunction:
+    basis = meta["basis"]
+    if basis not in BASES:
+        raise ValueError(f"basis must be one of {BASES}; got {basis!r}")
+    size = meta["size"]
+    if type(size) is not int or not 1 <= size <= MAX_SAMPLES:
+        raise ValueError(f"size must be an integer >= 1; got {size!r}")
+    wrap = meta["wrap"]
+    if not isinstance(wrap, list) or not wrap or not all(isinstance(w, bool) for w in wrap):
+        raise ValueError("wrap must be a non-empty list of true/false")
+    n = len(wrap)
+    lower = _finite(np.asarray(meta["lower"]), "lower", (n,))
+    upper = _finite(np.asarray(meta["upper"]), "upper", (n,))
+    if not np.all(lower < upper):
+        raise ValueError("lower must be below upper in every dimension")
+    states = arrays["states"]
+    if states.ndim != 2 or not 2 <= states.shape[0] <= MAX_SAMPLES:
+        raise ValueError(f"states must be (N, {n}) with 2 <= N <= {MAX_SAMPLES}; got {states.shape}")
+    states = _finite(states, "states", (states.shape[0], n))
+    width = _embedded_width(wrap)
+    if basis == "knn":
+        K = states.shape[0]
+        freq, phases, exps = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0), dtype=np.int64)
+        for name in ("frequencies", "phases", "exponents"):
+            if arrays[name].size:
+                raise ValueError(f"a knn value function has no {name}")
+    elif basis == "rff":
+        K = size + 1
+        freq = _finite(arrays["frequencies"], "frequencies", (width, size))
+        phases = _finite(arrays["phases"], "phases", (size,))
+        exps = np.zeros((0, 0), dtype=np.int64)
+    else:
+        exps_raw = arrays["exponents"]
+        expected = _monomials(width, size)
+        if exps_raw.dtype.kind not in "iu" or not np.array_equal(exps_raw, expected):
+            raise ValueError(f"exponents must be the {expected.shape[0]} monomials of degree <= {size}")
+        K, freq, phases, exps = expected.shape[0], np.zeros((0, 0)), np.zeros(0), expected
+    theta = _finite(arrays["theta"], "theta", (K,))
+    residuals = arrays["residuals"]
+    if residuals.dtype.kind not in "fiu" or residuals.ndim != 1 or np.isnan(residuals.astype(float)).any():
+        raise ValueError("residuals must be a 1-D array of numbers (no NaN)")
+    gamma = _json.number(meta["gamma"], "gamma", finite=True)
+    epsilon = _json.number(meta["epsilon"], "epsilon", finite=True)
+    if not 0 < gamma < 1 or not epsilon > 0:
+        raise ValueError(f"gamma must be in (0, 1) and epsilon > 0; got {gamma!r}, {epsilon!r}")
+    for name in ("iterations", "seed"):
+        if type(meta[name]) is not int or meta[name] < 0:
+            raise ValueError(f"{name} must be an integer >= 0; got {meta[name]!r}")
+    if not isinstance(meta["converged"], bool) or not isinstance(meta["plant"], str):
+        raise ValueError("converged must be true/false and plant a string")
+    if not isinstance(meta.get("metadata", {}), dict):
+        raise ValueError("metadata must be an object")
+    return FittedValueFunction(basis=basis, size=size, states=states, theta=theta, lower=lower, upper=upper,
+                               wrap=tuple(wrap), plant_name=meta["plant"], gamma=gamma, epsilon=epsilon,
+                               iterations=meta["iterations"], converged=meta["converged"],
+                               residuals=residuals.astype(float), seed=meta["seed"], frequencies=freq, phases=phases,
+                               exponents=exps, metadata=dict(meta.get("metadata", {})))
+
+
+# ------------------------------------------------------------------------------------------- solver
+def sample_states(plant: Plant, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` states spread over the plant's box: the goal first, then a scrambled Halton sequence.
+
+    Parameters
+    ----------
+    plant : Plant
+    n : int
+        Number of states, >= 2.
+    seed : int, default 0
+        Seeds the scrambling (a pure function of it).
+
+    Returns
+    -------
+    numpy.ndarray of shape (n, n_x)
+    """
+    from scipy.stats import qmc
+
+    n = check_positive_int(n, "samples", minimum=2)
+    seed = check_positive_int(seed, "seed", minimum=0)
+    # low discrepancy covers the box more evenly than uniform draws of the same count
+    U = qmc.Halton(d=plant.n_states, scramble=True, seed=np.random.default_rng(seed)).random(n - 1)
+    return np.vstack([plant.goal[None, :], plant.state_lower + U * plant.span])
+
+
+def fitted_memory_bytes(n_states: int, n_actions: int, samples: int, basis: str = "knn", size: int | None = None,
+                        n_wrapped: int = 0) -> int:
+    """Bytes :func:`fitted_value_iteration` holds at its peak (an estimate from the array sizes).
+
+    Parameters
+    ----------
+    n_states, n_actions : int
+        The plant's n_x and number of actions M.
+    samples : int
+        N.
+    basis : str, default "knn"
+    size : int, optional
+        The basis's size (default :data:`DEFAULT_SIZES`).
+    n_wrapped : int, default 0
+        How many states wrap (each is two inputs of the smooth bases).
+
+    Returns
+    -------
+    int
+    """
+    check_choice(basis, BASES, "basis")
+    size = DEFAULT_SIZES[basis] if size is None else size
+    rows = samples * n_actions
+    base = rows * (n_states + 2) * 8  # next states, rewards, the targets
+    if basis == "knn":
+        # per action a CSR of k weights per row, and the query's distances/indices/temporaries (~5 x)
+        return base + rows * size * 12 + 5 * samples * (size + 1) * 16
+    K = _feature_count(basis, size, n_states + n_wrapped)
+    # φ(f(x, u)) of every row, φ(x) and the least-squares operator, with one temporary of φ(f)
+    return base + 2 * rows * K * 8 + 3 * samples * K * 8
+
+
+def _available_bytes() -> int:
+    """Half the physical memory: the rest is the OS's, the plant's and other processes' (a shared machine)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")) // 2
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def fitted_value_iteration(
+    plant: Plant,
+    *,
+    samples: int | None = None,
+    basis: str = "knn",
+    size: int | None = None,
+    gamma: float | None = None,
+    epsilon: float | None = None,
+    max_iter: int | None = None,
+    seed: int = 0,
+    states=None,
+    ridge: float = 1e-8,
+    length_scale: float = 0.5,
+    memory_limit: int | None = None,
+    warn: bool = True,
+    **unknown,
+) -> FittedValueFunction:
+    """Fitted value iteration on ``samples`` sampled states (module docstring); a pure function of ``seed``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; its ``defaults`` give γ and ε not passed here, and ``samples`` when it declares them.
+    samples : int, optional
+        N, the sampled states (default: the plant's ``defaults["samples"]``, else 20000).
+    basis : {"knn", "rff", "poly"}, default "knn"
+        The regression (:data:`BASES`).
+    size : int, optional
+        Neighbours (knn), random features (rff) or total degree (poly); default :data:`DEFAULT_SIZES`.
+    gamma : float, optional
+        Discount factor in (0, 1) (default: the plant's, else 0.99).
+    epsilon : float, optional
+        Stop when the values at the samples move by at most ε (default: the plant's, else 1e-6).
+    max_iter : int, optional
+        Most Bellman updates (default 100000 for knn, which contracts; 1000 for rff / poly, which need not).
+    seed : int, default 0
+        Seeds the samples and the random features.
+    states : array-like of shape (N, n_x), optional
+        The states to use instead of drawing ``samples`` of them.
+    ridge : float, default 1e-8
+        rff / poly: λ of the ridge, relative to the mean diagonal of φᵀφ.
+    length_scale : float, default 0.5
+        rff: the features' length scale on the states scaled to [-1, 1].
+    memory_limit : int, optional
+        Bytes the solver may hold (default half the physical memory); refused before any work when
+        :func:`fitted_memory_bytes` exceeds it, naming the largest sample count that fits.
+    warn : bool, default True
+        Warn when not converged.
+
+    Returns
+    -------
+    FittedValueFunction
+
+    Raises
+    ------
+    ValueError
+        A bad argument, or a sample count that does not fit in memory (one line).
+    NonFiniteError
+        A reward or next state is NaN or inf.
+
+    Warns
+    -----
+    ConvergenceWarning
+        ε not reached within ``max_iter`` (or, rff / poly, the update diverged).
+    """
+    check_kwargs(unknown, ["samples", "basis", "size", "gamma", "epsilon", "max_iter", "seed", "states", "ridge",
+                           "length_scale", "memory_limit", "warn"], "fitted_value_iteration()")
+    check_choice(basis, BASES, "basis")
+    d = plant.defaults
+    size = check_positive_int(DEFAULT_SIZES[basis] if size is None else size, "size")
+    gamma = check_number(d.get("gamma", 0.99) if gamma is None else gamma, "gamma",
+                         minimum=0.0, maximum=1.0, strict_minimum=True, strict_maximum=True)
+    epsilon = check_number(d.get("epsilon", 1e-6) if epsilon is None else epsilon, "epsilon", minimum=0.0, strict_minimum=True)
+    max_iter = check_positive_int((100_000 if basis == "knn" else 1000) if max_iter is None else max_iter, "max_iter")
+    seed = check_positive_int(seed, "seed", minimum=0)
+    ridge = check_number(ridge, "ridge", minimum=0.0)
+    length_scale = check_number(length_scale, "length_scale", minimum=0.0, strict_minimum=True)
+    if states is None:
+        n = check_positive_int(d.get("samples", 20_000) if samples is None else samples, "samples", minimum=2)
+    else:
+        if samples is not None:
+            raise ValueError("give samples or states, not both")
+        states = plant.check_states(states, "states")
+        n = states.shape[0]
+        if n < 2:
+            raise ValueError(f"states must hold at least 2 states; got {n}")
+    if n > MAX_SAMPLES:
+        raise ValueError(f"samples must be at most {MAX_SAMPLES}; got {n}")
+    n_wrapped = sum(b == "wrap" for b in plant.boundary)
+    limit = _available_bytes() if memory_limit is None else check_positive_int(memory_limit, "memory_limit")
+    M = len(plant.actions)
+    need = fitted_memory_bytes(plant.n_states, M, n, basis, size, n_wrapped)
+    if need > limit:
+        fits = _largest_fitting(plant.n_states, M, basis, size, n_wrapped, limit)
+        raise ValueError(f"fitted value iteration ({basis}) on {n} samples of {plant.name} needs ~{need / 2**30:.2f} GiB, "
+                         f"more than the {limit / 2**30:.2f} GiB allowed; at most {fits} samples fit")
+    wrap = tuple(b == "wrap" for b in plant.boundary)
+    X = sample_states(plant, n, seed) if states is None else states
+
+    t0 = time.perf_counter()
+    Xn = plant.step_all_unchecked(X, plant.actions)
+    R = plant.reward_all_unchecked(X, plant.actions, Xn)
+    for what, values in (("reward", R), ("next state", Xn.reshape(n, M, -1))):
+        finite = np.isfinite(values.reshape(n, M, -1)).all(axis=2)
+        if not finite.all():
+            i, j = (int(k) for k in np.argwhere(~finite)[0])
+            raise NonFiniteError(f"fitted value iteration on {plant.name}: the {what} is NaN or inf at "
+                                 f"{plant.describe(X[i], plant.actions[j])}")
+    vf = FittedValueFunction(basis=basis, size=size, states=X, theta=np.zeros(0), lower=plant.state_lower.copy(),
+                             upper=plant.state_upper.copy(), wrap=wrap, plant_name=plant.name, gamma=gamma,
+                             epsilon=epsilon, iterations=0, converged=False, residuals=np.zeros(0), seed=seed)
+    if basis == "rff":
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))  # a stream apart from the samples'
+        vf.frequencies = rng.normal(0.0, 1.0 / length_scale, size=(_embedded_width(wrap), size))
+        vf.phases = rng.uniform(0.0, 2 * np.pi, size=size)
+    elif basis == "poly":
+        vf.exponents = _monomials(_embedded_width(wrap), size)
+    seconds_transitions = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if basis == "knn":
+        phis = [vf.features(Xn[:, j, :]) for j in range(M)]
+        theta, residuals, ok = _averager(R, phis, gamma, epsilon, max_iter)
+    else:
+        theta, residuals, ok = _least_squares(vf, X, Xn, R, gamma, epsilon, max_iter, ridge)
+    seconds_features = time.perf_counter() - t0
+    vf.theta, vf.residuals, vf.converged, vf.iterations = theta, np.asarray(residuals), ok, len(residuals)
+    vf.metadata = {"params": dict(plant.params), "actions": plant.actions.tolist(), "ridge": ridge,
+                   "length_scale": length_scale, "seconds_transitions": seconds_transitions,
+                   "seconds_solve": seconds_features}
+    if not ok and warn:
+        warnings.warn(f"fitted value iteration ({basis}) on {plant.name} did not reach epsilon={epsilon:g} in "
+                      f"{len(residuals)} iterations (last residual {residuals[-1]:.3g})", ConvergenceWarning, stacklevel=2)
+    return vf
+
+
+def _largest_fitting(n_states, M, basis, size, n_wrapped, limit) -> int:
+    lo, hi = 1, MAX_SAMPLES
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if fitted_memory_bytes(n_states, M, mid, basis, size, n_wrapped) <= limit:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def _averager(R: np.ndarray, phis: list, gamma: float, epsilon: float, max_iter: int):
+    """θ ← max_u [r + γ W_u θ], W_u row-stochastic: a γ-contraction, as the grid's sweeps."""
+    theta = np.zeros(R.shape[0])
+    residuals = []
+    for _ in range(max_iter):
+        new = (R + gamma * np.column_stack([W @ theta for W in phis])).max(axis=1)
+        res = float(np.max(np.abs(new - theta)))
+        theta = new
+        residuals.append(res)
+        if res <= epsilon:
+            return theta, residuals, True
+    return theta, residuals, False
+
+
+def _least_squares(vf: FittedValueFunction, X, Xn, R, gamma, epsilon, max_iter, ridge):
+    """w ← argmin ‖φ(X) w − y‖² + λ‖w‖², y = max_u [r + γ φ(f) w]; values at the samples compared."""
+    n, M = R.shape
+    Phi = vf.features(X)
+    Phi_next = _chunked(vf, Xn.reshape(n * M, -1), lambda F: F)
+    gram = Phi.T @ Phi
+    lam = ridge * float(np.trace(gram)) / gram.shape[0]
+    # the least-squares operator once: every update is then two matrix products
+    solve = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), Phi.T)
+    w = np.zeros(Phi.shape[1])
+    values = np.zeros(n)
+    # beyond this the fit has left every value the rewards allow: diverging, not converging slowly
+    bound = 1e3 * (float(np.max(np.abs(R))) + 1.0) / (1.0 - gamma)
+    residuals = []
+    for _ in range(max_iter):
+        y = (R + gamma * (Phi_next @ w).reshape(n, M)).max(axis=1)
+        w = solve @ y
+        new = Phi @ w
+        res = float(np.max(np.abs(new - values)))
+        values = new
+        residuals.append(res)
+        if not np.isfinite(res) or np.max(np.abs(values)) > bound:
+            return w if np.isfinite(w).all() else np.zeros_like(w), residuals, False
+        if res <= epsilon:
+            return w, residuals, True
+    return w, residuals, False
