@@ -127,6 +127,27 @@ def test_gym_pendulum():
     assert ratio and float(ratio.group(1)) > 0
 
 
+@slow
+def test_value_scaling():
+    out = run_bench("value_scaling")
+    (rows,) = tables(out)
+    stages = ["transitions", "VI plain", "VI policy", "fitted VI (knn)", "training set (grid)",
+              "training set (fitted, subsampled)", "SNGP (grid states)", "SNGP (subsampled)"]
+    assert [(r["states"], r["stage"]) for r in rows] == [(n, s) for n in ("2", "3") for s in stages]
+    for r in rows:
+        positive(r["time [s]"])
+        positive(r["time ×"])
+        assert float(r["peak [MiB]"]) >= 0
+    two = {r["stage"]: r for r in rows if r["states"] == "2"}
+    assert all(float(r["time ×"]) == 1.0 for r in two.values())  # the ratios are against the 2-state case
+    for r in rows:
+        if r["stage"] in ("VI plain", "VI policy", "fitted VI (knn)"):
+            assert 0 < float(r["V̂ rel. RMSE"]) < 1
+    # the grid's states grow as B^n (B = 5 at --smoke), the subsampled training set does not
+    assert [r["size"] for r in rows if r["stage"] == "training set (grid)"] == ["25 states", "125 states"]
+    assert [r["size"] for r in rows if r["stage"] == "training set (fitted, subsampled)"] == ["100 states"] * 2
+
+
 # ----------------------------------------------------------------------------- studies and the index
 STUDIES = sorted(p.parent for p in (ROOT / "studies").glob("*/README.md"))
 SECTIONS = ["## Question", "## Command", "## Machine", "## Figures", "## Decision"]
@@ -163,7 +184,7 @@ def test_every_study_follows_the_format_the_docs_read():
 def test_bench_readme_is_a_short_index_whose_links_resolve():
     text = (ROOT / "bench" / "README.md").read_text(encoding="utf-8")
     assert len(text) <= 10_000
-    for name in ("value_iteration", "sngp", "nguyen", "parallel_backends", "gym_pendulum"):
+    for name in ("value_iteration", "sngp", "nguyen", "parallel_backends", "gym_pendulum", "value_scaling"):
         assert f"python -m bench.{name}" in text and (ROOT / "bench" / f"{name}.py").is_file()
     for target in re.findall(r"\]\(([^)#]+)", text):
         assert (ROOT / "bench" / target).resolve().exists(), target
