@@ -38,6 +38,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import itertools  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 import warnings  # noqa: E402
@@ -169,7 +170,10 @@ def main(argv=None) -> None:
 
         B, M = args.points, len(plant.actions)
         grid = make_grid(plant.state_lower, plant.state_upper, (B,) * n)
-        add = rows.append
+
+        def add(row):
+            rows.append(row)
+            print("  ", *row, file=sys.stderr, flush=True)  # progress: a full run takes minutes
         tr, t, mem = measure(lambda: grid_transitions(plant, grid), args.repeats)
         add((n, "transitions", f"{B}^{n} = {B ** n} × {M}", t, mem, "", "", ""))
         with warnings.catch_warnings():
@@ -185,8 +189,14 @@ def main(argv=None) -> None:
             del tr
             fv, t, mem = measure(lambda: fitted_value_iteration(plant, samples=args.samples, size=args.neighbours, seed=0),
                                  args.repeats)
-        add((n, "fitted VI (knn)", f"N = {args.samples}, {fv.iterations} updates", t, mem, error(fv),
-             greedy_return(plant, fv, X0, 50), greedy_return(plant, ref, X0, 50)))
+            add((n, "fitted VI (knn)", f"N = {args.samples}, {fv.iterations} updates", t, mem, error(fv),
+                 greedy_return(plant, fv, X0, 50), greedy_return(plant, ref, X0, 50)))
+            # as many samples as the grid has points: the two value functions at equal size
+            fe, t, mem = measure(lambda: fitted_value_iteration(plant, samples=B ** n, size=args.neighbours, seed=0),
+                                 args.repeats)
+            add((n, "fitted VI (knn, N = B^n)", f"N = {B ** n}, {fe.iterations} updates", t, mem, error(fe),
+                 greedy_return(plant, fe, X0, 50), ""))
+            del fe
         full, t, mem = measure(lambda: make_training_set(plant, vf), args.repeats)
         add((n, "training set (grid)", f"{full.n_samples} states", t, mem, "", "", ""))
         sub, t, mem = measure(lambda: subsample_training_set(make_training_set(plant, fv), args.training_states, seed=0),

@@ -131,7 +131,7 @@ def test_gym_pendulum():
 def test_value_scaling():
     out = run_bench("value_scaling")
     (rows,) = tables(out)
-    stages = ["transitions", "VI plain", "VI policy", "fitted VI (knn)", "training set (grid)",
+    stages = ["transitions", "VI plain", "VI policy", "fitted VI (knn)", "fitted VI (knn, N = B^n)", "training set (grid)",
               "training set (fitted, subsampled)", "SNGP (grid states)", "SNGP (subsampled)"]
     assert [(r["states"], r["stage"]) for r in rows] == [(n, s) for n in ("2", "3") for s in stages]
     for r in rows:
@@ -141,7 +141,7 @@ def test_value_scaling():
     two = {r["stage"]: r for r in rows if r["states"] == "2"}
     assert all(float(r["time ×"]) == 1.0 for r in two.values())  # the ratios are against the 2-state case
     for r in rows:
-        if r["stage"] in ("VI plain", "VI policy", "fitted VI (knn)"):
+        if r["stage"] in ("VI plain", "VI policy", "fitted VI (knn)", "fitted VI (knn, N = B^n)"):
             assert 0 < float(r["V̂ rel. RMSE"]) < 1
     # the grid's states grow as B^n (B = 5 at --smoke), the subsampled training set does not
     assert [r["size"] for r in rows if r["stage"] == "training set (grid)"] == ["25 states", "125 states"]
