@@ -19,7 +19,8 @@ CasADi's own buffers are not traced):
   on ``--samples`` N states, whatever n;
 * ``training set``: :func:`~casadi_sngp.proxy.training.make_training_set` on the grid V̂'s B^n states,
   and on the fitted V̂'s N states subsampled to ``--training-states`` (``subsample_training_set``);
-* ``SNGP``: one short search (``--iterations``, order-class fitness) on each of those two sets.
+* ``SNGP``: one short search (``--iterations``, order-class fitness) on each of those two sets (up to
+  ``--sngp-max-rows`` states × actions: the search holds every node's values over every row).
 
 Ratios are against the 2-state case of the same run.
 
@@ -141,6 +142,7 @@ def main(argv=None) -> None:
     ap.add_argument("--neighbours", type=int, default=8, help="fitted VI's knn neighbours")
     ap.add_argument("--training-states", type=int, default=2000, help="training states of the subsampled set")
     ap.add_argument("--iterations", type=int, default=200, help="SNGP iterations of the short search")
+    ap.add_argument("--sngp-max-rows", type=int, default=200_000, help="largest training set (states × actions) searched")
     ap.add_argument("--repeats", type=int, default=3, help="runs per stage (median time)")
     ap.add_argument("--smoke", action="store_true", help="tiny budget for the tests")
     args = ap.parse_args(argv)
@@ -203,6 +205,12 @@ def main(argv=None) -> None:
                               args.repeats)
         add((n, "training set (fitted, subsampled)", f"{sub.n_samples} states", t, mem, "", "", ""))
         for what, ts_ in (("SNGP (grid states)", full), ("SNGP (subsampled)", sub)):
+            rows_ = ts_.n_samples * ts_.n_candidates
+            if rows_ > args.sngp_max_rows:
+                # the search keeps every node's values over every row: ~7 kB a row at L = 200 (4 states,
+                # measured), 11 GB for the 5-state grid's 1.6 M rows, too much for a shared machine
+                add((n, what, f"skipped ({rows_} rows > {args.sngp_max_rows})", None, None, "", "", ""))
+                continue
             ev, t, mem = measure(lambda: evolve_proxy(ts_, seed=0, config=config), args.repeats)
             add((n, what, f"{ts_.n_samples} × {ts_.n_candidates} rows, {args.iterations} it.", t, mem,
                  "", f"coverage {ev.coverage:.2f}", ""))
