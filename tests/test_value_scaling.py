@@ -298,3 +298,19 @@ def test_training_states_enter_the_checkpoint_key_only_when_set(pendulum_table_i
     training = run_training_set(plant, vf, sub)
     assert training.n_samples == 200
     assert run_training_set(plant, vf, default).n_samples == vf.grid.n_points
+
+
+def test_a_run_with_training_states_fits_its_proxies_on_the_subsample(tmp_path, tiny_budget):
+    from casadi_sngp.experiment import Run
+    from casadi_sngp.experiment.reproduce import reproduce
+
+    out = tmp_path / "run"
+    first = reproduce("magman", **tiny_budget, training_states=60, out=str(out))
+    assert first.results.config["training_states"] == 60
+    key = json.loads((out / "checkpoints" / "proxy_000.json").read_text(encoding="utf-8"))["key"]
+    assert key["training_states"] == 60
+    run = Run.load(out)
+    assert run.training_set.n_samples == 60 and run.config.training_states == 60
+    again = reproduce("magman", **tiny_budget, training_states=60, out=str(out))
+    assert again.results.resumed_proxies == 1  # the checkpoint of the subsampled run resumes
+    assert [p.fitness for p in again.results.proxies] == [p.fitness for p in first.results.proxies]
