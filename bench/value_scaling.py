@@ -33,8 +33,9 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # one core per process: the machine is shared
+if __name__ == "__main__":  # run as the bench, not imported (the tests import integrator_plant)
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")  # one core per process: the machine is shared
 
 import argparse  # noqa: E402
 import itertools  # noqa: E402
