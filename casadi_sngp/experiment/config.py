@@ -216,6 +216,7 @@ class ReproduceConfig:
         if self.sngp.time_limit is None:
             raise ValueError("time_limit must be a positive number of seconds for a reproduce run")
         self._check_fit()
+        self._check_training_states()
 
     @classmethod
     def make(cls, benchmark: str, *, quick: bool = False, sngp: SNGPConfig | None = None, builtin: bool = True,
@@ -299,6 +300,15 @@ class ReproduceConfig:
     figure_pairs: tuple | None = setting(None, "the pairs of state indices the figures show, one panel each, the other "
                                          "states at the goal, e.g. 0,2;1,3 (default: each position with its velocity, "
                                          "else 0,1;2,3;...)", parse=str, metavar="I,J;K,L", group="advanced")
+    #: the search's cost grows with its training states, the dense grid's count with B^n: on a 4-state plant
+    #: a subsample keeps the search at the cost of a 2-state one (studies/value_scaling); None keeps them all
+    training_states: int | None = setting(None, "fit the proxies on this many of the value function's states, drawn "
+                                          "at random with the goal kept (seeded; default all of them)",
+                                          parse=int_at_least(2), metavar="N", group="advanced")
+
+    def _check_training_states(self) -> None:
+        if self.training_states is not None:
+            check_positive_int(self.training_states, "training_states", minimum=2)
 
     def _check_fit(self) -> None:
         if self.figure_pairs is not None:

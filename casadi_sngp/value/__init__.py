@@ -6,6 +6,7 @@ from .basis import Grid, make_grid
 from .fuzzy_v_iteration import METHODS, ConvergenceWarning, GridTransitions, fuzzy_v_iteration, grid_transitions
 from .memory import GridMemoryError, check_grid_fits, grid_memory, largest_grid
 from .value_function import ValueFunction
+from .fitted import FittedValueFunction, fitted_value_iteration
 
 __all__ = [
     "Grid",
@@ -20,4 +21,6 @@ __all__ = [
     "largest_grid",
     "check_grid_fits",
     "GridMemoryError",
+    "FittedValueFunction",
+    "fitted_value_iteration",
 ]
