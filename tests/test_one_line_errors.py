@@ -207,6 +207,8 @@ def test_make_plant_and_replace_check_the_name():
 
 def test_load_plant_of_the_user_gives_the_plant(user_dir, monkeypatch):
     monkeypatch.chdir(user_dir)
+    # another test's my_plants may be imported already: this one must be imported from user_dir
+    monkeypatch.delitem(sys.modules, "my_plants", raising=False)
     monkeypatch.setattr(sys, "dont_write_bytecode", True)
     assert load_plant("my_plants:plant").name == "user"
 
@@ -220,6 +222,7 @@ def test_return_ratio_of_zero_returns_is_a_tie():
 
 def test_a_zero_reward_run_writes_its_table(user_dir, monkeypatch):
     monkeypatch.chdir(user_dir)
+    monkeypatch.delitem(sys.modules, "my_plants", raising=False)  # as above: this test's my_plants
     monkeypatch.setattr(sys, "dont_write_bytecode", True)
     run = design(load_plant("my_plants:zero_reward"), out=str(user_dir / "zero"), proxies=1, iterations=30, sims=3,
                  training_sims=3, jobs=1, progress=False)
