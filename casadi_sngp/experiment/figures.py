@@ -46,11 +46,11 @@ def plot_pr(pr_by_method: dict[str, np.ndarray], title: str = ""):
     ax.axhline(100, color="k", lw=0.8, ls="--")
     ax.set_xlabel("simulation")
     ax.set_ylabel("$P_r$ [%]")
-    ax.set_yscale("log")
     shown = np.concatenate([100 * np.asarray(pr, dtype=float).ravel() for pr in pr_by_method.values()] or [[]])
     shown = shown[np.isfinite(shown) & (shown > 0)]
     if shown.size and shown.min() == shown.max():  # all ties (a zero reward): log autoscaling has no range
         ax.set_ylim(shown.min() / 2, shown.max() * 2)
+    ax.set_yscale("log")
     ax.set_title(title)
     ax.legend(fontsize=8)
     return fig
