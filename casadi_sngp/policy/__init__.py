@@ -5,6 +5,7 @@ actions out. Next states come from ``Plant.step_all``, the Bellman right-hand si
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy, baseline_policy
 from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
+from .mpc import MPCPolicy, mpc_policy
 from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy, subgrid_indices
 from .rate_penalty import RatePenaltyPolicy, rate_penalised
 
@@ -25,4 +26,6 @@ __all__ = [
     "proxy_objective",
     "RatePenaltyPolicy",
     "rate_penalised",
+    "MPCPolicy",
+    "mpc_policy",
 ]

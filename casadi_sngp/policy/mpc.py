@@ -1,0 +1,421 @@
+"""Receding-horizon MPC on the plant's own CasADi model, with a choice of terminal cost (beyond the paper).
+
+At every step :class:`MPCPolicy` solves, for every state of the batch on its own,
+
+    max over u_0..u_{N-1} in the action box of   Σ_{k<N-1} γ^k r(x_k, u_k, x_{k+1}) + γ^{N-1} L(x_{N-1}, u_{N-1}, x_N)
+
+by direct multiple shooting (states x_1..x_N are decision variables, scaled to the domain, tied by the
+defects x_{k+1} − f(x_k, u_k)) and applies u_0, a continuous action. The last stage's L is the
+reward plus a terminal cost, r + γ T(x_N) — T = 0, V̂ (its CasADi interpolant) or a quadratic around the
+goal — or, for a proxy, a·P(x_N) (a·P(x_{N-1}, u_{N-1}) for a state-action proxy) alone: a proxy is fitted
+to RHS(x, u) = r + γ V̂(f(x, u)), which already holds the last reward; a is its scale in RHS units
+(:func:`~casadi_sngp.proxy.calibration.proxy_scale` for an order-class proxy, 1 for a value-fitness one).
+So N = 1 with the proxy is the continuous RawGrid, with V̂ the continuous Baseline.
+
+The prediction model is the plant's RK4 map before its boundary rules, followed by the clip of clipped
+and stopped dimensions (and the stop's zeroed velocity), so every predicted state is one the plant can
+reach; wrapping dimensions stay unwrapped in the NLP and reach the reward and the terminal cost through
+a smooth ``atan2`` wrap, as in :mod:`casadi_sngp.experiment.optimal_control`. A plant with kinks in its
+reward is optimised on its ``smooth_reward`` (rounded over ``smoothing`` times its own width); the
+closed loop and every reported return use the plant's own reward.
+
+Warm start: after a step the policy keeps each row's solution; when it is next called with the actions
+it applied (``act_after(X, U_prev)``, what :func:`~casadi_sngp.experiment.simulate` does) each row
+starts from its own solution shifted by one step (the last action repeated). Otherwise — the first step
+of a run, or :meth:`act` — every row starts cold from constant action sequences (the box's middle,
+lower and upper corner) and keeps the best. A warm solve that fails is repeated from the cold starts.
+
+The solver is CasADi's ``sqpmethod`` with the ``qrqp`` QP solver by default (exact Hessian, convexified
+by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`), or IPOPT.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .._checks import check_choice, check_number, check_positive_int
+from ..plants.plant import Plant
+from .base import Policy
+
+__all__ = ["MPCPolicy", "mpc_policy", "TERMINAL_COSTS", "MPC_SOLVERS", "quadratic_terminal"]
+
+#: the terminal costs :func:`mpc_policy` builds
+TERMINAL_COSTS = ("proxy", "value", "zero", "quadratic")
+#: the NLP solvers :class:`MPCPolicy` runs (``sqpmethod`` with ``qrqp`` can be generated as C)
+MPC_SOLVERS = ("sqpmethod", "ipopt")
+
+
+def evaluation_steps(plant: Plant) -> int:
+    """Sampling periods in the plant's evaluation horizon (``defaults["horizon"]``, 1 s if unset)."""
+    return int(round(float(plant.defaults.get("horizon", 1.0)) / plant.ts))
+
+
+def _check_function(fn, sizes: tuple[int, ...], what: str) -> ca.Function:
+    if not isinstance(fn, ca.Function):
+        raise TypeError(f"{what} must be a casadi.Function; got {type(fn).__name__}")
+    got = tuple(fn.size_in(i) for i in range(fn.n_in()))
+    want = tuple((s, 1) for s in sizes)
+    if got != want or fn.n_out() < 1 or fn.size_out(0) != (1, 1):
+        outs = tuple(fn.size_out(i) for i in range(fn.n_out()))
+        raise ValueError(f"{what} must map inputs of sizes {list(sizes)} to a scalar; got inputs {[g[0] * g[1] for g in got]} "
+                         f"and outputs {[o[0] * o[1] for o in outs]}")
+    return fn
+
+
+class MPCPolicy(Policy):
+    """u = the first action of an N-step multiple-shooting MPC (module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; its CasADi transition and reward are the prediction model.
+    horizon : int
+        N, the number of predicted steps (1 .. the plant's evaluation horizon in steps).
+    terminal : casadi.Function, optional
+        T(x) -> scalar (x of size n_x): the terminal reward added as γ^N T(x_N). Default none.
+    last_stage : casadi.Function, optional
+        L(x, u, x_next) -> scalar replacing the last stage's reward and the terminal cost (a proxy's
+        a·P); exclusive with ``terminal``.
+    gamma : float, default 1
+        Discount of the predicted rewards.
+    solver : {"sqpmethod", "ipopt"}
+        The NLP solver.
+    max_iter : int, default 50
+        Iterations per solve.
+    tol : float, default 1e-8
+        The solver's tolerance.
+    smoothing : float, default 0.1
+        For a plant with a ``smooth_reward``: the width of its rounding, as a multiple of the plant's.
+    warm_start : bool, default True
+        Start each row from its shifted previous solution (else always cold).
+    name : str
+        The name of the CasADi solver (and of its generated C).
+
+    Attributes
+    ----------
+    iterations : ndarray of int
+        The solver iterations of every row at the last call (the warm solve's, or the cold starts' sum).
+    solve_times : list of float
+        Seconds of every row's solve(s), appended call after call (:meth:`reset_stats` clears them).
+    failures : int
+        Rows whose solves all failed (their action is the starting guess's first action).
+    """
+
+    def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
+                 last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "sqpmethod",
+                 max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
+                 name: str = "csngp_mpc"):
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
+        limit = evaluation_steps(plant)
+        if horizon > limit:
+            raise ValueError(f"the MPC horizon N = {horizon} is longer than plant {plant.name!r}'s evaluation horizon "
+                             f"({limit} steps)")
+        if terminal is not None and last_stage is not None:
+            raise ValueError("give a terminal cost or a last stage, not both")
+        self.plant = plant
+        self.horizon = N = int(horizon)
+        self.gamma = check_number(gamma, "gamma", minimum=0.0, maximum=1.0, strict_minimum=True)
+        check_choice(solver, MPC_SOLVERS, "solver")
+        self.solver_name = solver
+        self.max_iter = check_positive_int(max_iter, "max_iter")
+        self.tol = check_number(tol, "tol", minimum=0.0, strict_minimum=True)
+        self.smoothing = check_number(smoothing, "smoothing", minimum=0.0)
+        self.warm_start = bool(warm_start)
+        self.name = name
+        nx, nu = plant.n_states, plant.n_actions
+        if terminal is not None:
+            terminal = _check_function(terminal, (nx,), "the terminal cost")
+        if last_stage is not None:
+            last_stage = _check_function(last_stage, (nx, nu, nx), "the last stage")
+        self.terminal, self.last_stage = terminal, last_stage
+        self._check_finite()
+
+        self._wrap = np.array([b == "wrap" for b in plant.boundary])
+        lo, span = plant.state_lower, plant.span
+        x0 = ca.SX.sym("x0", nx)
+        U = ca.SX.sym("U", nu, N)
+        Z = ca.SX.sym("Z", nx, N)  # x = lower + span * z: every state variable of order 1
+        X = [x0] + [ca.DM(lo) + ca.DM(span) * Z[:, k] for k in range(N)]
+        defects, J = [], 0
+        for k in range(N):
+            xn = self._model(X[k], U[:, k])
+            defects.append((X[k + 1] - xn) / ca.DM(span))
+            xw, xnw = self._smooth_wrap(X[k]), self._smooth_wrap(X[k + 1])
+            if k < N - 1 or last_stage is None:
+                J += self.gamma**k * self._reward(xw, U[:, k], xnw)
+            if k == N - 1:
+                if last_stage is not None:
+                    J += self.gamma**k * last_stage(xw, U[:, k], xnw)
+                elif terminal is not None:
+                    J += self.gamma**N * terminal(xnw)
+        w = ca.veccat(U, Z)
+        self._nu_all = nu * N
+        nlp = {"x": w, "p": x0, "f": -J, "g": ca.vertcat(*defects)}
+        self._objective = ca.Function("mpc_objective", [w, x0], [J])
+        self._predict = ca.Function("mpc_model", [x0, U[:, 0]], [self._model(x0, U[:, 0])])
+        if self.solver_name == "sqpmethod":
+            opts = {"qpsol": "qrqp", "convexify_strategy": "eigen-reflect", "max_iter": self.max_iter,
+                    "tol_pr": self.tol, "tol_du": self.tol, "print_header": False, "print_iteration": False,
+                    "print_status": False, "print_time": False, "error_on_fail": False,
+                    "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
+                                      "error_on_fail": False}}
+        else:
+            opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter,
+                                                    "tol": self.tol}}
+        self.nlp_solver = ca.nlpsol(name, self.solver_name, nlp, opts)
+        self._solve = self.nlp_solver  # replaced by a compiled library (use_library)
+        self._lbw = np.concatenate([np.tile(plant.action_lower, N), np.tile(np.where(self._wrap, -np.inf, 0.0), N)])
+        self._ubw = np.concatenate([np.tile(plant.action_upper, N), np.tile(np.where(self._wrap, np.inf, 1.0), N)])
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None  # (solutions (n, n_w), first actions (n, n_u))
+        self.iterations = np.zeros(0, dtype=int)
+        self.solve_times: list[float] = []
+        self.failures = 0
+
+    # ------------------------------------------------------------ model
+    def _model(self, x, u):
+        """The RK4 map, then the clip of clipped/stopped dimensions (a stop zeroes its velocity)."""
+        plant = self.plant
+        raw = plant.raw_transition(x, u)
+        out = [raw[j] for j in range(plant.n_states)]
+        for j, rule in enumerate(plant.boundary):
+            if rule != "wrap":
+                out[j] = ca.fmin(ca.fmax(raw[j], float(plant.state_lower[j])), float(plant.state_upper[j]))
+        for j, rule in enumerate(plant.boundary):
+            if rule == "stop" and plant.stop_velocity[j] >= 0:
+                hit = ca.logic_or(raw[j] < float(plant.state_lower[j]), raw[j] > float(plant.state_upper[j]))
+                out[plant.stop_velocity[j]] = ca.if_else(hit, 0.0, out[plant.stop_velocity[j]])
+        return ca.vertcat(*out)
+
+    def _smooth_wrap(self, x):
+        rows = []
+        for j in range(self.plant.n_states):
+            if self._wrap[j]:
+                period = float(self.plant.span[j])
+                centre = float(self.plant.state_lower[j]) + period / 2
+                phase = 2 * np.pi * (x[j] - centre) / period
+                rows.append(centre + period / (2 * np.pi) * ca.atan2(ca.sin(phase), ca.cos(phase)))
+            else:
+                rows.append(x[j])
+        return ca.vertcat(*rows)
+
+    def _reward(self, x, u, xn):
+        if self.plant.smooth_reward_function is not None:
+            return self.plant.smooth_reward_function(x, u, xn, self.smoothing)
+        return self.plant.reward_function(x, u, xn)
+
+    def _check_finite(self) -> None:
+        """Refuse a terminal cost (or last stage) that is not finite somewhere on a grid of the domain."""
+        fn = self.terminal if self.terminal is not None else self.last_stage
+        if fn is None:
+            return
+        plant = self.plant
+        axes = [np.linspace(lo, hi, 7) for lo, hi in zip(plant.state_lower, plant.state_upper)]
+        S = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=1)
+        if self.terminal is not None:
+            values = np.asarray(fn.map(S.shape[0])(S.T)).ravel()
+            where = S
+        else:
+            Xn = plant.step_all_unchecked(S, plant.actions)  # (n, M, n_x)
+            n, M = Xn.shape[:2]
+            Xr, Ur = np.repeat(S, M, axis=0), np.tile(plant.actions, (n, 1))
+            values = np.asarray(fn.map(n * M)(Xr.T, Ur.T, Xn.reshape(n * M, -1).T)).ravel()
+            where = Xr
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"the terminal cost is not finite ({values[i]}) at x = {where[i].tolist()} "
+                             f"({int(bad.sum())} of {bad.size} test points)")
+
+    # ------------------------------------------------------------ solving
+    def use_library(self, path) -> None:
+        """Solve with a compiled library of :meth:`generate`'s C (``cc -shared``) instead of CasADi's solver."""
+        self._solve = ca.external(self.name, str(path))
+
+    def generate(self, directory) -> "Path":
+        """Write the solver as C (``sqpmethod`` with ``qrqp`` only): ``DIRECTORY/<name>.c``, returned.
+
+        The C function ``<name>`` takes CasADi's nlpsol inputs (x0, p, lbx, ubx, lbg, ubg, lam_x0,
+        lam_g0) and gives its outputs (x, f, g, lam_x, lam_g, lam_p); p is the current state. Compile
+        it with ``cc -O2 -shared -fPIC <name>.c -o <name>.so -lm`` and load it with :meth:`use_library`.
+        """
+        import os
+        from pathlib import Path
+
+        if self.solver_name != "sqpmethod":
+            raise ValueError("only the sqpmethod solver can be generated as C: build the MPC with solver='sqpmethod'")
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        cwd = os.getcwd()
+        try:  # CasADi writes next to the working directory
+            os.chdir(directory)
+            self.nlp_solver.generate(f"{self.name}.c", {"with_header": True})
+        finally:
+            os.chdir(cwd)
+        return directory / f"{self.name}.c"
+
+    def _cold_guesses(self, x0: np.ndarray) -> list[np.ndarray]:
+        plant, N = self.plant, self.horizon
+        lo, hi = plant.action_lower, plant.action_upper
+        z0 = (x0 - plant.state_lower) / plant.span
+        return [np.concatenate([np.tile(u, N), np.tile(z0, N)]) for u in ((lo + hi) / 2, lo, hi)]
+
+    def _shifted(self, w: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        plant, N, nx, nu = self.plant, self.horizon, self.plant.n_states, self.plant.n_actions
+        U = w[: self._nu_all].reshape(N, nu)
+        Z = w[self._nu_all:].reshape(N, nx)
+        U = np.vstack([U[1:], U[-1:]])
+        Z = np.vstack([Z[1:], Z[-1:]])
+        # the new state may have wrapped: move the guess by whole periods to start next to it
+        z0 = (x0 - plant.state_lower) / plant.span
+        Z[:, self._wrap] -= np.round(Z[0, self._wrap] - z0[self._wrap])
+        return np.concatenate([U.ravel(), Z.ravel()])
+
+    def _solve_row(self, x0: np.ndarray, guesses: list[np.ndarray]) -> tuple[np.ndarray, float, int, bool]:
+        best_w, best_f, iters, ok_any = guesses[0], np.inf, 0, False
+        for g in guesses:
+            sol = self._solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
+            w = np.asarray(sol["x"]).ravel()
+            f = float(sol["f"])
+            defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
+            if self._solve is self.nlp_solver:
+                iters += int(self.nlp_solver.stats().get("iter_count", 0))
+            ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= 1e-6)
+            if ok and f < best_f:
+                best_w, best_f, ok_any = w, f, True
+        return best_w, best_f, iters, ok_any
+
+    def act(self, X: np.ndarray) -> np.ndarray:
+        """First actions of the MPC from cold starts, shape (n, n_u)."""
+        return self._act(X, None)
+
+    def act_after(self, X: np.ndarray, U_prev: np.ndarray | None) -> np.ndarray:
+        """First actions, each row warm-started from its shifted previous solution when ``U_prev`` are
+        the actions this policy chose at its last call (else cold)."""
+        return self._act(X, U_prev)
+
+    def _act(self, X: np.ndarray, U_prev) -> np.ndarray:
+        plant, n, nu = self.plant, X.shape[0], self.plant.n_actions
+        warm = None
+        if (self.warm_start and U_prev is not None and self._warm is not None and self._warm[0].shape[0] == n
+                and np.allclose(self._warm[1], U_prev, rtol=0.0, atol=1e-12)):
+            warm = self._warm[0]
+        W = np.empty((n, self._nu_all + plant.n_states * self.horizon))
+        self.iterations = np.zeros(n, dtype=int)
+        for i in range(n):
+            t0 = time.perf_counter()
+            x0 = X[i]
+            ok = False
+            if warm is not None:
+                w, f, it, ok = self._solve_row(x0, [self._shifted(warm[i], x0)])
+                self.iterations[i] = it
+            if not ok:
+                w, f, it, ok = self._solve_row(x0, self._cold_guesses(x0))
+                self.iterations[i] += it
+            if not ok:
+                self.failures += 1
+            W[i] = w
+            self.solve_times.append(time.perf_counter() - t0)
+        U = np.clip(W[:, :nu], plant.action_lower, plant.action_upper)
+        self._warm = (W, U.copy())
+        return U
+
+    def objective(self, x0, U) -> float:
+        """The MPC's objective J (the maximised sum) of an action sequence U (N, n_u) from state x0, on the
+        prediction model; for checks and tests."""
+        plant, N = self.plant, self.horizon
+        U = np.asarray(U, dtype=float).reshape(N, plant.n_actions)
+        x0 = np.asarray(x0, dtype=float).reshape(plant.n_states)
+        xs, x = [], x0
+        for k in range(N):
+            x = np.asarray(self._predict(x, U[k])).ravel()
+            xs.append((x - plant.state_lower) / plant.span)
+        return float(self._objective(np.concatenate([U.ravel(), np.concatenate(xs)]), x0))
+
+    def reset_stats(self) -> None:
+        """Clear :attr:`solve_times` and :attr:`failures` (the warm starts are kept)."""
+        self.solve_times, self.failures = [], 0
+
+    def __repr__(self) -> str:
+        kind = "proxy" if self.last_stage is not None else ("terminal" if self.terminal is not None else "zero")
+        return f"MPCPolicy({self.plant.name!r}, N={self.horizon}, {kind}, {self.solver_name})"
+
+
+def quadratic_terminal(plant: Plant, weight: float | None = None) -> ca.Function:
+    """T(x) = weight · ½ (x − goal)ᵀ H (x − goal), H the Hessian in the next state of the plant's (smooth,
+    s = 1) reward at the goal with the action nearest 0, clipped to negative semidefinite; ``weight``
+    default: the evaluation horizon's steps (the stage reward held for the whole run)."""
+    nx, nu = plant.n_states, plant.n_actions
+    x = ca.SX.sym("x", nx)
+    g = np.asarray(plant.goal, dtype=float)
+    u0 = np.clip(np.zeros(nu), plant.action_lower, plant.action_upper)
+    if plant.smooth_reward_function is not None:
+        r = plant.smooth_reward_function(ca.DM(g), ca.DM(u0), x, 1.0)
+    else:
+        r = plant.reward_function(ca.DM(g), ca.DM(u0), x)
+    H = np.asarray(ca.Function("h", [x], [ca.hessian(r, x)[0]])(g), dtype=float)
+    vals, vecs = np.linalg.eigh((H + H.T) / 2)
+    H = (vecs * np.minimum(vals, 0.0)) @ vecs.T
+    w = float(evaluation_steps(plant) if weight is None else check_number(weight, "weight", minimum=0.0))
+    e = x - ca.DM(g)
+    return ca.Function("quadratic_terminal", [x], [0.5 * w * ca.mtimes([e.T, ca.DM(H), e])], ["x"], ["T"])
+
+
+def mpc_policy(plant: Plant, horizon: int, terminal: str = "zero", *, proxy=None, scale: float | None = None,
+               value_function=None, gamma: float | None = None, quadratic_weight: float | None = None,
+               **options) -> MPCPolicy:
+    """An :class:`MPCPolicy` with one of the terminal costs by name.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    horizon : int
+        N, the predicted steps.
+    terminal : {"proxy", "value", "zero", "quadratic"}
+        "proxy": a·P in place of the last stage (needs ``proxy`` and, for an order-class proxy, ``scale``
+        from :func:`~casadi_sngp.proxy.calibration.proxy_scale`; 1 for a value-fitness proxy); "value":
+        γ^N V̂(x_N) (needs ``value_function``); "zero": none; "quadratic": :func:`quadratic_terminal`.
+    proxy : Proxy, optional
+        The proxy of ``terminal="proxy"``.
+    scale : float, optional
+        Its scale a > 0 (default 1).
+    value_function : ValueFunction, optional
+        V̂ of ``terminal="value"``.
+    gamma : float, optional
+        Discount of the predicted rewards (default: ``value_function``'s γ, else the plant's default γ, else 1).
+    quadratic_weight : float, optional
+        The weight of ``terminal="quadratic"``.
+    **options
+        Passed to :class:`MPCPolicy` (``solver``, ``max_iter``, ``tol``, ``smoothing``, ``warm_start``, ``name``).
+
+    Returns
+    -------
+    MPCPolicy
+    """
+    check_choice(terminal, TERMINAL_COSTS, "terminal")
+    if gamma is None:
+        gamma = value_function.gamma if value_function is not None else float(plant.defaults.get("gamma", 1.0))
+    if terminal == "proxy":
+        if proxy is None:
+            raise ValueError("terminal 'proxy' needs the proxy (proxy=...)")
+        from ..export.casadi import casadi_expression
+
+        proxy.check_plant(plant)
+        a = 1.0 if scale is None else check_number(scale, "scale", minimum=0.0, strict_minimum=True)
+        x, u, xn = ca.SX.sym("x", plant.n_states), ca.SX.sym("u", plant.n_actions), ca.SX.sym("xn", plant.n_states)
+        inputs = xn if proxy.inputs == "next_state" else ca.vertcat(x, u)
+        P = casadi_expression(proxy.expression, inputs)
+        last = ca.Function("proxy_stage", [x, u, xn], [a * P], ["x", "u", "x_next"], ["L"])
+        return MPCPolicy(plant, horizon, last_stage=last, gamma=gamma, **options)
+    if terminal == "value":
+        if value_function is None:
+            raise ValueError("terminal 'value' needs the value function (value_function=...)")
+        value_function.check_plant(plant)
+        return MPCPolicy(plant, horizon, terminal=value_function.to_casadi(), gamma=gamma, **options)
+    if terminal == "quadratic":
+        return MPCPolicy(plant, horizon, terminal=quadratic_terminal(plant, quadratic_weight), gamma=gamma, **options)
+    return MPCPolicy(plant, horizon, gamma=gamma, **options)
