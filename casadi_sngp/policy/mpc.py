@@ -112,7 +112,7 @@ class MPCPolicy(Policy):
             raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
         limit = evaluation_steps(plant)
         if horizon > limit:
-            raise ValueError(f"the MPC horizon N = {horizon} is longer than plant {plant.name!r}'s evaluation horizon "
+            raise ValueError(f"the MPC horizon N = {horizon} is longer than the evaluation horizon of plant {plant.name!r} "
                              f"({limit} steps)")
         if terminal is not None and last_stage is not None:
             raise ValueError("give a terminal cost or a last stage, not both")

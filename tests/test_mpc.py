@@ -1,0 +1,114 @@
+"""The MPC policy (casadi_sngp.policy.mpc): small horizons against the one-step argmax, warm starts, bad inputs."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casadi_sngp.experiment.simulate import simulate
+from casadi_sngp.plants import get_plant
+from casadi_sngp.policy import MPCPolicy, action_grid, mpc_policy
+from casadi_sngp.policy.mpc import quadratic_terminal
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return get_plant("pendulum")
+
+
+@pytest.fixture(scope="module")
+def magman():
+    return get_plant("magman")
+
+
+def states(plant, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return plant.state_lower + plant.span * rng.random((n, plant.n_states))
+
+
+@pytest.mark.parametrize("name", ["pendulum", "magman"])
+def test_one_step_zero_terminal_is_the_grid_argmax(name, request):
+    """N = 1, no terminal cost: the objective is r(x, u, f(x, u)); the continuous optimum is at least the best
+    of the 11-point grid's actions (up to the solver's tolerance) and the MPC's action scores no less."""
+    plant = request.getfixturevalue(name)
+    mpc = MPCPolicy(plant, 1, smoothing=0.0 if plant.smooth_reward_function is None else 0.0)
+    X = states(plant, 8)
+    grid = action_grid(plant, 11)
+    U = mpc(X)
+    for x, u in zip(X, U):
+        best_grid = max(mpc.objective(x, g) for g in grid)
+        assert mpc.objective(x, u) >= best_grid - 1e-6 * max(1.0, abs(best_grid))
+        # and the objective is the plant's reward of that step (smoothing 0: the reward itself)
+        xn = plant.step(x[None], u[None])
+        assert mpc.objective(x, u) == pytest.approx(float(plant.reward(x[None], u[None], xn)[0]), rel=1e-9, abs=1e-9)
+    # the grid argmax agrees with the plant's own reward ranking
+    best = grid[np.argmax(plant.reward_all(X, grid), axis=1)]
+    assert np.all([mpc.objective(x, u) >= mpc.objective(x, b) - 1e-6 for x, u, b in zip(X, U, best)])
+
+
+def test_warm_start_changes_iterations_not_the_answer(pendulum):
+    X = states(pendulum, 4, seed=1)
+    warm = MPCPolicy(pendulum, 5)
+    cold = MPCPolicy(pendulum, 5, warm_start=False)
+    U0 = warm(X)
+    np.testing.assert_array_equal(U0, cold(X))  # the first step starts cold in both
+    X1 = pendulum.step(X, U0)
+    U_warm = warm(X1, U0)
+    it_warm = warm.iterations.copy()
+    U_cold = cold(X1, U0)
+    it_cold = cold.iterations.copy()
+    np.testing.assert_allclose(U_warm, U_cold, atol=1e-5 * float(pendulum.span.max()))
+    assert it_warm.sum() < it_cold.sum()
+    # a call with other previous actions than the policy's own starts cold
+    warm(X1, np.zeros_like(U0))
+    np.testing.assert_array_equal(warm.iterations, cold.iterations)
+
+
+def test_simulate_takes_it_and_returns_keep_the_plants_reward(magman):
+    X = states(magman, 2, seed=2)
+    mpc = mpc_policy(magman, 3, "quadratic")
+    traj = simulate(magman, mpc, X, steps=10)
+    np.testing.assert_allclose(traj.rewards, magman.reward(traj.states[:, :-1].reshape(-1, 2), traj.actions.reshape(-1, 2),
+                                                           traj.states[:, 1:].reshape(-1, 2)).reshape(2, 10))
+    assert np.all((traj.actions >= magman.action_lower) & (traj.actions <= magman.action_upper))
+    assert len(mpc.solve_times) == 20 and mpc.failures == 0
+
+
+def test_quadratic_terminal_peaks_at_the_goal(pendulum):
+    T = quadratic_terminal(pendulum)
+    assert float(T(pendulum.goal)) == 0.0
+    assert float(T([0.5, 1.0])) < 0.0
+
+
+_x = ca.SX.sym("x", 3)
+_y = ca.SX.sym("y", 2)
+BAD = [
+    (dict(horizon=0), ValueError, "horizon N must be an integer >= 1"),
+    (dict(horizon=2.5), ValueError, "horizon N must be an integer >= 1"),
+    (dict(horizon=301), ValueError, "longer than the evaluation horizon of plant 'pendulum' \\(300 steps\\)"),
+    (dict(horizon=2, terminal=ca.Function("t", [_x], [ca.sum1(_x)])), ValueError, "terminal cost must map inputs of sizes \\[2\\]"),
+    (dict(horizon=2, terminal=ca.Function("t", [_y], [_y])), ValueError, "terminal cost must map .* to a scalar"),
+    (dict(horizon=2, terminal=ca.Function("t", [_y], [ca.log(_y[0])])), ValueError, "terminal cost is not finite"),
+    (dict(horizon=2, terminal=ca.Function("t", [_y], [1 / _y[1]])), ValueError, "terminal cost is not finite"),
+    (dict(horizon=2, terminal="proxy"), TypeError, "must be a casadi.Function"),
+    (dict(horizon=2, solver="osqp"), ValueError, "solver"),
+]
+
+
+@pytest.mark.parametrize("kwargs, error, match", BAD)
+def test_bad_inputs(pendulum, kwargs, error, match):
+    with pytest.raises(error, match=match) as info:
+        MPCPolicy(pendulum, **kwargs)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(terminal="proxy"), "needs the proxy"),
+    (dict(terminal="value"), "needs the value function"),
+    (dict(terminal="nothing"), "terminal"),
+    (dict(terminal="quadratic", quadratic_weight=-1.0), "weight"),
+])
+def test_bad_factory_inputs(pendulum, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        mpc_policy(pendulum, 2, **kwargs)
