@@ -1,10 +1,11 @@
-"""The ``casadi-sngp`` command line, five commands:
+"""The ``casadi-sngp`` command line, six commands:
 
 * ``casadi-sngp reproduce {pendulum,magman,gym-pendulum} [...]``: the paper's experiment on a built-in plant;
 * ``casadi-sngp design PLANT [...]``: the same pipeline for any plant (a built-in name or ``MODULE:FACTORY``);
 * ``casadi-sngp export PROXY.json --to {sympy,latex,c,casadi}``: a stored proxy as an expression or code;
 * ``casadi-sngp controller RUN_DIR --policy KIND``: a run's policy as a standalone C controller;
-* ``casadi-sngp value BENCHMARK``: a value function by fuzzy V-iteration, saved as NPZ.
+* ``casadi-sngp value BENCHMARK``: a value function by fuzzy V-iteration, saved as NPZ;
+* ``casadi-sngp mpc RUN_DIR --horizon N``: an MPC with a terminal cost evaluated on a stored run.
 
 The options of ``reproduce`` and ``design`` come from the settings' declarations
 (:class:`~casadi_sngp.experiment.config.ReproduceConfig`, :class:`~casadi_sngp.sngp.config.SNGPConfig`),
@@ -68,6 +69,17 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("-o", "--output", default=None, help="directory to write (default RUN_DIR/controller_<policy>)")
     c.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
                    "is not built in (default: the built-in plant named in results.json)")
+    m = sub.add_parser("mpc", help="evaluate an MPC (the run's proxy, V̂, zero or a quadratic as terminal cost) on a "
+                       "stored run and write its table (mpc_<terminal>_N<N>.md)")
+    m.add_argument("run_dir", help="a run directory with results.json, best_proxy.json and value_function.npz")
+    m.add_argument("--horizon", required=True, type=int, help="N, the MPC's predicted steps (>= 1)")
+    m.add_argument("--terminal", default="proxy", help="proxy (default), value, zero or quadratic")
+    m.add_argument("--states", type=int, default=None, help="only the first K initial states of each set (default all)")
+    m.add_argument("--codegen", default=None, metavar="DIR", help="also write the MPC's solver (sqpmethod, qrqp) as C "
+                   "into DIR/csngp_mpc.c and .h")
+    m.add_argument("-o", "--output", default=None, help="the table's file (default RUN_DIR/mpc_<terminal>_N<N>.md)")
+    m.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
+                   "is not built in (default: the built-in plant named in results.json)")
     v = sub.add_parser("value", help="compute and save a value function by fuzzy V-iteration")
     v.add_argument("benchmark", choices=sorted(PLANTS))
     v.add_argument("--method", choices=["plain", "policy"], default="plain")
@@ -93,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = _parser().parse_args(argv)
     commands = {"reproduce": _reproduce, "export": _export, "design": _design, "controller": _controller,
-                "value": _value}
+                "value": _value, "mpc": _mpc}
     try:
         # SIGTERM unwinds like Ctrl-C, so the workers are stopped and the finished proxies kept
         with sigterm_raises():
@@ -278,6 +290,58 @@ def _controller(args) -> int:
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)
+    return 0
+
+
+def _mpc(args) -> int:
+    """``casadi-sngp mpc RUN_DIR --horizon N``: the MPC on the run's evaluation and held-out states, as a table."""
+    from pathlib import Path
+
+    from ._checks import check_output_file
+    from ._io import write_atomic
+    from .experiment.mpc import evaluate_mpc, format_mpc_table, run_mpc_policy, run_rows
+    from .experiment.run import Run, _PlantNotBuiltIn
+    from .policy.mpc import TERMINAL_COSTS
+
+    # every input is checked before any work, and nothing is written before the table is complete
+    if args.terminal not in TERMINAL_COSTS:
+        raise ValueError(f"unknown terminal cost {args.terminal!r}; choose one of {', '.join(TERMINAL_COSTS)}")
+    if args.horizon < 1:
+        raise ValueError(f"--horizon must be >= 1; got {args.horizon}")
+    if args.states is not None and args.states < 1:
+        raise ValueError(f"--states must be >= 1; got {args.states}")
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{str(run_dir)!r} is not a run directory")
+    out = check_output_file(args.output if args.output is not None else run_dir / f"mpc_{args.terminal}_N{args.horizon}.md")
+    codegen = None
+    if args.codegen is not None:
+        codegen = Path(args.codegen)
+        if codegen.exists() and not codegen.is_dir():
+            raise ValueError(f"--codegen {str(codegen)!r} is not a directory")
+        if not codegen.exists() and not codegen.parent.is_dir():
+            raise ValueError(f"--codegen {str(codegen)!r}: no such directory {str(codegen.parent)!r}")
+    try:
+        run = Run.load(run_dir, plant=None if args.plant is None else load_plant(args.plant))
+    except _PlantNotBuiltIn as exc:
+        raise ValueError(f"the run is of plant {exc.plant_name!r}, which is not built in: give --plant "
+                         "MODULE:FACTORY") from None
+    policy = run_mpc_policy(run, args.horizon, args.terminal)
+    label = f"MPC {args.terminal} N={args.horizon}"
+    rows = run_rows(run, args.states) + evaluate_mpc(run, policy, label, args.states)
+    title = (f"# {label} on {run.plant.name} ({run_dir})\n\nReturns with the plant's own reward over its evaluation "
+             f"horizon; return ratio = Baseline's average return / the method's (> 100 %: better); ceiling's gain = "
+             f"share of the optimal-control ceiling's gain over the Baseline; solve time per step of the MPC "
+             f"(sqpmethod with qrqp, in Python).\n\n")
+    if codegen is not None:
+        codegen.mkdir(exist_ok=True)
+        path = policy.generate(codegen)
+        print(f"wrote {path}", file=sys.stderr)
+    try:
+        write_atomic(out, title + format_mpc_table(rows, run.plant))
+    except OSError as exc:
+        raise ValueError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from exc
+    print(f"wrote {out}", file=sys.stderr)
     return 0
 
 

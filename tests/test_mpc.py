@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -112,3 +114,71 @@ def test_bad_inputs(pendulum, kwargs, error, match):
 def test_bad_factory_inputs(pendulum, kwargs, match):
     with pytest.raises(ValueError, match=match):
         mpc_policy(pendulum, 2, **kwargs)
+
+
+# ------------------------------------------------------------------ the command line and the generated C
+from pathlib import Path  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+
+from casadi_sngp.cli import main  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_cli_mpc_writes_its_table(tmp_path, capsys):
+    out = tmp_path / "t.md"
+    assert main(["mpc", str(ROOT / "models" / "pendulum"), "--horizon", "1", "--terminal", "zero", "--states", "1",
+                 "-o", str(out)]) == 0
+    text = out.read_text()
+    for method in ("Baseline", "RawGrid", "HybridGrid", "Ceiling", "MPC zero N=1"):
+        assert f"| evaluation | {method} | 1 |" in text and f"| heldout | {method} | 1 |" in text
+    assert "| evaluation | Baseline | 1 | -72.58 | 100.0 % | 0 % |" in text  # the stored Baseline's first run
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--horizon", "0"], "--horizon must be >= 1"),
+    (["--horizon", "301"], "longer than the evaluation horizon of plant 'pendulum'"),
+    (["--horizon", "2", "--terminal", "cubic"], "unknown terminal cost 'cubic'"),
+    (["--horizon", "2", "--states", "0"], "--states must be >= 1"),
+    (["--horizon", "2", "--plant", "magman"], "the run is of plant 'pendulum', not 'magman'"),
+    (["--horizon", "2", "--codegen", "{tmp}/no/such/dir"], "no such directory"),
+])
+def test_cli_mpc_bad_input_writes_nothing(tmp_path, capsys, args, match):
+    out = tmp_path / "t.md"
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    assert main(["mpc", str(ROOT / "models" / "pendulum"), "-o", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("casadi-sngp: error: ") and err.count("\n") == 1
+    assert re.search(match, err), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_mpc_not_a_run(tmp_path, capsys):
+    assert main(["mpc", str(tmp_path), "--horizon", "2"]) == 2
+    assert "has no results.json" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+#: the largest |u_C − u_Python| allowed, as a share of the action range: the same algorithm in C and in
+#: CasADi's virtual machine differs only by the rounding of the operations' order
+CODEGEN_TOLERANCE = 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_generated_c_solver_matches_the_python_mpc(tmp_path):
+    from casadi_sngp.experiment import Run
+    from casadi_sngp.experiment.mpc import run_mpc_policy
+
+    run = Run.load(ROOT / "models" / "pendulum")
+    python = run_mpc_policy(run, 5, "proxy")
+    source = python.generate(tmp_path)
+    lib = tmp_path / "csngp_mpc.so"
+    subprocess.run(["cc", "-O1", "-shared", "-fPIC", str(source), "-o", str(lib), "-lm"], check=True)
+    compiled = run_mpc_policy(run, 5, "proxy")
+    compiled.use_library(lib)
+    X = states(run.plant, 200, seed=3)
+    U_py, U_c = python(X), compiled(X)
+    assert np.max(np.abs(U_c - U_py)) <= CODEGEN_TOLERANCE * float(np.max(run.plant.action_upper - run.plant.action_lower))
+    assert compiled.failures == python.failures

@@ -1,0 +1,125 @@
+"""An MPC (:mod:`casadi_sngp.policy.mpc`) on a stored run: its evaluation and held-out states, beside the
+run's own Baseline, RawGrid, HybridGrid and optimal-control ceiling (``casadi-sngp mpc``, ``bench.mpc``).
+
+The run's figures come from its ``results.json`` (per-state returns and input TV, restricted to the same
+first ``states`` initial states as the MPC); the MPC is simulated with the plant's own reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..policy.mpc import MPCPolicy, mpc_policy
+from .simulate import simulate
+
+__all__ = ["MPCRow", "run_mpc_policy", "evaluate_mpc", "run_rows", "format_mpc_table", "SETS"]
+
+#: the two sets of initial states of a run, as results.json names them
+SETS = ("evaluation", "heldout")
+
+
+@dataclass(frozen=True)
+class MPCRow:
+    """One method on one set of initial states.
+
+    Parameters
+    ----------
+    method : str
+        "Baseline", "RawGrid", "HybridGrid", "Ceiling" or the MPC's label (e.g. "MPC proxy N=5").
+    set : str
+        "evaluation" or "heldout".
+    returns : ndarray, shape (n,)
+        The return of every run.
+    input_tv : ndarray, shape (n, n_u)
+        Input total variation per second of every run.
+    solve_median, solve_worst : float, optional
+        Seconds per step of the MPC's solves (median and worst); None for the stored methods.
+    failures : int
+        MPC steps whose solves all failed.
+    """
+
+    method: str
+    set: str
+    returns: np.ndarray
+    input_tv: np.ndarray
+    solve_median: float | None = None
+    solve_worst: float | None = None
+    failures: int = 0
+
+    @property
+    def average_return(self) -> float:
+        """The mean return over the runs."""
+        return float(np.mean(self.returns))
+
+
+def run_mpc_policy(run, horizon: int, terminal: str, **options) -> MPCPolicy:
+    """The MPC of a :class:`~casadi_sngp.experiment.Run` with terminal cost ``terminal``: its best proxy (scaled
+    by :func:`~casadi_sngp.proxy.calibration.proxy_scale` on the run's training set for an order-class
+    proxy; a value or advantage proxy is in RHS units already), its V̂, the plant's γ."""
+    from ..proxy.calibration import proxy_scale
+    from ..proxy.evolve import LEAST_SQUARES_FITNESSES
+
+    scale = None
+    if terminal == "proxy" and run.config.proxy_fitness not in LEAST_SQUARES_FITNESSES:
+        scale = proxy_scale(run.training_set, run.best_proxy, warn=False)
+    return mpc_policy(run.plant, horizon, terminal, proxy=run.best_proxy, scale=scale,
+                      value_function=run.value_function, **options)
+
+
+def _initial_states(run, which: str, states: int | None) -> np.ndarray:
+    X = run.evaluation_states if which == "evaluation" else run.heldout_states
+    return X if states is None else X[:states]
+
+
+def run_rows(run, states: int | None = None) -> list[MPCRow]:
+    """The run's stored Baseline, RawGrid, HybridGrid (best proxy) and ceiling (if computed) on both sets."""
+    res = run.results
+    best = res.best_proxy.methods
+    out = []
+    for which in SETS:
+        stored = {"Baseline": res.baseline, "RawGrid": best["RawGrid"], "HybridGrid": best["HybridGrid"]}
+        if res.ceiling is not None:
+            stored["Ceiling"] = res.ceiling
+        for name, summary in stored.items():
+            s = summary.evaluation if which == "evaluation" else summary.heldout
+            k = len(s.returns) if states is None else states
+            tv = s.input_tv if s.input_tv is not None else np.full((len(s.returns), run.plant.n_actions), np.nan)
+            out.append(MPCRow(name, which, np.asarray(s.returns)[:k], np.asarray(tv)[:k]))
+    return out
+
+
+def evaluate_mpc(run, policy: MPCPolicy, label: str, states: int | None = None) -> list[MPCRow]:
+    """``policy`` simulated over the plant's evaluation horizon from the run's first ``states`` (default all)
+    evaluation and held-out initial states, one row per set."""
+    rows = []
+    for which in SETS:
+        policy.reset_stats()
+        traj = simulate(run.plant, policy, _initial_states(run, which, states))
+        times = np.asarray(policy.solve_times)
+        rows.append(MPCRow(label, which, traj.returns, traj.input_total_variation, float(np.median(times)),
+                           float(times.max()), policy.failures))
+    return rows
+
+
+def format_mpc_table(rows: list[MPCRow], plant) -> str:
+    """A markdown table: per set and method the average return, its ratio to the Baseline's (> 100 %:
+    better), the share of the ceiling's gain over the Baseline, input TV and the MPC's solve time per step."""
+    lines = ["| set | method | runs | average return | return ratio | ceiling's gain | input TV | "
+             "solve median | solve worst | failed steps |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for which in SETS:
+        mine = [r for r in rows if r.set == which]
+        base = next(r for r in mine if r.method == "Baseline")
+        ceil = next((r for r in mine if r.method == "Ceiling"), None)
+        for r in mine:
+            ratio = f"{100 * base.average_return / r.average_return:.1f} %" if r.average_return != 0 else "—"
+            room = None if ceil is None else ceil.average_return - base.average_return
+            share = f"{100 * (r.average_return - base.average_return) / room:.0f} %" if room else "n/a"
+            tv = " / ".join(f"{v:.3g}" for v in np.mean(r.input_tv, axis=0))
+            med = "—" if r.solve_median is None else f"{1e3 * r.solve_median:.2f} ms"
+            worst = "—" if r.solve_worst is None else f"{1e3 * r.solve_worst:.1f} ms"
+            fails = "—" if r.solve_median is None else str(r.failures)
+            lines.append(f"| {which} | {r.method} | {len(r.returns)} | {r.average_return:.4g} | {ratio} | {share} | "
+                         f"{tv} | {med} | {worst} | {fails} |")
+    return "\n".join(lines) + "\n"
