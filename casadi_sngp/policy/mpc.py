@@ -91,6 +91,10 @@ class MPCPolicy(Policy):
         For a plant with a ``smooth_reward``: the width of its rounding, as a multiple of the plant's.
     warm_start : bool, default True
         Start each row from its shifted previous solution (else always cold).
+    max_defect : float, default 1e-4
+        A solve counts if its largest scaled defect is at most this (a share of the domain's span), even
+        when the solver stopped short of its tolerance: near a stop or a clip the model's kinks can keep
+        an SQP from converging the last digits, and only the first action is applied to the real plant.
     name : str
         The name of the CasADi solver (and of its generated C).
 
@@ -107,7 +111,7 @@ class MPCPolicy(Policy):
     def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
                  last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "sqpmethod",
                  max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
-                 name: str = "csngp_mpc"):
+                 max_defect: float = 1e-4, name: str = "csngp_mpc"):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
         limit = evaluation_steps(plant)
@@ -125,6 +129,7 @@ class MPCPolicy(Policy):
         self.tol = check_number(tol, "tol", minimum=0.0, strict_minimum=True)
         self.smoothing = check_number(smoothing, "smoothing", minimum=0.0)
         self.warm_start = bool(warm_start)
+        self.max_defect = check_number(max_defect, "max_defect", minimum=0.0)
         self.name = name
         nx, nu = plant.n_states, plant.n_actions
         if terminal is not None:
@@ -283,7 +288,7 @@ class MPCPolicy(Policy):
             defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
             if self._solve is self.nlp_solver:
                 iters += int(self.nlp_solver.stats().get("iter_count", 0))
-            ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= 1e-6)
+            ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= self.max_defect)
             if ok and f < best_f:
                 best_w, best_f, ok_any = w, f, True
         return best_w, best_f, iters, ok_any
