@@ -127,6 +127,21 @@ def test_gym_pendulum():
     assert ratio and float(ratio.group(1)) > 0
 
 
+@slow
+def test_mpc():
+    out = run_bench("mpc")
+    (rows,) = tables(out)
+    methods = ["Baseline", "RawGrid", "HybridGrid", "Ceiling", "MPC zero N=1", "MPC proxy N=1", "MPC zero N=2",
+               "MPC proxy N=2"]
+    assert [(r["set"], r["method"]) for r in rows] == [(s, m) for s in ("evaluation", "heldout") for m in methods]
+    for r in rows:
+        assert r["runs"] == "1" and float(r["average return"]) <= 0  # the pendulum's reward is never positive
+        positive(r["return ratio"])
+        if r["method"].startswith("MPC"):
+            assert float(r["solve median"].removesuffix(" ms")) > 0 and float(r["solve worst"].removesuffix(" ms")) > 0
+            assert int(r["failed steps"]) >= 0
+
+
 # ----------------------------------------------------------------------------- studies and the index
 STUDIES = sorted(p.parent for p in (ROOT / "studies").glob("*/README.md"))
 SECTIONS = ["## Question", "## Command", "## Machine", "## Figures", "## Decision"]
