@@ -21,9 +21,12 @@ closed loop and every reported return use the plant's own reward.
 
 Warm start: after a step the policy keeps each row's solution; when it is next called with the actions
 it applied (``act_after(X, U_prev)``, what :func:`~casadi_sngp.experiment.simulate` does) each row
-starts from its own solution shifted by one step (the last action repeated). Otherwise — the first step
-of a run, or :meth:`act` — every row starts cold from constant action sequences (the box's middle,
-lower and upper corner) and keeps the best. A warm solve that fails is repeated from the cold starts.
+starts from its own solution's actions shifted by one step (the last one repeated). Otherwise — the
+first step of a run, or :meth:`act` — every row starts cold from constant action sequences (the box's
+middle, lower and upper corner) and keeps the best. Every guess is rolled out on the model from the
+current state, so the solver starts on a feasible trajectory and the guess itself is a candidate: the
+MPC never returns a sequence worse (on its own objective) than its guesses. A warm solve that fails is
+repeated from the cold starts.
 
 The solver is CasADi's ``sqpmethod`` with the ``qrqp`` QP solver by default (exact Hessian, convexified
 by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`), or IPOPT.
@@ -161,6 +164,13 @@ class MPCPolicy(Policy):
         self._nu_all = nu * N
         nlp = {"x": w, "p": x0, "f": -J, "g": ca.vertcat(*defects)}
         self._objective = ca.Function("mpc_objective", [w, x0], [J])
+        # a guess is an action sequence rolled out on the model from the current state: feasible, so the
+        # solver starts on the real trajectory and the guess itself is a candidate
+        x, rolled = x0, []
+        for k in range(N):
+            x = self._model(x, U[:, k])
+            rolled.append((x - ca.DM(lo)) / ca.DM(span))
+        self._rollout = ca.Function("mpc_rollout", [x0, U], [ca.veccat(U, ca.horzcat(*rolled))])
         self._predict = ca.Function("mpc_model", [x0, U[:, 0]], [self._model(x0, U[:, 0])])
         if self.solver_name == "sqpmethod":
             opts = {"qpsol": "qrqp", "convexify_strategy": "eigen-reflect", "max_iter": self.max_iter,
@@ -265,23 +275,24 @@ class MPCPolicy(Policy):
     def _cold_guesses(self, x0: np.ndarray) -> list[np.ndarray]:
         plant, N = self.plant, self.horizon
         lo, hi = plant.action_lower, plant.action_upper
-        z0 = (x0 - plant.state_lower) / plant.span
-        return [np.concatenate([np.tile(u, N), np.tile(z0, N)]) for u in ((lo + hi) / 2, lo, hi)]
+        return [self._guess(x0, np.tile(u, (N, 1))) for u in ((lo + hi) / 2, lo, hi)]
+
+    def _guess(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The decision vector of actions U (N, n_u) and the states they lead to from x0."""
+        return np.asarray(self._rollout(x0, U.T)).ravel()
 
     def _shifted(self, w: np.ndarray, x0: np.ndarray) -> np.ndarray:
-        plant, N, nx, nu = self.plant, self.horizon, self.plant.n_states, self.plant.n_actions
-        U = w[: self._nu_all].reshape(N, nu)
-        Z = w[self._nu_all:].reshape(N, nx)
-        U = np.vstack([U[1:], U[-1:]])
-        Z = np.vstack([Z[1:], Z[-1:]])
-        # the new state may have wrapped: move the guess by whole periods to start next to it
-        z0 = (x0 - plant.state_lower) / plant.span
-        Z[:, self._wrap] -= np.round(Z[0, self._wrap] - z0[self._wrap])
-        return np.concatenate([U.ravel(), Z.ravel()])
+        """The previous solution's actions shifted by one step (the last repeated), rolled out from x0."""
+        U = w[: self._nu_all].reshape(self.horizon, self.plant.n_actions)
+        return self._guess(x0, np.vstack([U[1:], U[-1:]]))
 
     def _solve_row(self, x0: np.ndarray, guesses: list[np.ndarray]) -> tuple[np.ndarray, float, int, bool]:
         best_w, best_f, iters, ok_any = guesses[0], np.inf, 0, False
         for g in guesses:
+            # the guess itself: a feasible trajectory, never worse than nothing when a solve fails
+            f_guess = -float(self._objective(g, x0))
+            if np.isfinite(f_guess) and f_guess < best_f:
+                best_w, best_f = g, f_guess
             sol = self._solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
             w = np.asarray(sol["x"]).ravel()
             f = float(sol["f"])
@@ -289,8 +300,9 @@ class MPCPolicy(Policy):
             if self._solve is self.nlp_solver:
                 iters += int(self.nlp_solver.stats().get("iter_count", 0))
             ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= self.max_defect)
+            ok_any = ok_any or ok
             if ok and f < best_f:
-                best_w, best_f, ok_any = w, f, True
+                best_w, best_f = w, f
         return best_w, best_f, iters, ok_any
 
     def act(self, X: np.ndarray) -> np.ndarray:
