@@ -60,6 +60,7 @@ nav:
       - Results of the default runs: guide/results.md
       - Proxy and search settings: guide/settings.md
       - Smooth inputs (rate penalty): guide/rate-penalty.md
+      - MPC with the proxy as terminal cost: guide/mpc.md
       - Checkpoints and resume: guide/checkpoints.md
       - Cluster runs (Dask): guide/cluster.md
       - Reading results safely: guide/reading-results.md
