@@ -293,7 +293,14 @@ class MPCPolicy(Policy):
             f_guess = -float(self._objective(g, x0))
             if np.isfinite(f_guess) and f_guess < best_f:
                 best_w, best_f = g, f_guess
-            sol = self._solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
+            try:
+                sol = self._solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
+            except RuntimeError:
+                # a compiled solver reports a failed solve by its return flag, which CasADi raises on;
+                # CasADi's own solver (error_on_fail off) never does: anything else is a real error
+                if self._solve is self.nlp_solver:
+                    raise
+                continue
             w = np.asarray(sol["x"]).ravel()
             f = float(sol["f"])
             defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
