@@ -26,7 +26,7 @@ first step of a run, or :meth:`act` — every row starts cold from constant acti
 middle, lower and upper corner) and keeps the best. Every guess is rolled out on the model from the
 current state, so the solver starts on a feasible trajectory and the guess itself is a candidate: the
 MPC never returns a sequence worse (on its own objective) than its guesses. A warm solve that fails is
-repeated from the cold starts.
+repeated from the cold starts, and so is one that a cold guess beats on its own.
 
 The solver is CasADi's ``sqpmethod`` with the ``qrqp`` QP solver by default (exact Hessian, convexified
 by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`), or IPOPT.
@@ -336,6 +336,15 @@ class MPCPolicy(Policy):
             if warm is not None:
                 w, f, it, ok = self._solve_row(x0, [self._shifted(warm[i], x0)])
                 self.iterations[i] = it
+                if ok:
+                    # a warm start keeps the previous local optimum: a cold guess that already scores
+                    # better on its own is solved from too (a guess costs one evaluation, no solve)
+                    better = [g for g in self._cold_guesses(x0) if -float(self._objective(g, x0)) < f]
+                    if better:
+                        w2, f2, it2, ok2 = self._solve_row(x0, better)
+                        self.iterations[i] += it2
+                        if f2 < f:
+                            w, f = w2, f2
             if not ok:
                 w, f, it, ok = self._solve_row(x0, self._cold_guesses(x0))
                 self.iterations[i] += it
