@@ -85,6 +85,8 @@ def test_quadratic_terminal_peaks_at_the_goal(pendulum):
 
 _x = ca.SX.sym("x", 3)
 _y = ca.SX.sym("y", 2)
+_u = ca.SX.sym("u", 1)
+_z = ca.SX.sym("z", 2)
 BAD = [
     (dict(horizon=0), ValueError, "horizon N must be an integer >= 1"),
     (dict(horizon=2.5), ValueError, "horizon N must be an integer >= 1"),
@@ -94,6 +96,11 @@ BAD = [
     (dict(horizon=2, terminal=ca.Function("t", [_y], [ca.log(_y[0])])), ValueError, "terminal cost is not finite"),
     (dict(horizon=2, terminal=ca.Function("t", [_y], [1 / _y[1]])), ValueError, "terminal cost is not finite"),
     (dict(horizon=2, terminal="proxy"), TypeError, "must be a casadi.Function"),
+    # a proxy's last stage a·P(x_N): wrong inputs, or not finite where the plant goes
+    (dict(horizon=2, last_stage=ca.Function("p", [_y], [_y[0]])), ValueError, "last stage must map inputs of sizes \\[2, 1, 2\\]"),
+    (dict(horizon=2, last_stage=ca.Function("p", [_y, _u, _z], [ca.log(_z[1])])), ValueError, "terminal cost is not finite"),
+    (dict(horizon=2, terminal=ca.Function("t", [_y], [_y[0]]), last_stage=ca.Function("p", [_y, _u, _z], [_z[0]])),
+     ValueError, "not both"),
     (dict(horizon=2, solver="osqp"), ValueError, "solver"),
 ]
 
