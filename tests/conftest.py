@@ -7,6 +7,8 @@ matplotlib.use("Agg")  # before anything imports pyplot
 
 import copy
 import os
+import sys
+from pathlib import Path
 from types import MappingProxyType
 
 import pytest
@@ -14,6 +16,12 @@ from hypothesis import settings
 
 from casadi_sngp.plants import get_plant
 from casadi_sngp.value import fuzzy_v_iteration
+
+# tests that reuse a benchmark's plants import bench/ from the checkout; appended, not prepended, so that
+# casadi_sngp is still the installed package (CI tests a non-editable install of it)
+_CHECKOUT = str(Path(__file__).resolve().parent.parent)
+if _CHECKOUT not in sys.path:
+    sys.path.append(_CHECKOUT)
 
 # property tests draw the same examples on every run, so CI cannot fail on a new draw that nobody saw
 # locally; `HYPOTHESIS_PROFILE=explore pytest` draws fresh examples (and keeps a failure database)
