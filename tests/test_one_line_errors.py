@@ -444,3 +444,24 @@ def test_a_killed_process_leaves_no_jit_folder(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert sorted(p.name for p in temp.iterdir()) == [live.name]
+
+
+def test_a_scheduler_lost_between_two_stages_is_cluster_lost():
+    # the run's next stage asks the cluster for its size first: a scheduler gone by then (a quick stage
+    # finished before the loss was seen) is the same one-line ClusterLost, not the client's OSError
+    from casadi_sngp.experiment._parallel import ClusterLost, Workers
+
+    class GoneScheduler:
+        address = "tcp://127.0.0.1:1"
+
+    class GoneClient:
+        scheduler = GoneScheduler()
+
+        def nthreads(self):
+            raise OSError("Timed out trying to connect to tcp://127.0.0.1:1 after 20 s")
+
+    workers = object.__new__(Workers)
+    workers.backend, workers._client = "dask", GoneClient()
+    with pytest.raises(ClusterLost, match=r"^the Dask cluster at tcp://127\.0\.0\.1:1 stopped running the tasks "
+                                          r"\(lost the connection to the scheduler: OSError\) between two stages"):
+        workers.size

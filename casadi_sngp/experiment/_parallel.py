@@ -185,7 +185,10 @@ class Workers:
         if self.backend == "dask":
             if self._client is None:
                 self._connect()
-            return max(1, sum(self._client.nthreads().values()))
+            try:
+                return max(1, sum(self._client.nthreads().values()))
+            except (OSError, TimeoutError, RuntimeError) as exc:  # lost between two stages of a run
+                raise _scheduler_lost(self._client, exc, 0, 0) from exc
         return self._jobs
 
     # ------------------------------------------------------------------ running
@@ -258,9 +261,12 @@ class Workers:
                 if not isinstance(value, (int, float, str, bool, type(None))) and all(t[j] is value for t in tasks):
                     shared[j] = client.scatter(value, hash=False)
         futures = {}
-        for k, args in enumerate(tasks):
-            args = tuple(shared.get(j, a) for j, a in enumerate(args))
-            futures[client.submit(function, *args, pure=False)] = k
+        try:
+            for k, args in enumerate(tasks):
+                args = tuple(shared.get(j, a) for j, a in enumerate(args))
+                futures[client.submit(function, *args, pure=False)] = k
+        except (OSError, TimeoutError, RuntimeError) as exc:  # the scheduler went away as the tasks were sent
+            raise _scheduler_lost(client, exc, 0, len(tasks)) from exc
         try:
             yield from _dask_completed(client, futures)
         except BaseException:
@@ -295,6 +301,15 @@ class ClusterLost(ValueError):
     """The Dask cluster stopped running the tasks: the scheduler's connection was lost, no worker was
     left for :data:`NO_WORKER_TIMEOUT` seconds, or a task killed its workers (``KilledWorker``). The
     results that had arrived were handed to ``on_result`` (a run's finished proxies are checkpointed)."""
+
+
+def _scheduler_lost(client, exc: BaseException, done: int, total: int) -> ClusterLost:
+    """The one-line :class:`ClusterLost` of a scheduler that stopped answering (``done`` of ``total`` tasks
+    finished; ``total`` 0: between two stages, before any task of the next one was sent)."""
+    address = getattr(client.scheduler, "address", None) or "?"
+    count = f" after {done} of {total} had finished" if total else " between two stages of the run"
+    return ClusterLost(f"the Dask cluster at {address} stopped running the tasks (lost the connection to the "
+                       f"scheduler: {type(exc).__name__}){count}")
 
 
 def _dask_completed(client, futures: dict) -> Iterator[tuple[int, Any]]:
