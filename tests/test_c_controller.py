@@ -277,6 +277,7 @@ def test_cli_controller_of_a_state_action_run_takes_the_runs_own_training_set(tm
 
 
 # ------------------------------------------------------------------------------------------ the templates
+@pytest.mark.slow
 def test_templates_are_package_data_found_from_an_installed_layout(tmp_path):
     """What a wheel installs: the package's modules plus the files pyproject.toml declares as package
     data. The controller's C comes from its template files through importlib.resources, so a copy of

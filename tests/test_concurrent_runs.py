@@ -10,12 +10,15 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from casadi_sngp._io import LOCK_NAME
 from casadi_sngp.cli import main
 
 from test_crash_safety import CLI_BUDGET, plant_module
 
 
+@pytest.mark.slow
 def test_a_second_run_into_the_same_folder_is_refused_naming_the_first(tmp_path, monkeypatch, capsys):
     out = tmp_path / "run"
     module = plant_module(tmp_path, "concurrent_plants")

@@ -260,6 +260,7 @@ def _listing(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_a_full_disk_is_a_one_line_error_and_leaves_the_previous_run_whole(tmp_path, previous):
     # RLIMIT_FSIZE stands in for a full disk: any write past 16 kB fails (the first figure, in the staging folder)
     out = tmp_path / "run"
@@ -302,6 +303,7 @@ def test_a_read_only_report_file_is_refused_before_any_work(name, tmp_path, prev
     assert _listing(out) == before
 
 
+@pytest.mark.slow
 def test_export_never_writes_over_its_input_and_keeps_the_old_file_on_a_full_disk(tmp_path, capsys):
     proxy = tmp_path / "p.json"
     shutil.copy(MODELS / "pendulum" / "best_proxy.json", proxy)

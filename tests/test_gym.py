@@ -144,6 +144,7 @@ def test_plant_env_wraps_any_plant():
         PlantEnv("pendulum")
 
 
+@pytest.mark.slow
 def test_import_casadi_sngp_does_not_import_gymnasium():
     code = (
         "import sys, casadi_sngp, casadi_sngp.cli, casadi_sngp.experiment, casadi_sngp.policy\n"

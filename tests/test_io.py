@@ -112,6 +112,7 @@ def test_a_missing_folder_is_a_one_line_error(tmp_path):
         write_atomic(tmp_path / "no" / "a.txt", "x")
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_naming_the_first(tmp_path):
     from casadi_sngp._io import LOCK_NAME, FolderInUseError, folder_lock
 
@@ -136,6 +137,7 @@ def test_a_second_writer_is_refused_naming_the_first(tmp_path):
     assert not (tmp_path / LOCK_NAME).exists()
 
 
+@pytest.mark.slow
 def test_the_lock_of_a_killed_process_is_stale_and_taken_over(tmp_path):
     import signal
 

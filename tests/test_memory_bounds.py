@@ -455,6 +455,7 @@ def _one_line_error(r, match):
 _SLOW = pytest.mark.slow
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["device", pytest.param("fifo", marks=_SLOW), pytest.param("link-device", marks=_SLOW),
                                   pytest.param("link-fifo", marks=_SLOW)])
 def test_cli_export_of_a_device_or_fifo_is_one_line_at_once(tmp_path, kind):
@@ -465,6 +466,7 @@ def test_cli_export_of_a_device_or_fifo_is_one_line_at_once(tmp_path, kind):
     assert not out.exists() and r.stdout == ""
 
 
+@pytest.mark.slow
 def test_cli_export_of_an_oversize_file_is_one_line(tmp_path):
     big = tmp_path / "big.json"
     with open(big, "wb") as fh:  # sparse: 65 MiB of nothing on disk
@@ -472,6 +474,7 @@ def test_cli_export_of_an_oversize_file_is_one_line(tmp_path):
     _one_line_error(_guarded_cli("export", big, "--to", "latex"), r"more than the 67108864 bytes")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("to, start", [("sympy", "sin(sin("), pytest.param("latex", r"\sin{\left(\sin{\left(", marks=_SLOW)])
 def test_cli_exports_a_200_sin_chain(tmp_path, to, start):
     r = _guarded_cli("export", _write_proxy(tmp_path / "p.json", 200), "--to", to)
@@ -479,6 +482,7 @@ def test_cli_exports_a_200_sin_chain(tmp_path, to, start):
     assert r.stdout.startswith(start) and r.stdout.count("sin") == 200
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("to", ["sympy", pytest.param("latex", marks=_SLOW)])
 def test_cli_export_of_a_2000_deep_chain_is_one_line(tmp_path, to):
     out = tmp_path / "out.txt"
@@ -487,6 +491,7 @@ def test_cli_export_of_a_2000_deep_chain_is_one_line(tmp_path, to):
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["theta 1e10", pytest.param("grid_points 1e9", marks=_SLOW),
                                   pytest.param("value function is /dev/zero", marks=_SLOW)])
 def test_cli_controller_refuses_lying_run_files_in_one_line(tmp_path, case):
@@ -535,6 +540,7 @@ def six():
 '''
 
 
+@pytest.mark.slow
 def test_cli_design_of_a_six_state_plant_names_the_grid_that_fits_before_any_work(tmp_path):
     # in the child the address space is capped at 2 GiB: the check uses that limit, not the machine's
     (tmp_path / "six_states.py").write_text(SIX_STATES)

@@ -133,6 +133,7 @@ from casadi_sngp.cli import main  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_cli_mpc_writes_its_table(tmp_path, capsys):
     out = tmp_path / "t.md"
     assert main(["mpc", str(ROOT / "models" / "pendulum"), "--horizon", "1", "--terminal", "zero", "--states", "1",

@@ -270,6 +270,7 @@ def _check_run_files(out: Path, plant, run) -> None:
     assert (out / "fig_value_trajectory.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 @needs_cc
 def test_a_three_state_two_action_plant_end_to_end_and_its_c_controller(tmp_path):
     plant = chain3()

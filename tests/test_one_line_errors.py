@@ -137,6 +137,7 @@ CLI_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, pattern", CLI_CASES, ids=[" ".join(a) for a, _ in CLI_CASES])
 def test_cli_refuses_with_one_line_and_writes_nothing(user_dir, args, pattern):
     before = _files(user_dir)
@@ -149,6 +150,7 @@ def test_cli_refuses_with_one_line_and_writes_nothing(user_dir, args, pattern):
     assert _files(user_dir) == before
 
 
+@pytest.mark.slow
 def test_unwritable_checkpoints_folder_is_refused_before_any_work(user_dir):
     out = user_dir / "out"
     out.mkdir()
@@ -220,6 +222,7 @@ def test_return_ratio_of_zero_returns_is_a_tie():
     assert np.isnan(_return_ratio(-1.0, 0.0))
 
 
+@pytest.mark.slow
 def test_a_zero_reward_run_writes_its_table(user_dir, monkeypatch):
     monkeypatch.chdir(user_dir)
     monkeypatch.delitem(sys.modules, "my_plants", raising=False)  # as above: this test's my_plants
@@ -234,6 +237,7 @@ def test_a_zero_reward_run_writes_its_table(user_dir, monkeypatch):
 
 
 # ----------------------------------------------------------------------------- output encoding
+@pytest.mark.slow
 def test_an_ascii_terminal_gets_escapes_not_an_error(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "casadi_sngp.cli", "reproduce", "-h"], capture_output=True,
                           cwd=tmp_path, env=_env(PYTHONIOENCODING="ascii"), timeout=120)
@@ -298,6 +302,7 @@ def _lose_on_first_result(cluster, what: str):
     return on_result
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what, why", [("worker", r"no worker for 2 s"), ("scheduler", "lost the connection to the scheduler")])
 def test_a_lost_dask_worker_or_scheduler_is_one_line(one_worker_cluster, monkeypatch, what, why):
     monkeypatch.setattr(_parallel, "NO_WORKER_TIMEOUT", 2.0)
@@ -309,6 +314,7 @@ def test_a_lost_dask_worker_or_scheduler_is_one_line(one_worker_cluster, monkeyp
     assert on_result.calls == 1
 
 
+@pytest.mark.slow
 def test_a_task_that_kills_its_worker_is_one_line():
     import logging
 
@@ -423,6 +429,7 @@ COMPILING = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_a_killed_process_leaves_no_jit_folder(tmp_path):
     temp = tmp_path / "tmp"
     temp.mkdir()

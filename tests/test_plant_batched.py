@@ -102,6 +102,7 @@ def test_pickling_drops_ctypes_handles_and_rebuilds(fresh, monkeypatch):
     np.testing.assert_array_equal(out, before[-1:])
 
 
+@pytest.mark.slow
 @needs_cc
 def test_unpickled_plant_in_a_fresh_process_steps_identically(tmp_path):
     """What a joblib worker does: unpickle a plant in another interpreter (an empty compile cache)."""

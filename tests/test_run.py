@@ -155,6 +155,7 @@ def test_bad_input_is_a_one_line_value_error(tmp_path, case):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.slow
 def test_a_finished_run_gives_the_same_policies_as_its_stored_directory(tmp_path):
     from casadi_sngp.experiment.reproduce import reproduce
 

@@ -274,6 +274,7 @@ def test_determinism():
     assert eng.expression_of(b.best_index) == b.best_expression
 
 
+@pytest.mark.slow
 def test_stopping_rules_and_callback():
     X, y = _data(60)
     fit = MSEFitness(y, linear_scaling=True)

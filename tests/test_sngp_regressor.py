@@ -259,6 +259,7 @@ def test_the_exports_refuse_an_unfitted_regressor():
             getattr(SNGPRegressor(), method)()
 
 
+@pytest.mark.slow
 def test_sngp_loads_no_export_code_until_an_export_is_asked_for():
     import subprocess
     import sys

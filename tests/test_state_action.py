@@ -271,6 +271,7 @@ def test_checkpoint_key_names_proxy_settings_only_off_default():
     assert not {"fit_actions", "grid_points", "fit_top", "fit_others", "fit_coarse"} & set(default)
 
 
+@pytest.mark.slow
 def test_reproduce_with_state_action_proxies():
     run = reproduce("magman", proxy="state-action", proxies=1, iterations=100, sims=3, training_sims=3, jobs=1,
                     progress=False, write=False)

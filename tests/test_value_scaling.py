@@ -300,6 +300,7 @@ def test_training_states_enter_the_checkpoint_key_only_when_set(pendulum_table_i
     assert run_training_set(plant, vf, default).n_samples == vf.grid.n_points
 
 
+@pytest.mark.slow
 def test_a_run_with_training_states_fits_its_proxies_on_the_subsample(tmp_path, tiny_budget):
     from casadi_sngp.experiment import Run
     from casadi_sngp.experiment.reproduce import reproduce
