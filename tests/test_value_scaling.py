@@ -315,3 +315,11 @@ def test_a_run_with_training_states_fits_its_proxies_on_the_subsample(tmp_path, 
     again = reproduce("magman", **tiny_budget, training_states=60, out=str(out))
     assert again.results.resumed_proxies == 1  # the checkpoint of the subsampled run resumes
     assert [p.fitness for p in again.results.proxies] == [p.fitness for p in first.results.proxies]
+
+
+def test_fitted_value_iteration_refuses_a_plant_with_a_terminal_set():
+    # no absorbing rule in the fitted update yet: a one-line refusal instead of a value that runs past the end
+    from casadi_sngp.plants import get_plant
+
+    with pytest.raises(ValueError, match=r"plant 'gym-mountaincar' has a terminal set, which fitted value iteration"):
+        fitted_value_iteration(get_plant("gym-mountaincar"), samples=50)

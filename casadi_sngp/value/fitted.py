@@ -278,6 +278,7 @@ class FittedValueFunction:
         """
         if self.n_dims != plant.n_states:
             raise ValueError(f"value function has {self.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}")
+        _refuse_terminal(plant)
         if not strict:
             return
         if self.plant_name != plant.name:
@@ -568,6 +569,14 @@ def _available_bytes() -> int:
         return 8 * 2**30
 
 
+def _refuse_terminal(plant: Plant) -> None:
+    # the fitted update has no absorbing rule yet (the grid's: θ = 0 on terminal states, no γV̂ after
+    # a step into the set): refuse rather than fit a value that runs on past the end of an episode
+    if getattr(plant, "terminal_function", None) is not None:
+        raise ValueError(f"plant {plant.name!r} has a terminal set, which fitted value iteration does not handle "
+                         "yet: use fuzzy_v_iteration (the grid)")
+
+
 def fitted_value_iteration(
     plant: Plant,
     *,
@@ -636,6 +645,7 @@ def fitted_value_iteration(
     check_kwargs(unknown, ["samples", "basis", "size", "gamma", "epsilon", "max_iter", "seed", "states", "ridge",
                            "length_scale", "memory_limit", "warn"], "fitted_value_iteration()")
     check_choice(basis, BASES, "basis")
+    _refuse_terminal(plant)
     d = plant.defaults
     size = check_positive_int(DEFAULT_SIZES[basis] if size is None else size, "size")
     gamma = check_number(d.get("gamma", 0.99) if gamma is None else gamma, "gamma",
