@@ -319,3 +319,16 @@ def test_mountaincar_baseline_reaches_the_goal_from_gymnasiums_starts():
     traj = simulate(plant, BaselinePolicy(plant, vf), X0)
     assert traj.terminated.all() and np.all(traj.lengths < 200)
     np.testing.assert_array_equal(traj.returns, -traj.lengths)
+
+
+def test_an_env_never_starts_an_episode_in_the_terminal_set():
+    # MountainCar's goal strip (position >= 0.5) is about 6 % of its domain: 200 resets would hit it ~12 times
+    pytest.importorskip("gymnasium")
+    from casadi_sngp.envs import PlantEnv
+    from casadi_sngp.plants import get_plant
+
+    plant = get_plant("gym-mountaincar")
+    env = PlantEnv(plant)
+    starts = np.array([env.reset(seed=k)[0] for k in range(200)])
+    assert not plant.is_terminal(starts).any()
+    assert starts[:, 0].min() < -1.0 and starts[:, 0].max() > 0.3  # still spread over the rest of the domain

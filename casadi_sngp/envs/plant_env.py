@@ -19,6 +19,10 @@ ENV_IDS = {
 }
 
 
+#: draws of a first state before reset gives up on a plant whose domain is (almost) all terminal
+_MAX_REDRAWS = 100
+
+
 class PlantEnv(gym.Env):
     """``plant`` as a Gymnasium environment.
 
@@ -79,6 +83,13 @@ class PlantEnv(gym.Env):
             self._state = self.plant.check_states(options["state"], 'options["state"]')[0].copy()
         else:
             self._state = self.np_random.uniform(self.plant.state_lower, self.plant.state_upper)
+            # an episode cannot start in the terminal set: draw again (a plant without one draws once, as before)
+            for _ in range(_MAX_REDRAWS):
+                if self.plant.terminal_function is None or not self.plant.is_terminal_unchecked(self._state[None])[0]:
+                    break
+                self._state = self.np_random.uniform(self.plant.state_lower, self.plant.state_upper)
+            else:
+                raise ValueError(f"plant {self.plant.name!r}: {_MAX_REDRAWS} draws of a first state were all terminal")
         self._t = 0
         return self._state.copy(), {}
 
