@@ -175,8 +175,9 @@ def test_plant_settings_and_action_mapping():
     # registered built-ins, each with its terminal set and V-iteration defaults
     assert {PLANTS[n] for n in ("gym-mountaincar", "gym-acrobot", "gym-cartpole")} == {gym_mountaincar, gym_acrobot, gym_cartpole}
     assert all(isinstance(p, Plant) and p.terminal_function is not None for p in (mc, ac, cp))
-    assert mc.defaults == {"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0}
-    assert ac.defaults["grid"] == cp.defaults["grid"] == (11, 11, 11, 11)
+    assert mc.defaults == {"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0,
+                           "initial_states": ((-0.6, -0.4), (0.0, 0.0))}
+    assert (ac.defaults["grid"], cp.defaults["grid"]) == ((31,) * 4, (21,) * 4)
 
 
 def test_bad_arguments_are_one_line_errors():

@@ -222,6 +222,16 @@ def test_return_ratio_of_zero_returns_is_a_tie():
     assert np.isnan(_return_ratio(-1.0, 0.0))
 
 
+def test_return_ratio_of_gains_is_the_method_over_the_baseline():
+    # CartPole's +1 per step alive: a method that lasts 6 steps where the Baseline lasts 34 is worse
+    from casadi_sngp.experiment.evaluate import performance_ratio
+
+    assert _return_ratio(34.0, 6.0) == pytest.approx(6.0 / 34.0)
+    assert _return_ratio(10.0, 20.0) == 2.0
+    np.testing.assert_allclose(performance_ratio([34.0, -2.0, 0.0, 5.0], [6.0, -4.0, 0.0, 10.0]),
+                               [6.0 / 34.0, 0.5, 1.0, 2.0])
+
+
 @pytest.mark.slow
 def test_a_zero_reward_run_writes_its_table(user_dir, monkeypatch):
     monkeypatch.chdir(user_dir)

@@ -327,7 +327,11 @@ def test_an_env_never_starts_an_episode_in_the_terminal_set():
     from casadi_sngp.envs import PlantEnv
     from casadi_sngp.plants import get_plant
 
-    plant = get_plant("gym-mountaincar")
+    import dataclasses
+
+    # drawn over the whole domain: the plant's own initial box (Gymnasium's reset region) is far from the goal
+    mountaincar = get_plant("gym-mountaincar")
+    plant = dataclasses.replace(mountaincar, defaults={k: v for k, v in mountaincar.defaults.items() if k != "initial_states"})
     env = PlantEnv(plant)
     starts = np.array([env.reset(seed=k)[0] for k in range(200)])
     assert not plant.is_terminal(starts).any()

@@ -71,7 +71,8 @@ class PlantEnv(gym.Env):
         seed : int, optional
             Seeds ``np_random`` (Gymnasium's rule: only the first reset needs one).
         options : dict, optional
-            ``{"state": x0}`` starts at x0 instead of a uniform draw over the domain.
+            ``{"state": x0}`` starts at x0 instead of a uniform draw over the plant's
+            initial box (:attr:`~casadi_sngp.plants.Plant.initial_bounds`).
 
         Returns
         -------
@@ -82,12 +83,13 @@ class PlantEnv(gym.Env):
         if options and "state" in options:
             self._state = self.plant.check_states(options["state"], 'options["state"]')[0].copy()
         else:
-            self._state = self.np_random.uniform(self.plant.state_lower, self.plant.state_upper)
+            lower, upper = self.plant.initial_bounds
+            self._state = self.np_random.uniform(lower, upper)
             # an episode cannot start in the terminal set: draw again (a plant without one draws once, as before)
             for _ in range(_MAX_REDRAWS):
                 if self.plant.terminal_function is None or not self.plant.is_terminal_unchecked(self._state[None])[0]:
                     break
-                self._state = self.np_random.uniform(self.plant.state_lower, self.plant.state_upper)
+                self._state = self.np_random.uniform(lower, upper)
             else:
                 raise ValueError(f"plant {self.plant.name!r}: {_MAX_REDRAWS} draws of a first state were all terminal")
         self._t = 0

@@ -24,11 +24,13 @@ def __getattr__(name: str):
 
 
 def performance_ratio(baseline_returns: np.ndarray, method_returns: np.ndarray) -> np.ndarray:
-    """P_r = return(Baseline) / return(method) per run (returns are negative: > 1 means better)."""
+    """P_r per run, > 1 meaning the method is better: return(Baseline) / return(method) where the
+    Baseline's return is a cost (≤ 0, as in the paper), return(method) / return(Baseline) where it is a
+    gain (> 0, e.g. CartPole's +1 per step alive)."""
     b = np.asarray(baseline_returns, dtype=float)
     m = np.asarray(method_returns, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        pr = b / m
+        pr = np.where(b > 0, m / b, b / m)
     # a run that collects no cost at all is as good as it gets: treat 0/0 as a tie
     pr = np.where((b == 0) & (m == 0), 1.0, pr)
     return pr

@@ -22,15 +22,18 @@ def _pct(x: float) -> str:
 
 
 def _return_ratio(baseline: float, method: float) -> float:
-    """Baseline's average return over the method's; 0/0 (neither collects any cost) is a tie, 1, as
-    :func:`~casadi_sngp.experiment.evaluate.performance_ratio` treats a run; x/0 has none (nan)."""
+    """Baseline's average return over the method's (costs, ≤ 0) or the method's over the Baseline's
+    (gains, > 0), as :func:`~casadi_sngp.experiment.evaluate.performance_ratio` treats a run: > 1 is
+    better; 0/0 (neither collects any cost) is a tie, 1; x/0 has none (nan)."""
+    if baseline > 0:
+        return method / baseline
     if method == 0:
         return 1.0 if baseline == 0 else float("nan")
     return baseline / method
 
 
 def _ratio(baseline: RunSummary, method: RunSummary) -> str:
-    # return ratio: Baseline's average return over the method's; > 100 % is better
+    # return ratio (costs: Baseline's average return over the method's; gains: the inverse); > 100 % is better
     return _pct(_return_ratio(baseline.average_return, method.average_return))
 
 
@@ -74,8 +77,11 @@ def format_table(results: ExperimentResults) -> str:
         "",
         f"Best proxy (index {results.best}, seed {best.seed}, chosen by {chosen}): `{best.expression}`",
         "",
-        "Return ratio = Baseline average return / method average return; P_r per run likewise; > 100 % is "
-        "better than the Baseline. RawGrid and Raw use the proxy alone (no V̂ at run time).",
+        ("Return ratio = method average return / Baseline average return (the returns are gains here); "
+         if results.baseline.evaluation.average_return > 0 else
+         "Return ratio = Baseline average return / method average return; ")
+        + "P_r per run likewise; > 100 % is better than the Baseline. RawGrid and Raw use the proxy alone "
+        "(no V̂ at run time).",
         "",
     ]
     config = results.config or {}

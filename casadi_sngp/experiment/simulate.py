@@ -219,7 +219,10 @@ def _simulate_episodes(plant: Plant, policy: Policy, X: np.ndarray, T: int, stat
 
 
 def sample_initial_states(plant: Plant, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` states drawn uniformly over the plant's domain with a seeded generator, shape (n, n_x).
+    """``n`` states drawn uniformly over the plant's initial box with a seeded generator, shape (n, n_x).
+
+    The box is :attr:`Plant.initial_bounds`: the plant's ``defaults["initial_states"]``, else its whole
+    domain (then the draws are exactly those of earlier versions).
 
     For a plant with a terminal set, terminal draws are replaced by further draws of the same generator
     (an episode starting there would have ended), so the states are uniform over the non-terminal part;
@@ -227,14 +230,15 @@ def sample_initial_states(plant: Plant, n: int, seed: int = 0) -> np.ndarray:
     """
     n = check_positive_int(n, "n")
     rng = np.random.default_rng(seed)
-    X = plant.state_lower + rng.random((n, plant.n_states)) * plant.span
+    lower, upper = plant.initial_bounds
+    X = lower + rng.random((n, plant.n_states)) * (upper - lower)
     if plant.terminal_function is None:
         return X
     for _ in range(_MAX_REDRAWS):
         bad = np.flatnonzero(plant.is_terminal_unchecked(X))
         if bad.size == 0:
             return X
-        X[bad] = plant.state_lower + rng.random((bad.size, plant.n_states)) * plant.span
+        X[bad] = lower + rng.random((bad.size, plant.n_states)) * (upper - lower)
     raise ValueError(f"plant {plant.name!r}: after {_MAX_REDRAWS} redraws {bad.size} of {n} initial states are still "
                      "terminal; is almost all of the domain in the terminal set?")
 

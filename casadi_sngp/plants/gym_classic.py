@@ -53,9 +53,13 @@ a ``casadi.Function`` x -> 1.0 or 0.0 from a plant's parameters. The three are i
 **Pipeline defaults** (``plant.defaults``): MountainCar γ = 0.99 (Gymnasium's −1 per step over up to
 200 steps: a discount horizon of 100 steps), a 101 × 101 grid (cells of 0.018 in position and 0.0014
 in velocity, the push's whole effect per step being 0.001 plus gravity's 0.0025), ε = 1e-6 and the
-200-step horizon. Acrobot and CartPole are four-state plants: their defaults (γ = 0.99, an 11⁴ grid,
-ε = 1e-6, the 500-step horizon) make a quick run possible and are not tuned (a dense 4-D grid is
-coarse; issue #24's value-function work is the lever there).
+200-step horizon. Acrobot and CartPole are four-state plants with γ = 0.99, ε = 1e-6 and the 500-step
+horizon; their grids are the coarsest whose Baseline (V̂ with a one-step lookahead) does well in the
+env itself (20 episodes of ``gymnasium.make``, seeds 0–19, measured with these plants): CartPole 21⁴
+(Baseline 500 in every episode; 11⁴ gave 474 ± 53, 15²×21² 499.5), Acrobot 31⁴ (−79.3; 21⁴ gave −85.3,
+11⁴ −100.8; 41⁴ is about −80 at 3x the states). Each plant's ``defaults["initial_states"]`` is its env's
+reset distribution (MountainCar position U(−0.6, −0.4) at rest, Acrobot U(−0.1, 0.1)⁴, CartPole
+U(−0.05, 0.05)⁴): the evaluation sets and the training stream start where the env's episodes start.
 
 **Reward.** Gymnasium's on every step it defines, i.e. from a non-terminal state: MountainCar −1;
 Acrobot −1, and 0 on the step that reaches the terminal set; CartPole +1, the step on which the pole
@@ -210,7 +214,8 @@ def gym_mountaincar(*, actions=None, **overrides) -> Plant:
         stop_velocity={0: 1},
         params=asdict(p),
         # gamma, grid, epsilon: see the module docstring; horizon: Gymnasium's 200-step TimeLimit (ts = 1 step)
-        defaults={"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0},
+        defaults={"gamma": 0.99, "grid": (101, 101), "epsilon": 1e-6, "horizon": 200.0,
+                  "initial_states": ((-0.6, -0.4), (0.0, 0.0))},
         terminal=lambda x: _flag(_mountaincar_done(p, x)),
     )
 
@@ -307,8 +312,9 @@ def gym_acrobot(*, actions=None, **overrides) -> Plant:
         reward=reward,
         boundary=("wrap", "wrap", "clip", "clip"),
         params=asdict(p),
-        # untuned defaults of a four-state plant (module docstring); horizon: Gymnasium's 500-step TimeLimit
-        defaults={"gamma": 0.99, "grid": (11, 11, 11, 11), "epsilon": 1e-6, "horizon": 500 * p.dt},
+        # grid: see the module docstring; horizon: Gymnasium's 500-step TimeLimit; initial states: its reset
+        defaults={"gamma": 0.99, "grid": (31, 31, 31, 31), "epsilon": 1e-6, "horizon": 500 * p.dt,
+                  "initial_states": ((-0.1, 0.1),) * 4},
         terminal=lambda x: _flag(_acrobot_done(p, x)),
     )
 
@@ -400,8 +406,9 @@ def gym_cartpole(*, actions=None, **overrides) -> Plant:
         reward=reward,
         boundary=("clip",) * 4,
         params=asdict(p),
-        # untuned defaults of a four-state plant (module docstring); horizon: Gymnasium's 500-step TimeLimit
-        defaults={"gamma": 0.99, "grid": (11, 11, 11, 11), "epsilon": 1e-6, "horizon": 500 * p.tau},
+        # grid: see the module docstring; horizon: Gymnasium's 500-step TimeLimit; initial states: its reset
+        defaults={"gamma": 0.99, "grid": (21, 21, 21, 21), "epsilon": 1e-6, "horizon": 500 * p.tau,
+                  "initial_states": ((-0.05, 0.05),) * 4},
         terminal=lambda x: _flag(_cartpole_done(p, x)),
     )
 

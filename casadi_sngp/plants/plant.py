@@ -179,6 +179,18 @@ class Plant:
         """``state_upper - state_lower``, shape (n_x,)."""
         return self.state_upper - self.state_lower
 
+    @property
+    def initial_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each shape (n_x,): the box episodes start in, drawn uniformly
+        (:func:`~casadi_sngp.experiment.simulate.sample_initial_states`, the envs' ``reset``). The plant's
+        ``defaults["initial_states"]`` (one (low, high) per state, e.g. a Gymnasium env's reset
+        distribution), else the whole domain."""
+        box = self.defaults.get("initial_states")
+        if box is None:
+            return self.state_lower, self.state_upper
+        box = np.asarray(box, dtype=float)
+        return box[:, 0].copy(), box[:, 1].copy()
+
     def check_states(self, X, name: str = "X") -> np.ndarray:
         """States as a finite float batch of shape (n, n_x) (one state is a batch of one).
 
@@ -626,7 +638,9 @@ def make_plant(
     params : mapping, optional
         Physical parameters, for provenance.
     defaults : mapping, optional
-        Defaults of later pipeline stages for this plant (V-iteration gamma, grid, horizon ...).
+        Defaults of later pipeline stages for this plant (V-iteration gamma, grid, horizon ...);
+        ``"initial_states"``, one (low, high) per state inside the state bounds, is the box episodes
+        start in (default: the whole domain; see :attr:`Plant.initial_bounds`).
     smooth_reward : callable, optional
         The reward with its kinks rounded off over a width scaled by ``s``.
     transition : callable or casadi.Function, optional
@@ -712,6 +726,9 @@ def make_plant(
         if smooth_fn.numel_out(0) != 1:
             raise ValueError("smooth_reward must return a scalar")
     terminal_fn = None if terminal is None else _terminal_function(terminal, x, sb)
+    defaults = dict(defaults or {})
+    if defaults.get("initial_states") is not None:
+        defaults["initial_states"] = _initial_box(defaults["initial_states"], sb, state_names)
     return Plant(
         name=name,
         state_names=state_names,
@@ -731,10 +748,26 @@ def make_plant(
         transition=transition,
         reward_function=reward_fn,
         params=dict(params or {}),
-        defaults=dict(defaults or {}),
+        defaults=defaults,
         smooth_reward_function=smooth_fn,
         terminal_function=terminal_fn,
     )
+
+
+def _initial_box(box, bounds: np.ndarray, state_names) -> tuple[tuple[float, float], ...]:
+    """``defaults["initial_states"]`` checked: one finite (low, high) per state, low ≤ high, inside the bounds."""
+    try:
+        b = np.asarray(box, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'defaults["initial_states"] must be one (low, high) pair per state; got {box!r}') from None
+    if b.shape != bounds.shape:
+        raise ValueError(f'defaults["initial_states"] must be {bounds.shape[0]} (low, high) pairs, one per state; '
+                         f"got shape {b.shape}")
+    for (lo, hi), (blo, bhi), name in zip(b, bounds, state_names):
+        if not (np.isfinite(lo) and np.isfinite(hi) and blo <= lo <= hi <= bhi):
+            raise ValueError(f'defaults["initial_states"] of {name!r} must satisfy {blo:g} <= low <= high <= {bhi:g} '
+                             f"(the state bounds); got ({lo:g}, {hi:g})")
+    return tuple((float(lo), float(hi)) for lo, hi in b)
 
 
 def _terminal_function(terminal, x: ca.SX, bounds: np.ndarray) -> ca.Function:

@@ -5,6 +5,7 @@ actions out. Next states come from ``Plant.step_all``, the Bellman right-hand si
 from .base import ArgmaxPolicy, Policy
 from .baseline import BaselinePolicy, baseline_policy
 from .continuous import ContinuousProxyPolicy, hybrid_continuous_policy, proxy_objective
+from .lookahead import LookaheadPolicy, lookahead_policy, value_calibration
 from .mpc import MPCPolicy, mpc_policy
 from .proxy_policies import HybridPolicy, RawPolicy, action_grid, hybrid_grid_policy, hybrid_policy, raw_policy, subgrid_indices
 from .rate_penalty import RatePenaltyPolicy, rate_penalised
@@ -28,4 +29,7 @@ __all__ = [
     "rate_penalised",
     "MPCPolicy",
     "mpc_policy",
+    "LookaheadPolicy",
+    "lookahead_policy",
+    "value_calibration",
 ]

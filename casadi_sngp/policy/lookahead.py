@@ -1,0 +1,126 @@
+"""The proxy with a few steps of model lookahead: an exhaustive search over action sequences.
+
+``LookaheadPolicy`` with depth k scores every sequence (u_0, …, u_{k−1}) of the candidate actions by
+
+    Σ_{t<k} γ^t r(x_t, u_t, x_{t+1}) + γ^k (a·P(x_k) + c),
+
+x_{t+1} = f(x_t, u_t), and applies u_0 of the best sequence (ties to the lowest index). With a terminal
+set (absorbing) a sequence collects nothing after it reaches a terminal state, and no leaf term. At
+k = 1, a = 1, c = 0 and a reward that is the same for every action it is the Raw policy's argmax.
+
+An order-class proxy has no units, so its leaf term is put in the value's units by an affine fit:
+(a, c) minimise Σ (V̂(x) − a·P(x) − c)² over the value function's non-terminal grid states
+(:func:`value_calibration`, at most ``max_states`` of them, seeded). That fit needs V̂ once, when the
+policy is built; at run time the policy uses the plant's model, its reward and the formula only
+(the search costs |U|^k transitions per state and step).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import check_number, check_positive_int
+from ..plants.plant import Plant
+from ..value.value_function import ValueFunction
+from .base import Policy
+
+__all__ = ["LookaheadPolicy", "lookahead_policy", "value_calibration", "MAX_SEQUENCES"]
+
+#: the most action sequences a state's search may enumerate (|U|^depth)
+MAX_SEQUENCES = 100_000
+
+
+def value_calibration(plant: Plant, proxy, value_function: ValueFunction, *, max_states: int = 20_000,
+                      seed: int = 0) -> tuple[float, float]:
+    """(a, c) of the least-squares fit V̂(x) ≈ a·P(x) + c over ``value_function``'s non-terminal grid
+    states (a seeded sample of ``max_states`` when there are more); (0, mean V̂) for a constant proxy.
+
+    Raises
+    ------
+    ValueError
+        For a proxy of state-action inputs (the leaf has no action) or one with no finite score.
+    """
+    if proxy.inputs != "next_state":
+        raise ValueError(f"a lookahead's leaf needs a proxy of the next state; this one has inputs {proxy.inputs!r}")
+    proxy.check_plant(plant)
+    value_function.check_plant(plant)
+    max_states = check_positive_int(max_states, "max_states", minimum=2)
+    grid = value_function.grid
+    n = int(np.prod(grid.counts))
+    rng = np.random.default_rng(seed)
+    index = np.arange(n) if n <= max_states else np.sort(rng.choice(n, size=max_states, replace=False))
+    X = np.column_stack([axis[i] for axis, i in zip(grid.axes, np.unravel_index(index, grid.counts))])
+    V = np.asarray(value_function.theta, dtype=float)[index]
+    keep = ~plant.is_terminal_unchecked(X)
+    P = proxy(X[keep])
+    V = V[keep]
+    ok = np.isfinite(P) & np.isfinite(V)
+    if not ok.any():
+        raise ValueError("the proxy has no finite score on the value function's grid states")
+    P, V = P[ok], V[ok]
+    spread = P - P.mean()
+    pp = float(spread @ spread)
+    if pp == 0.0:
+        return 0.0, float(V.mean())
+    a = float(spread @ (V - V.mean())) / pp
+    return a, float(V.mean() - a * P.mean())
+
+
+class LookaheadPolicy(Policy):
+    """argmax over action sequences of length ``depth`` of their discounted reward plus the discounted,
+    calibrated proxy at their end (module docstring); applies the first action."""
+
+    def __init__(self, plant: Plant, proxy, *, depth: int, gamma: float, scale: float = 1.0, offset: float = 0.0,
+                 actions: np.ndarray | None = None):
+        self.plant = plant
+        if proxy.inputs != "next_state":
+            raise ValueError(f"a lookahead's leaf needs a proxy of the next state; this one has inputs {proxy.inputs!r}")
+        proxy.check_plant(plant)
+        self.proxy = proxy
+        self.actions = np.asarray(plant.actions if actions is None else plant.check_actions(actions, "actions"),
+                                  dtype=float)
+        self.depth = check_positive_int(depth, "depth")
+        sequences = len(self.actions) ** self.depth
+        if sequences > MAX_SEQUENCES:
+            raise ValueError(f"depth {self.depth} over {len(self.actions)} actions is {sequences} sequences per state; "
+                             f"at most {MAX_SEQUENCES} (depth ≤ {int(np.log(MAX_SEQUENCES) / np.log(len(self.actions)))})")
+        self.gamma = check_number(gamma, "gamma", minimum=0.0, maximum=1.0)
+        self.scale = check_number(scale, "scale")
+        self.offset = check_number(offset, "offset")
+
+    def sequence_scores(self, X: np.ndarray) -> np.ndarray:
+        """The score of every action sequence from every state, shape (n, M^depth); sequence s applies
+        action (s // M^(depth−1−t)) % M at step t."""
+        plant, U, M = self.plant, self.actions, len(self.actions)
+        states = X
+        total = np.zeros(X.shape[0])
+        alive = ~plant.is_terminal_unchecked(X) if plant.terminal_function is not None else np.ones(X.shape[0], bool)
+        for t in range(self.depth):
+            nxt = plant.step_all_unchecked(states, U)  # (N, M, n_x)
+            r = plant.reward_all_unchecked(states, U, nxt)
+            total = np.repeat(total, M) + (self.gamma ** t) * np.where(np.repeat(alive, M), r.ravel(), 0.0)
+            states = nxt.reshape(-1, plant.n_states)
+            alive = np.repeat(alive, M)
+            if plant.terminal_function is not None:
+                alive &= ~plant.is_terminal_unchecked(states)
+        with np.errstate(all="ignore"):
+            leaf = self.scale * self.proxy(states) + self.offset
+        leaf = np.where(np.isfinite(leaf), leaf, -np.inf)
+        total = total + np.where(alive, (self.gamma ** self.depth) * leaf, 0.0)
+        return total.reshape(X.shape[0], M ** self.depth)
+
+    def act(self, X: np.ndarray) -> np.ndarray:
+        """The first action of each state's best sequence, shape (n, n_u)."""
+        best = np.argmax(self.sequence_scores(X), axis=1)
+        return self.actions[best // len(self.actions) ** (self.depth - 1)]
+
+    def __repr__(self) -> str:
+        return f"LookaheadPolicy({self.plant.name!r}, depth={self.depth}, |U|={len(self.actions)})"
+
+
+def lookahead_policy(plant: Plant, proxy, value_function: ValueFunction, depth: int = 3, *,
+                     actions=None, max_states: int = 20_000) -> LookaheadPolicy:
+    """A :class:`LookaheadPolicy` of ``depth`` with the proxy calibrated on ``value_function``
+    (:func:`value_calibration`) and its γ."""
+    a, c = value_calibration(plant, proxy, value_function, max_states=max_states)
+    return LookaheadPolicy(plant, proxy, depth=depth, gamma=value_function.gamma, scale=a, offset=c, actions=actions)

@@ -1,0 +1,74 @@
+"""Where episodes start: a plant's ``defaults["initial_states"]`` box (issue #24, item 5).
+
+The evaluation sets, the training stream and the envs' ``reset`` draw from it; without one, from the
+whole domain, exactly as before. The Gymnasium plants carry their env's reset distribution.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from casadi_sngp.envs import PlantEnv
+from casadi_sngp.experiment.simulate import sample_initial_states
+from casadi_sngp.plants import get_plant, make_plant
+
+from test_terminal import walk_kwargs
+
+
+def two_state_walk(**defaults):
+    return make_plant(**walk_kwargs(2), defaults=defaults)
+
+
+def test_without_a_box_the_draws_are_the_whole_domain_as_before():
+    plant = two_state_walk()
+    lower, upper = plant.initial_bounds
+    np.testing.assert_array_equal(lower, plant.state_lower)
+    np.testing.assert_array_equal(upper, plant.state_upper)
+    rng = np.random.default_rng(3)
+    expected = plant.state_lower + rng.random((20, 2)) * plant.span
+    np.testing.assert_array_equal(sample_initial_states(plant, 20, seed=3), expected)
+
+
+def test_the_box_bounds_the_evaluation_states_and_the_env_resets():
+    plant = two_state_walk(initial_states=[(2.0, 3.0), (5.0, 5.0)])
+    X = sample_initial_states(plant, 500, seed=0)
+    assert X[:, 0].min() >= 2.0 and X[:, 0].max() <= 3.0
+    assert X[:, 0].max() - X[:, 0].min() > 0.95  # uniform over the box, not a point in it
+    np.testing.assert_array_equal(X[:, 1], 5.0)  # a zero-width interval is that value
+    env = PlantEnv(plant)
+    starts = np.array([env.reset(seed=k)[0] for k in range(50)])
+    assert starts[:, 0].min() >= 2.0 and starts[:, 0].max() <= 3.0
+    np.testing.assert_array_equal(starts[:, 1], 5.0)
+
+
+@pytest.mark.parametrize("box, match", [
+    ([(2.0, 3.0)], r"2 \(low, high\) pairs, one per state; got shape \(1, 2\)"),
+    ([(3.0, 2.0), (0.0, 1.0)], r"'p' must satisfy 0 <= low <= high <= 10 .*got \(3, 2\)"),
+    ([(0.0, 1.0), (-1.0, 1.0)], r"'q' must satisfy 0 <= low <= high <= 10"),
+    ([(0.0, np.nan), (0.0, 1.0)], r"'p' must satisfy"),
+    ("near the wall", r"one \(low, high\) pair per state"),
+])
+def test_a_bad_box_is_one_error_naming_the_state(box, match):
+    with pytest.raises(ValueError, match=match):
+        two_state_walk(initial_states=box)
+
+
+@pytest.mark.parametrize("name, env_id", [
+    ("gym-cartpole", "CartPole-v1"), ("gym-acrobot", "Acrobot-v1"), ("gym-mountaincar", "MountainCar-v0"),
+])
+def test_gym_plants_start_where_their_env_resets(name, env_id):
+    # Gymnasium's reset over 300 seeds fills our box: inside it, and close to both ends of every side
+    plant = get_plant(name)
+    lower, upper = plant.initial_bounds
+    env = gym.make(env_id).unwrapped
+    starts = []
+    for k in range(300):
+        env.reset(seed=k)
+        starts.append(np.array(env.state, dtype=float))
+    starts = np.array(starts)
+    assert np.all(starts >= lower - 1e-12) and np.all(starts <= upper + 1e-12)
+    width = upper - lower
+    np.testing.assert_allclose(starts.min(axis=0), lower, atol=0.02 * width.max())
+    np.testing.assert_allclose(starts.max(axis=0), upper, atol=0.02 * width.max())
