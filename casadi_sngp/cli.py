@@ -65,7 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("controller", help="write a run's policy as a standalone C controller (csngp_controller.c and .h)")
     c.add_argument("run_dir", help="a run directory with results.json, best_proxy.json and value_function.npz (e.g. models/magman)")
     # validated in _controller rather than by choices=, so a wrong name gives the one-line error
-    c.add_argument("--policy", required=True, help="raw, rawgrid, hybrid or hybridgrid")
+    c.add_argument("--policy", required=True, help="raw, rawgrid, hybrid, hybridgrid or lookahead (the proxy with "
+                   "--depth steps of model lookahead over U, calibrated on the run's V̂; no V̂ at run time)")
+    c.add_argument("--depth", type=int, default=None, help="with --policy lookahead: steps of lookahead (default 3)")
     c.add_argument("-o", "--output", default=None, help="directory to write (default RUN_DIR/controller_<policy>)")
     c.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
                    "is not built in (default: the built-in plant named in results.json)")
@@ -374,6 +376,11 @@ def _controller(args) -> int:
 
     if args.policy not in POLICY_KINDS:
         raise ValueError(f"unknown policy {args.policy!r}; choose one of {', '.join(POLICY_KINDS)}")
+    if args.depth is not None and args.policy != "lookahead":
+        raise ValueError(f"--depth is for --policy lookahead, not {args.policy!r}")
+    depth = 3 if args.depth is None else args.depth
+    if depth < 1:
+        raise ValueError(f"--depth must be >= 1; got {depth}")
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{str(run_dir)!r} is not a run directory")
@@ -388,11 +395,13 @@ def _controller(args) -> int:
     cfg, results = run.config, run.results
     # the run's own training set: the Hybrid flags and the penalty's scale are the run's, whatever it was fitted on
     # the λ the run evaluated this policy of its best proxy with (chosen on the training stream by auto)
-    rate_penalty = results.best_proxy.rate_penalty(_POLICY_METHODS[args.policy], results.config)
+    # (the lookahead is no method of a run: it never had a penalty)
+    rate_penalty = (0.0 if args.policy == "lookahead"
+                    else results.best_proxy.rate_penalty(_POLICY_METHODS[args.policy], results.config))
     needs_training = args.policy.startswith("hybrid") or rate_penalty > 0
     source, header = controller_for(run.plant, run.best_proxy, args.policy, run.value_function,
                                     grid_points=cfg.grid_points, rate_penalty=rate_penalty, rate_norm=cfg.rate_norm,
-                                    training_set=run.training_set if needs_training else None)
+                                    training_set=run.training_set if needs_training else None, depth=depth)
     _write(out / "csngp_controller.c", source)
     _write(out / "csngp_controller.h", header)
     print(f"wrote {out / 'csngp_controller.c'} and {out / 'csngp_controller.h'}", file=sys.stderr)

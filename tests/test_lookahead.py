@@ -119,3 +119,53 @@ def test_a_state_action_proxy_is_refused():
         LookaheadPolicy(plant, proxy, depth=2, gamma=0.9)
     with pytest.raises(ValueError, match="needs a proxy of the next state"):
         value_calibration(plant, proxy, fuzzy_v_iteration(plant, grid=(11,), gamma=0.9))
+
+
+# ------------------------------------------------------------------------------------------ the C controller
+from test_c_controller import compile_controller, needs_cc, run_controller  # noqa: E402
+
+from casadi_sngp.controller import controller_for, generate_controller  # noqa: E402
+
+
+@needs_cc
+@pytest.mark.parametrize("name, depth", [("gym-pendulum", 2), ("gym-acrobot", 2), ("walk", 3)])
+def test_the_c_lookahead_chooses_as_the_python_one(tmp_path, name, depth):
+    if name == "walk":
+        plant, proxy = walk(), linear_proxy([1.0], ("p",))
+        X = np.random.default_rng(1).uniform(0.0, 9.4, (200, 1))
+    else:
+        plant = get_plant(name)
+        if name == "gym-pendulum":
+            plant = dataclasses.replace(plant, actions=plant.actions[::5])
+        proxy = linear_proxy(np.linspace(-1.0, 0.5, plant.n_states), plant.state_names)
+        X = np.random.default_rng(1).uniform(plant.state_lower, plant.state_upper, (200, plant.n_states))
+        X = X[~plant.is_terminal(X)]
+    policy = LookaheadPolicy(plant, proxy, depth=depth, gamma=0.95, scale=3.0, offset=-2.0)
+    fn, _ = compile_controller(*generate_controller(plant, proxy, "lookahead", lookahead=policy), tmp_path)
+    np.testing.assert_array_equal(run_controller(fn, X, plant.n_actions), policy(X))
+
+
+@needs_cc
+def test_the_c_lookahead_reports_a_terminal_state(tmp_path):
+    import ctypes
+
+    plant, proxy = walk(), linear_proxy([1.0], ("p",))
+    vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
+    fn, _ = compile_controller(*controller_for(plant, proxy, "lookahead", vf, depth=2), tmp_path)
+    ptr = ctypes.POINTER(ctypes.c_double)
+    x, u = np.array([9.7]), np.full(1, -7.0)
+    assert fn(x.ctypes.data_as(ptr), u.ctypes.data_as(ptr)) == 2 and u[0] == -7.0
+
+
+def test_the_lookahead_controller_needs_its_policy_and_the_value_function():
+    plant, proxy = walk(), linear_proxy([1.0], ("p",))
+    with pytest.raises(ValueError, match="needs lookahead=, a LookaheadPolicy of this plant and proxy"):
+        generate_controller(plant, proxy, "lookahead")
+    other = LookaheadPolicy(plant, linear_proxy([2.0], ("p",)), depth=2, gamma=0.9)
+    with pytest.raises(ValueError, match="of this plant and proxy"):
+        generate_controller(plant, proxy, "lookahead", lookahead=other)
+    with pytest.raises(ValueError, match="needs the value function"):
+        controller_for(plant, proxy, "lookahead")
+    vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
+    with pytest.raises(ValueError, match="takes no rate penalty"):
+        controller_for(plant, proxy, "lookahead", vf, rate_penalty=0.1)

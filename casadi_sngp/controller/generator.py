@@ -67,6 +67,7 @@ import numpy as np
 from .._checks import check_choice, check_number
 from ..export.c import c_literal, to_c
 from ..plants.plant import Plant
+from ..policy.lookahead import LookaheadPolicy, lookahead_policy
 from ..policy.proxy_policies import HybridPolicy, action_grid, check_action_grid
 from ..policy.rate_penalty import RATE_NORMS
 from ..proxy.training import DEFAULT_WEIGHTING, action_span
@@ -75,8 +76,9 @@ from ..value.value_function import ValueFunction
 __all__ = ["POLICY_KINDS", "DECLARATION", "DECLARATION_RATE", "TEMPLATES", "generate_controller",
            "controller_for", "fitted_training_flags", "template"]
 
-#: the policies the C controller implements: proxy argmax over U or the action grid, Hybrid over either
-POLICY_KINDS = ("raw", "rawgrid", "hybrid", "hybridgrid")
+#: the policies the C controller implements: proxy argmax over U or the action grid, Hybrid over either,
+#: and the proxy with a few steps of model lookahead over U (:class:`~casadi_sngp.policy.LookaheadPolicy`)
+POLICY_KINDS = ("raw", "rawgrid", "hybrid", "hybridgrid", "lookahead")
 
 #: the one function the header declares
 DECLARATION = "int csngp_controller(const double *x, double *u);"
@@ -224,6 +226,7 @@ def generate_controller(
     rate_penalty: float = 0.0,
     scale: float = 1.0,
     rate_norm: str = "l2",
+    lookahead: LookaheadPolicy | None = None,
 ) -> tuple[str, str]:
     """The C source and header of one policy as ``csngp_controller``.
 
@@ -234,10 +237,10 @@ def generate_controller(
     proxy : Proxy
         The proxy P whose argmax the policy takes.
     kind : str
-        One of :data:`POLICY_KINDS`: "raw", "rawgrid", "hybrid" or "hybridgrid".
+        One of :data:`POLICY_KINDS`: "raw", "rawgrid", "hybrid", "hybridgrid" or "lookahead".
     actions : numpy.ndarray, optional
         The candidates, shape (M, n_u); default ``plant.actions`` for raw/hybrid and
-        ``action_grid(plant, grid_points)`` for rawgrid/hybridgrid.
+        ``action_grid(plant, grid_points)`` for rawgrid/hybridgrid (lookahead: its policy's).
     value_function, training_states, fitted : optional
         The Hybrid kinds' value function V̂, training states (on a grid) and their boolean fitted flags,
         exactly as :class:`~casadi_sngp.policy.HybridPolicy` takes them.
@@ -252,6 +255,9 @@ def generate_controller(
         The proxy's scale a > 0 (P in RHS units is a · P) under a rate penalty.
     rate_norm : str
         The penalty's norm, "l2" or "l1".
+    lookahead : LookaheadPolicy, optional
+        The "lookahead" kind's policy (of ``plant`` and ``proxy``): its depth, γ, calibration and
+        candidates; the C makes the same choice (no rate penalty with it).
 
     Returns
     -------
@@ -267,6 +273,15 @@ def generate_controller(
     scale = check_number(scale, "scale", minimum=0.0, strict_minimum=True)
     rated = rate_penalty > 0
     proxy.check_plant(plant)
+    looking = kind == "lookahead"
+    if looking:
+        if not isinstance(lookahead, LookaheadPolicy) or lookahead.proxy is not proxy or lookahead.plant is not plant:
+            raise ValueError("policy kind 'lookahead' needs lookahead=, a LookaheadPolicy of this plant and proxy")
+        if rated:
+            raise ValueError("policy kind 'lookahead' takes no rate penalty")
+        if actions is not None:
+            raise ValueError("policy kind 'lookahead' takes its candidates from its policy, not actions=")
+        actions = lookahead.actions
     if actions is None:
         actions = action_grid(plant, grid_points) if kind.endswith("grid") else plant.actions
     actions = np.asarray(plant.check_actions(actions, "actions"), dtype=float)
@@ -281,7 +296,7 @@ def generate_controller(
         training_states = plant.check_states(training_states, "training_states")
         hybrid_data = _value_data(value_function) + _nearest_data(plant, policy, training_states)
     functions = {"transition": plant.transition}
-    if hybrid:
+    if hybrid or looking:
         functions["reward"] = plant.reward_function
     terminal = plant.terminal_function is not None
     if terminal:
@@ -290,7 +305,7 @@ def generate_controller(
     sizes = _work_sizes("transition", entries["transition"])
     # the reward's (terminal's) placeholders sit in code the preprocessor drops when the policy is not
     # a Hybrid (the plant has no terminal set)
-    for name, used in (("reward", hybrid), ("terminal", terminal)):
+    for name, used in (("reward", hybrid or looking), ("terminal", terminal)):
         sizes.update(_work_sizes(name, entries[name]) if used else {f"{name}_sz_{k}": 1 for k in ("arg", "res", "iw", "w")})
     declaration = DECLARATION_RATE if rated else DECLARATION
     norm_text = "||(u - u_prev)/span||_1" if rate_norm == "l1" else "||(u - u_prev)/span||^2"
@@ -318,6 +333,11 @@ def generate_controller(
         scale=c_literal(scale),
         action_span=_array(action_span(plant)),
         rate_l1=int(rate_norm == "l1"),
+        lookahead=int(looking),
+        depth=lookahead.depth if looking else 1,
+        la_gamma=c_literal(lookahead.gamma if looking else 1.0),
+        la_scale=c_literal(lookahead.scale if looking else 1.0),
+        la_offset=c_literal(lookahead.offset if looking else 0.0),
         **sizes,
     )
     return source, template("controller.h.in").substitute(names)
@@ -363,8 +383,10 @@ def _training(plant: Plant, value_function, weighting: str, training_set):
 def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction | None = None, *,
                    weighting: str = DEFAULT_WEIGHTING, grid_points: int | tuple[int, ...] = 11,
                    rate_penalty: float = 0.0, scale: float | None = None, training_set=None,
-                   rate_norm: str = "l2") -> tuple[str, str]:
-    """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run.
+                   rate_norm: str = "l2", depth: int = 3) -> tuple[str, str]:
+    """:func:`generate_controller` with the candidates and (for Hybrid) the fitted flags of a run
+    (for Lookahead, the proxy calibrated on the value function:
+    :func:`~casadi_sngp.policy.lookahead_policy` of ``depth``).
 
     The flags and, with ``rate_penalty`` > 0, the proxy's ``scale``
     (:func:`~casadi_sngp.proxy.calibration.proxy_scale`, unless given) come from ``training_set`` —
@@ -394,6 +416,8 @@ def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction
         The run's own training set.
     rate_norm : str
         The rate penalty's norm, "l2" or "l1".
+    depth : int
+        The "lookahead" kind's depth (steps of model lookahead).
 
     Returns
     -------
@@ -408,6 +432,13 @@ def controller_for(plant: Plant, proxy, kind: str, value_function: ValueFunction
         check_action_grid(plant, grid_points)
     rate_penalty = check_number(rate_penalty, "rate_penalty", minimum=0.0)
     states = fitted = None
+    if kind == "lookahead":
+        if value_function is None:
+            raise ValueError("policy kind 'lookahead' needs the value function (its proxy's calibration)")
+        if rate_penalty > 0:
+            raise ValueError("policy kind 'lookahead' takes no rate penalty")
+        policy = lookahead_policy(plant, proxy, value_function, depth)
+        return generate_controller(plant, proxy, kind, None, value_function, lookahead=policy)
     if kind.startswith("hybrid") or (rate_penalty > 0 and scale is None):
         if value_function is None:
             raise ValueError(f"policy kind {kind!r}" + (" with a rate penalty" if rate_penalty > 0 else "")
