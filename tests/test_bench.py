@@ -128,6 +128,27 @@ def test_gym_pendulum():
 
 
 @slow
+@pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler for the controllers")
+def test_gym_classic():
+    # the shipped models/gym-* formulas as C controllers in Gymnasium's own envs, 3 episodes each
+    pytest.importorskip("gymnasium")
+    out = run_bench("gym_classic")
+    (rows,) = tables(out)
+    envs = {"CartPole-v1": (0, 500), "MountainCar-v0": (-200, -1), "Acrobot-v1": (-500, 0), "Pendulum-v1": (-200 * 16.3, 0)}
+    assert {r["env"] for r in rows} == set(envs)
+    for r in rows:
+        low, high = envs[r["env"]]
+        mean, se = (float(v) for v in r["mean ± s.e."].split(" ± "))
+        assert low <= mean <= high and se >= 0 and low <= float(r["worst"]) <= mean
+        assert int(r["formula nodes"]) >= 1
+        assert r["target"] == "see below" or re.match(r"(met|missed)", r["target"])
+    assert {r["ours"] for r in rows} >= {"raw formula, C", "rawgrid formula, C", "formula + 3-step lookahead, C"}
+    paired = re.search(r"formula \(rawgrid\) − rule, paired: (-?[\d.]+) ± ([\d.]+)", out)
+    assert paired and float(paired.group(2)) >= 0
+    assert "energy-pumping bang-bang rule" in out and "vs fine value iteration -138.4" in out
+
+
+@slow
 def test_value_scaling():
     out = run_bench("value_scaling")
     (rows,) = tables(out)
@@ -199,7 +220,7 @@ def test_every_study_follows_the_format_the_docs_read():
 def test_bench_readme_is_a_short_index_whose_links_resolve():
     text = (ROOT / "bench" / "README.md").read_text(encoding="utf-8")
     assert len(text) <= 10_000
-    for name in ("value_iteration", "sngp", "nguyen", "parallel_backends", "gym_pendulum", "value_scaling"):
+    for name in ("value_iteration", "sngp", "nguyen", "parallel_backends", "gym_pendulum", "value_scaling", "gym_classic"):
         assert f"python -m bench.{name}" in text and (ROOT / "bench" / f"{name}.py").is_file()
     for target in re.findall(r"\]\(([^)#]+)", text):
         assert (ROOT / "bench" / target).resolve().exists(), target

@@ -105,3 +105,50 @@ def test_a_plant_name_that_is_no_c_identifier_still_gets_its_c_export(tmp_path):
     design_out = tmp_path / "gym"
     assert main(["design", "gym-pendulum", *SMALL, "--out", str(design_out)]) == 0
     assert "double gym_pendulum_proxy(const double *x)" in (design_out / "best_proxy.c").read_text()
+
+
+# ----------------------------------------------------------------------------- the guide's four-state plant
+def _guide_block(section: str, language: str) -> str:
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "guide" / "your-own-plant.md").read_text(encoding="utf-8")
+    body = text[text.index(f"## {section}\n"):]
+    return re.findall(rf"```{language}\n(.*?)```", body, re.S)[0]
+
+
+@pytest.mark.slow
+def test_the_guides_four_state_plant_runs_through_design_and_the_c_controller(tmp_path, monkeypatch, capsys):
+    import ctypes
+    import shutil
+    import subprocess
+
+    import numpy as np
+
+    (tmp_path / "my_cartpole.py").write_text(_guide_block("A four-state plant", "python"))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(__import__("sys").modules, "my_cartpole", raising=False)
+    out = tmp_path / "runs" / "my_cartpole"
+    assert main(["design", "my_cartpole:cartpole", *SMALL, "--training-states", "300", "--out", str(out)]) == 0
+    res = load_results(out / "results.json")
+    assert res.state_names == ("x", "theta", "x_dot", "theta_dot") and res.initial_states.shape == (4, 4)
+    # every evaluation start is in the plant's initial box
+    box = np.array([(-1, 1), (-0.3, 0.3), (-0.5, 0.5), (-0.5, 0.5)])
+    assert np.all((res.initial_states >= box[:, 0]) & (res.initial_states <= box[:, 1]))
+    for name in ("table.md", "best_proxy.tex", "best_proxy.c", "fig_value_trajectory.png", "fig_coverage.png",
+                 "fig_time_response.png", "fig_pr.png", "value_function.npz"):
+        assert (out / name).stat().st_size > 0, name
+    capsys.readouterr()
+    assert main(["controller", str(out), "--policy", "raw", "--plant", "my_cartpole:cartpole"]) == 0
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    folder = out / "controller_raw"
+    lib = folder / "libctl.so"
+    subprocess.run([cc, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(lib), str(folder / "csngp_controller.c"), "-lm"],
+                   check=True)
+    fn = ctypes.CDLL(str(lib)).csngp_controller
+    ptr = ctypes.POINTER(ctypes.c_double)
+    x, u = np.array([0.1, 0.05, 0.0, 0.0]), np.zeros(1)
+    assert fn(x.ctypes.data_as(ptr), u.ctypes.data_as(ptr)) == 0 and u[0] in (-10.0, 0.0, 10.0)

@@ -72,3 +72,47 @@ def test_gym_plants_start_where_their_env_resets(name, env_id):
     width = upper - lower
     np.testing.assert_allclose(starts.min(axis=0), lower, atol=0.02 * width.max())
     np.testing.assert_allclose(starts.max(axis=0), upper, atol=0.02 * width.max())
+
+
+# ----------------------------------------------------------------------------- --training-from baseline
+from casadi_sngp.experiment.checkpoint import checkpoint_key  # noqa: E402
+from casadi_sngp.experiment.config import ReproduceConfig  # noqa: E402
+from casadi_sngp.experiment.reproduce import VISITED_RUNS, run_training_set, visited_states  # noqa: E402
+from casadi_sngp.value import fuzzy_v_iteration  # noqa: E402
+
+from test_terminal import walk  # noqa: E402
+
+
+def walk_with_box():
+    # the walk to the wall at 9.5, every episode starting in [2, 3]
+    return walk(defaults={"initial_states": [(2.0, 3.0)], "horizon": 12.0})
+
+
+def test_the_baseline_visits_states_from_the_box_to_the_wall():
+    plant = walk_with_box()
+    vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
+    X = visited_states(plant, vf)
+    # each run walks right from [2, 3] until it is past 9.5: 7 or 8 live states, none terminal; the goal added
+    assert X[:-1].min() >= 2.0 and X[:-1].max() < 9.5 and X[-1, 0] == plant.goal[0]
+    assert VISITED_RUNS * 7 + 1 <= len(X) <= VISITED_RUNS * 8 + 1
+    assert not plant.is_terminal(X[:-1]).any()
+    np.testing.assert_array_equal(X, visited_states(plant, vf))  # a pure function of the problem
+
+
+def test_a_run_fits_on_the_visited_states_and_keys_its_checkpoints_by_them():
+    plant = walk_with_box()
+    vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
+    grid_cfg = ReproduceConfig.make(plant.name, proxies=1, training_states=50)
+    visited_cfg = ReproduceConfig.make(plant.name, proxies=1, training_states=50, training_from="baseline")
+    on_grid, visited = run_training_set(plant, vf, grid_cfg), run_training_set(plant, vf, visited_cfg)
+    assert len(on_grid.states) == 11 and len(visited.states) == 50  # the grid has fewer than 50 states
+    assert np.all(np.isin(visited.states[:, 0], visited_states(plant, vf)[:, 0]))
+    # the default keeps the key it always had; the visited states add theirs, with the box they start in
+    assert "training_from" not in checkpoint_key(grid_cfg, plant, 1)
+    key = checkpoint_key(visited_cfg, plant, 1)
+    assert key["training_from"] == "baseline" and key["initial_states"] == [[2.0, 3.0]]
+
+
+def test_training_from_is_one_of_its_choices():
+    with pytest.raises(ValueError, match="training_from"):
+        ReproduceConfig.make("pendulum", training_from="trajectories")

@@ -99,6 +99,11 @@ def checkpoint_key(cfg, plant, proxy_seed: int) -> dict:
     # the subsampled training states (issue #24): only when set, so the checkpoints of full sets still match
     if getattr(cfg, "training_states", None) is not None:
         key["training_states"] = int(cfg.training_states)
+    # the training states the Baseline visits (issue #24): they start in the plant's initial box
+    if getattr(cfg, "training_from", "grid") != "grid":
+        key["training_from"] = cfg.training_from
+        lower, upper = plant.initial_bounds
+        key["initial_states"] = [[float(a), float(b)] for a, b in zip(lower, upper)]
     key["value_function"] = {k: plant.defaults.get(k) for k in ("gamma", "grid", "epsilon")}
     # round-trip through strict JSON so tuples and lists compare equal after loading, and a NaN
     # parameter (the string "nan") equals itself: a run of such a plant resumes from its checkpoints

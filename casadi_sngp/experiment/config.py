@@ -22,13 +22,16 @@ from ._parallel import BACKENDS, DASK_EXTRA
 from .selection import AUTO_RATE_LARGEST, RATE_AUTO
 
 __all__ = ["ReproduceConfig", "REPRODUCTION_SNGP", "QUICK", "BENCHMARK_DEFAULTS", "FITNESS_DEFAULTS", "SNGP_ALIASES", "SELECTION_RULES", "PROXY_KINDS",
-           "FIT_ACTIONS", "EXECUTION_SETTINGS", "PAPER_PROTOCOL"]
+           "FIT_ACTIONS", "TRAINING_FROM", "EXECUTION_SETTINGS", "PAPER_PROTOCOL"]
 
 #: what the evolved proxies take (``--proxy``), and the ``Proxy.inputs`` each stands for: the paper's
 #: P(f(x, u)) of the next state, or P(x, u) of the state and the action (issue #11)
 PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
 #: the actions the proxies are fitted on (``--fit-actions``): the plant's U, or HybridGrid's grid
 FIT_ACTIONS = ("U", "grid")
+#: where the proxies' training states come from (``--training-from``): the value function's states, or
+#: the states the Baseline visits from the plant's initial box (:func:`~casadi_sngp.experiment.reproduce.visited_states`)
+TRAINING_FROM = ("grid", "baseline")
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
 #: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
@@ -183,6 +186,7 @@ class ReproduceConfig:
         check_choice(self.features, SEARCH_FEATURES, "features")
         check_choice(self.proxy, PROXY_KINDS, "proxy")
         check_choice(self.proxy_fitness, PROXY_FITNESSES, "proxy_fitness")
+        check_choice(self.training_from, TRAINING_FROM, "training_from")
         object.__setattr__(self, "input_penalty", check_number(self.input_penalty, "input_penalty", minimum=0.0))
         if self.rate_penalty != RATE_AUTO:
             bad = ValueError(f"rate_penalty must be a finite number >= 0 or {RATE_AUTO!r}; got {self.rate_penalty!r}")
@@ -305,6 +309,11 @@ class ReproduceConfig:
     training_states: int | None = setting(None, "fit the proxies on this many of the value function's states, drawn "
                                           "at random with the goal kept (seeded; default all of them)",
                                           parse=int_at_least(2), metavar="N", group="advanced")
+
+    #: fit where the closed loop goes: on a 4-state plant most grid states are far from any episode
+    #: (CartPole: terminal, or falling whatever the action), so few of a subsample inform the search
+    training_from: str = setting("grid", "fit on V̂'s states (grid) or on those the Baseline visits from the "
+                                 "initial box (baseline)", choices=TRAINING_FROM, group="advanced")
 
     def _check_training_states(self) -> None:
         if self.training_states is not None:

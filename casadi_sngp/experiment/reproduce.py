@@ -52,6 +52,7 @@ __all__ = ["ReproduceConfig", "ReproduceRun", "reproduce", "design", "run_experi
 _EVAL_STREAM = 1_000_001
 _HELDOUT_STREAM = 1_000_002
 _TRAINING_STREAM = 1_000_003
+_VISITED_STREAM = 1_000_004
 #: the method whose average return on the training starts chooses the best proxy (``select="training"``)
 SELECTION_METHOD = "RawGrid"
 
@@ -441,10 +442,27 @@ def _remove_temporaries(out: Path) -> None:
                 path.unlink(missing_ok=True)
 
 
+#: initial states of the Baseline runs whose visited states ``--training-from baseline`` fits on
+VISITED_RUNS = 100
+
+
+def visited_states(plant: Plant, value_function) -> np.ndarray:
+    """The non-terminal states the Baseline visits in :data:`VISITED_RUNS` runs of the plant's horizon
+    from initial states drawn from its initial box (:attr:`~casadi_sngp.plants.Plant.initial_bounds`),
+    with the goal added, shape (N, n_x). Seeded by a stream of its own and no run seed: like the grid,
+    the training states are part of the problem, the same for every proxy seed."""
+    starts = sample_initial_states(plant, VISITED_RUNS, seed=[0, _VISITED_STREAM])
+    traj = simulate(plant, BaselinePolicy(plant, value_function), starts)
+    live = np.arange(traj.states.shape[1])[None, :] < traj.lengths[:, None]
+    X = traj.states[live]
+    return np.vstack([X, plant.goal[None, :]])
+
+
 def run_training_set(plant: Plant, value_function, cfg: ReproduceConfig):
     """The training set a run with ``cfg`` fits its proxies on — and takes its Hybrid policies' fitted
     flags and the rate penalty's proxy scale from (proxy inputs, fitted actions, input penalty, weights)."""
-    training = make_training_set(plant, value_function, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
+    states = visited_states(plant, value_function) if cfg.training_from == "baseline" else None
+    training = make_training_set(plant, value_function, states, weighting=cfg.weighting, proxy_inputs=cfg.proxy_inputs,
                                  input_penalty=cfg.input_penalty, **cfg.fit_options(plant))
     # a fixed subsample (seed 0: the training states are part of the problem, like the grid, not of a seed)
     return subsample_training_set(training, cfg.training_states, seed=0)
