@@ -85,6 +85,17 @@ def test_depth_one_with_a_constant_reward_is_the_raw_policy():
     np.testing.assert_array_equal(look(X), RawPolicy(plant, proxy)(X))
 
 
+def test_a_formula_below_the_rewards_resolution_still_decides_ties():
+    # an order-class formula's scores can be ~1e-66 beside an offset of -5: the sums tie exactly, and the
+    # larger leaf term decides, so depth 1 with a constant reward is still the Raw policy
+    plant = make_plant(**walk_kwargs(2))
+    proxy = linear_proxy([-1e-70, 0.5e-70], ("p", "q"))
+    X = np.random.default_rng(0).uniform(0, 10, (40, 2))
+    look = LookaheadPolicy(plant, proxy, depth=1, gamma=0.95, scale=0.4, offset=-5.0)
+    assert np.all(look.sequence_scores(X) == look.sequence_scores(X)[:, :1])  # every sum ties
+    np.testing.assert_array_equal(look(X), RawPolicy(plant, proxy)(X))
+
+
 def test_calibration_recovers_an_affine_value():
     plant = walk()
     vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
@@ -128,9 +139,12 @@ from casadi_sngp.controller import controller_for, generate_controller  # noqa: 
 
 
 @needs_cc
-@pytest.mark.parametrize("name, depth", [("gym-pendulum", 2), ("gym-acrobot", 2), ("walk", 3)])
+@pytest.mark.parametrize("name, depth", [("gym-pendulum", 2), ("gym-acrobot", 2), ("walk", 3), ("tiny", 2)])
 def test_the_c_lookahead_chooses_as_the_python_one(tmp_path, name, depth):
-    if name == "walk":
+    if name == "tiny":  # the sums tie, the leaf terms decide
+        plant, proxy = make_plant(**walk_kwargs(2)), linear_proxy([-1e-70, 0.5e-70], ("p", "q"))
+        X = np.random.default_rng(1).uniform(0.0, 10.0, (200, 2))
+    elif name == "walk":
         plant, proxy = walk(), linear_proxy([1.0], ("p",))
         X = np.random.default_rng(1).uniform(0.0, 9.4, (200, 1))
     else:

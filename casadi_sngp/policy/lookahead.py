@@ -68,7 +68,7 @@ def value_calibration(plant: Plant, proxy, value_function: ValueFunction, *, max
 
 class LookaheadPolicy(Policy):
     """argmax over action sequences of length ``depth`` of their discounted reward plus the discounted,
-    calibrated proxy at their end (module docstring); applies the first action."""
+    calibrated proxy at their end (module docstring); applies the first action (ties: :meth:`choose`)."""
 
     def __init__(self, plant: Plant, proxy, *, depth: int, gamma: float, scale: float = 1.0, offset: float = 0.0,
                  actions: np.ndarray | None = None):
@@ -91,6 +91,10 @@ class LookaheadPolicy(Policy):
     def sequence_scores(self, X: np.ndarray) -> np.ndarray:
         """The score of every action sequence from every state, shape (n, M^depth); sequence s applies
         action (s // M^(depth−1−t)) % M at step t."""
+        return self._scores(X)[0]
+
+    def _scores(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(scores, leaf terms a·P(x_K), −inf where a sequence ended or P is not finite), each (n, M^depth)."""
         plant, U, M = self.plant, self.actions, len(self.actions)
         states = X
         total = np.zeros(X.shape[0])
@@ -104,15 +108,33 @@ class LookaheadPolicy(Policy):
             if plant.terminal_function is not None:
                 alive &= ~plant.is_terminal_unchecked(states)
         with np.errstate(all="ignore"):
-            leaf = self.scale * self.proxy(states) + self.offset
+            scaled = self.scale * self.proxy(states)
+            leaf = scaled + self.offset
         leaf = np.where(np.isfinite(leaf), leaf, -np.inf)
         total = total + np.where(alive, (self.gamma ** self.depth) * leaf, 0.0)
-        return total.reshape(X.shape[0], M ** self.depth)
+        second = np.where(alive & np.isfinite(scaled), scaled, -np.inf)
+        shape = (X.shape[0], M ** self.depth)
+        return total.reshape(shape), second.reshape(shape)
+
+    def choose(self, X: np.ndarray) -> np.ndarray:
+        """Index of each state's best sequence, shape (n,): the highest score; among equal scores the
+        larger leaf term a·P(x_K) (an order-class formula's scores can be far below the rewards'
+        resolution, e.g. 1e-66 beside −5.46, where the sum no longer sees them), then the lowest index;
+        a NaN score wins where it first occurs (numpy.argmax)."""
+        total, second = self._scores(X)
+        first = np.argmax(total, axis=1)
+        top = total[np.arange(len(total)), first][:, None]
+        tied = total == top
+        key = np.where(tied, second, -np.inf)
+        pick = np.argmax(key, axis=1)
+        # no tied sequence has a leaf term (all ended, or P not finite): the first of the tied
+        none = key[np.arange(len(key)), pick] == -np.inf
+        pick = np.where(none, np.argmax(tied, axis=1), pick)
+        return np.where(np.isnan(total).any(axis=1), first, pick)
 
     def act(self, X: np.ndarray) -> np.ndarray:
         """The first action of each state's best sequence, shape (n, n_u)."""
-        best = np.argmax(self.sequence_scores(X), axis=1)
-        return self.actions[best // len(self.actions) ** (self.depth - 1)]
+        return self.actions[self.choose(X) // len(self.actions) ** (self.depth - 1)]
 
     def __repr__(self) -> str:
         return f"LookaheadPolicy({self.plant.name!r}, depth={self.depth}, |U|={len(self.actions)})"
