@@ -116,3 +116,16 @@ def test_a_run_fits_on_the_visited_states_and_keys_its_checkpoints_by_them():
 def test_training_from_is_one_of_its_choices():
     with pytest.raises(ValueError, match="training_from"):
         ReproduceConfig.make("pendulum", training_from="trajectories")
+
+
+def test_exploring_runs_visit_around_the_baselines_path():
+    # the walk from [2, 3] to the wall: with 20 % random steps some runs step back, so they visit more
+    # states, some left of where any start is; all of it seeded
+    plant = walk_with_box()
+    vf = fuzzy_v_iteration(plant, grid=(11,), gamma=0.9)
+    plain, explored = visited_states(plant, vf), visited_states(plant, vf, explore=0.2)
+    assert len(explored) > len(plain) and explored[:-1, 0].min() < 2.0 <= plain[:-1, 0].min()
+    assert not plant.is_terminal(explored[:-1]).any()
+    np.testing.assert_array_equal(explored, visited_states(plant, vf, explore=0.2))
+    cfg = ReproduceConfig.make(plant.name, proxies=1, training_states=50, training_from="explore")
+    assert checkpoint_key(cfg, plant, 1)["training_from"] == "explore"

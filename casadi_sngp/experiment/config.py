@@ -30,8 +30,9 @@ PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
 #: the actions the proxies are fitted on (``--fit-actions``): the plant's U, or HybridGrid's grid
 FIT_ACTIONS = ("U", "grid")
 #: where the proxies' training states come from (``--training-from``): the value function's states, or
-#: the states the Baseline visits from the plant's initial box (:func:`~casadi_sngp.experiment.reproduce.visited_states`)
-TRAINING_FROM = ("grid", "baseline")
+#: the states the Baseline visits from the plant's initial box, alone or with random actions mixed in
+#: (:func:`~casadi_sngp.experiment.reproduce.visited_states`)
+TRAINING_FROM = ("grid", "baseline", "explore")
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone
 #: controller's (RawGrid's) average return, or as the paper does, by HybridGrid's average P_r on the
@@ -312,8 +313,8 @@ class ReproduceConfig:
 
     #: fit where the closed loop goes: on a 4-state plant most grid states are far from any episode
     #: (CartPole: terminal, or falling whatever the action), so few of a subsample inform the search
-    training_from: str = setting("grid", "fit on V̂'s states (grid) or on those the Baseline visits from the "
-                                 "initial box (baseline)", choices=TRAINING_FROM, group="advanced")
+    training_from: str = setting("grid", "fit on V̂'s states or the Baseline's from the initial box (explore: "
+                                 "20 % random actions)", choices=TRAINING_FROM, group="advanced")
 
     def _check_training_states(self) -> None:
         if self.training_states is not None:
