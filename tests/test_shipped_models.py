@@ -110,7 +110,25 @@ def test_checkpoints_match_the_run_so_rerunning_skips_the_evolution(shipped):
         assert ev.coverage == p["coverage"] and ev.fitness == pytest.approx(p["fitness"], rel=1e-12, abs=0)
 
 
-@pytest.mark.parametrize("folder", [*FOLDERS, "gym-pendulum"])
+#: the design runs on the Gymnasium plants (studies/gym_classic), their proxies fitted on visited states
+GYM_FOLDERS = ("gym-mountaincar", "gym-cartpole", "gym-acrobot")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("folder", GYM_FOLDERS)
+def test_gym_runs_load_and_their_checkpoints_are_the_run(folder):
+    # the training set is recomputed on load (the Baseline's visited states): the checkpoints' fitness on
+    # it is the shipped one, so the run's command resumes them instead of evolving again
+    run = Run.load(MODELS / folder)
+    assert run.plant.name == folder and run.config.training_from == "baseline" and run.config.training_states == 4000
+    results = validate_results(json.loads((MODELS / folder / "results.json").read_text()))
+    for k, p in enumerate(results["proxies"]):
+        ev = load_checkpoint(checkpoint_path(MODELS / folder, k), checkpoint_key(run.config, run.plant, p["seed"]),
+                             run.training_set)
+        assert ev is not None and ev.coverage == p["coverage"], (folder, k)
+
+
+@pytest.mark.parametrize("folder", [*FOLDERS, "gym-pendulum", *GYM_FOLDERS])
 def test_shipped_table_is_the_report_of_its_results(folder):
     """table.md is what the report code makes of results.json (nothing in it is edited by hand, and a
     change of the report is carried into models/: rewrite with ``format_table(load_results(...))``)."""
