@@ -120,7 +120,7 @@ def test_gym_runs_load_and_their_checkpoints_are_the_run(folder):
     # the training set is recomputed on load (the Baseline's visited states): the checkpoints' fitness on
     # it is the shipped one, so the run's command resumes them instead of evolving again
     run = Run.load(MODELS / folder)
-    assert run.plant.name == folder and run.config.training_from == "baseline" and run.config.training_states == 4000
+    assert run.plant.name == folder and run.config.training_from in ("baseline", "explore") and run.config.training_states == 4000
     results = validate_results(json.loads((MODELS / folder / "results.json").read_text()))
     for k, p in enumerate(results["proxies"]):
         ev = load_checkpoint(checkpoint_path(MODELS / folder, k), checkpoint_key(run.config, run.plant, p["seed"]),
