@@ -77,7 +77,7 @@ def test_gym_plants_start_where_their_env_resets(name, env_id):
 # ----------------------------------------------------------------------------- --training-from baseline
 from casadi_sngp.experiment.checkpoint import checkpoint_key  # noqa: E402
 from casadi_sngp.experiment.config import ReproduceConfig  # noqa: E402
-from casadi_sngp.experiment.reproduce import VISITED_RUNS, run_training_set, visited_states  # noqa: E402
+from casadi_sngp.experiment.run_states import VISITED_RUNS, run_training_set, visited_states  # noqa: E402
 from casadi_sngp.value import fuzzy_v_iteration  # noqa: E402
 
 from test_terminal import walk  # noqa: E402

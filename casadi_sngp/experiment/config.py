@@ -31,7 +31,7 @@ PROXY_KINDS = {"next-state": "next_state", "state-action": "state_action"}
 FIT_ACTIONS = ("U", "grid")
 #: where the proxies' training states come from (``--training-from``): the value function's states, or
 #: the states the Baseline visits from the plant's initial box, alone or with random actions mixed in
-#: (:func:`~casadi_sngp.experiment.reproduce.visited_states`)
+#: (:func:`~casadi_sngp.experiment.run_states.visited_states`)
 TRAINING_FROM = ("grid", "baseline", "explore")
 
 #: how the best of the K proxies is chosen: on a training stream of initial states by the standalone

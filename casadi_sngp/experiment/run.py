@@ -54,7 +54,7 @@ def build_policies(plant: Plant, value_function: ValueFunction, training_set, pr
     plant, value_function
         The plant and its V̂ (the Baseline, and the Hybrid policies' fallback).
     training_set : ProxyTrainingSet
-        The run's training set (:func:`~casadi_sngp.experiment.reproduce.run_training_set`): the Hybrid
+        The run's training set (:func:`~casadi_sngp.experiment.run_states.run_training_set`): the Hybrid
         policies fall back to V̂ on its states where ``proxy`` does not fit them, and the rate penalty's
         proxy scale is measured on it.
     proxy : Proxy
@@ -187,7 +187,7 @@ class Run:
     def training_set(self):
         """The run's own training set (built on first use with the run's settings: weighting, proxy
         inputs, input penalty, fitted actions): the Hybrid flags and the rate penalty's scale come from it."""
-        from .reproduce import run_training_set
+        from .run_states import run_training_set
 
         return run_training_set(self.plant, self.value_function, self.config)
 
