@@ -2,6 +2,7 @@
 
 Run:  python -m bench.mpc [--plants pendulum,magman,gym-pendulum] [--horizons 1,2,5,10,20,50]
                           [--terminals proxy,value,zero,quadratic] [--states K] [--c-horizons 5,10]
+                          [--jobs J] [--value-solver ipopt]
       python -m bench.mpc --smoke    # tiny budget (tests/test_bench.py)
 
 For each plant the shipped run ``models/<plant>`` gives the initial states (its first ``--states`` of the
@@ -12,7 +13,10 @@ Printed per plant: one markdown table (set, method, runs, average return, return
 average / the method's, share of the ceiling's gain over the Baseline, input TV, solve time per step median
 and worst, failed steps). Then, for ``--c-horizons``, the same MPC's solver generated as C, compiled
 (``cc -O2``) and run in the closed loop in place of CasADi's: its solve time per step against the sampling
-period. Stops after ``--budget`` seconds of MPC runs (what is left is skipped and named).
+period. Stops after ``--budget`` seconds of MPC runs (what is left is skipped and named). ``--jobs`` splits
+the initial states over processes (the same returns bit for bit; the solve times are those of workers sharing
+the cores). V̂'s terminal cost, a piecewise-linear interpolant, is solved by ``--value-solver`` (IPOPT by
+default: the SQP's exact Hessian of an interpolant is zero almost everywhere and its solves often fail).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import numpy as np
 
 from bench.common import command_line, machine_line
 from casadi_sngp.experiment import Run
-from casadi_sngp.experiment.mpc import evaluate_mpc, format_mpc_table, run_mpc_policy, run_rows
+from casadi_sngp.experiment.mpc import evaluate_mpc, evaluate_mpc_jobs, format_mpc_table, run_mpc_policy, run_rows
 from casadi_sngp.policy.mpc import TERMINAL_COSTS, evaluation_steps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,12 +56,16 @@ def compiled_times(run, horizon: int, terminal: str, states: int, workdir: Path)
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.mpc", description=__doc__.splitlines()[0])
-    ap.add_argument("--plants", default="pendulum,magman,gym-pendulum")
+    ap.add_argument("--plants", default="pendulum,magman,gym-pendulum",
+                    help="shipped runs (models/NAME) or run directories (a path with a /)")
     ap.add_argument("--horizons", default="1,2,5,10,20,50")
     ap.add_argument("--terminals", default=",".join(TERMINAL_COSTS))
     ap.add_argument("--states", type=int, default=5, help="initial states per set (the first K of the run's)")
     ap.add_argument("--c-horizons", default="5,10", help="horizons whose generated C is timed (proxy and quadratic)")
     ap.add_argument("--budget", type=float, default=float("inf"), help="seconds of MPC runs before the rest is skipped")
+    ap.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over")
+    ap.add_argument("--value-solver", default="ipopt", choices=("ipopt", "sqpmethod"),
+                    help="the NLP solver of the value terminal cost")
     ap.add_argument("--smoke", action="store_true", help="pendulum, N 1 and 2, zero and proxy, 1 state, no C")
     args = ap.parse_args(argv)
     if args.smoke:
@@ -70,7 +78,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     skipped = []
     for name in args.plants.split(","):
-        run = Run.load(ROOT / "models" / name)
+        run = Run.load(Path(name) if "/" in name else ROOT / "models" / name)  # a shipped run or a run directory
         plant = run.plant
         print(f"\n## {name}: {args.states} evaluation + {args.states} held-out initial states, "
               f"{evaluation_steps(plant)} steps of {1e3 * plant.ts:g} ms\n", flush=True)
@@ -80,13 +88,17 @@ def main(argv=None) -> int:
                 if time.perf_counter() - t_start > args.budget:
                     skipped.append(f"{name} {terminal} N={N}")
                     continue
-                policy = run_mpc_policy(run, N, terminal)
+                options = {"solver": args.value_solver} if terminal == "value" else {}
+                label = f"MPC {terminal} N={N}" + (f" ({args.value_solver})" if terminal == "value" else "")
                 t0 = time.perf_counter()
-                rows += evaluate_mpc(run, policy, f"MPC {terminal} N={N}", args.states)
+                if args.jobs > 1:
+                    rows += evaluate_mpc_jobs(run.directory, N, terminal, label, args.states, jobs=args.jobs, **options)
+                else:
+                    rows += evaluate_mpc(run, run_mpc_policy(run, N, terminal, **options), label, args.states)
                 print(f"# {name} {terminal} N={N}: {time.perf_counter() - t0:.1f} s", flush=True)
         print()
         print(format_mpc_table(rows, plant), flush=True)
-        if c_horizons and shutil.which("cc") and name in ("pendulum", "magman"):
+        if c_horizons and shutil.which("cc") and plant.name in ("pendulum", "magman"):
             print(f"generated C, {name} (sampling period {1e3 * plant.ts:g} ms):\n")
             print("| plant | terminal | N | compile | solve median | solve worst | failed steps | median < period |")
             print("|---|---|---|---|---|---|---|---|")

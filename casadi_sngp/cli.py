@@ -79,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--states", type=int, default=None, help="only the first K initial states of each set (default all)")
     m.add_argument("--codegen", default=None, metavar="DIR", help="also write the MPC's solver (sqpmethod, qrqp) as C "
                    "into DIR/csngp_mpc.c and .h")
+    m.add_argument("--solver", default=None, choices=("sqpmethod", "ipopt"), help="the NLP solver (default "
+                   "sqpmethod with qrqp; ipopt for --terminal value, whose interpolant the SQP often fails on)")
+    m.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over (same returns)")
     m.add_argument("-o", "--output", default=None, help="the table's file (default RUN_DIR/mpc_<terminal>_N<N>.md)")
     m.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
                    "is not built in (default: the built-in plant named in results.json)")
@@ -414,7 +417,7 @@ def _mpc(args) -> int:
 
     from ._checks import check_output_file
     from ._io import write_atomic
-    from .experiment.mpc import evaluate_mpc, format_mpc_table, run_mpc_policy, run_rows
+    from .experiment.mpc import evaluate_mpc, evaluate_mpc_jobs, format_mpc_table, run_mpc_policy, run_rows
     from .experiment.run import Run, _PlantNotBuiltIn
     from .policy.mpc import TERMINAL_COSTS
 
@@ -425,6 +428,11 @@ def _mpc(args) -> int:
         raise ValueError(f"--horizon must be >= 1; got {args.horizon}")
     if args.states is not None and args.states < 1:
         raise ValueError(f"--states must be >= 1; got {args.states}")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
+    solver = args.solver or ("ipopt" if args.terminal == "value" and args.codegen is None else "sqpmethod")
+    if args.codegen is not None and solver != "sqpmethod":
+        raise ValueError("--codegen needs --solver sqpmethod (CasADi generates sqpmethod with qrqp as C, not IPOPT)")
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{str(run_dir)!r} is not a run directory")
@@ -441,13 +449,19 @@ def _mpc(args) -> int:
     except _PlantNotBuiltIn as exc:
         raise ValueError(f"the run is of plant {exc.plant_name!r}, which is not built in: give --plant "
                          "MODULE:FACTORY") from None
-    policy = run_mpc_policy(run, args.horizon, args.terminal)
+    policy = run_mpc_policy(run, args.horizon, args.terminal, solver=solver)
     label = f"MPC {args.terminal} N={args.horizon}"
-    rows = run_rows(run, args.states) + evaluate_mpc(run, policy, label, args.states)
+    if args.jobs > 1:
+        mpc_rows = evaluate_mpc_jobs(run_dir, args.horizon, args.terminal, label, args.states, jobs=args.jobs,
+                                     plant=args.plant, solver=solver)
+    else:
+        mpc_rows = evaluate_mpc(run, policy, label, args.states)
+    rows = run_rows(run, args.states) + mpc_rows
+    what = "sqpmethod with qrqp" if solver == "sqpmethod" else "IPOPT"
     title = (f"# {label} on {run.plant.name} ({run_dir})\n\nReturns with the plant's own reward over its evaluation "
              f"horizon; return ratio = Baseline's average return / the method's (> 100 %: better); ceiling's gain = "
              f"share of the optimal-control ceiling's gain over the Baseline; solve time per step of the MPC "
-             f"(sqpmethod with qrqp, in Python).\n\n")
+             f"({what}, in Python{f', {args.jobs} processes' if args.jobs > 1 else ''}).\n\n")
     if codegen is not None:
         codegen.mkdir(exist_ok=True)
         path = policy.generate(codegen)

@@ -142,6 +142,15 @@ def test_cli_mpc_writes_its_table(tmp_path, capsys):
     for method in ("Baseline", "RawGrid", "HybridGrid", "Ceiling", "MPC zero N=1"):
         assert f"| evaluation | {method} | 1 |" in text and f"| heldout | {method} | 1 |" in text
     assert "| evaluation | Baseline | 1 | -72.58 | 100.0 % | 0 % |" in text  # the stored Baseline's first run
+    # split over two processes: the same MPC rows up to the solve times
+    out2 = tmp_path / "t2.md"
+    assert main(["mpc", str(ROOT / "models" / "pendulum"), "--horizon", "1", "--terminal", "zero", "--states", "1",
+                 "--jobs", "2", "-o", str(out2)]) == 0
+
+    def mpc_rows(t):
+        return [line.split("|")[1:8] for line in t.splitlines() if "| MPC zero N=1 |" in line]
+
+    assert len(mpc_rows(text)) == 2 and mpc_rows(out2.read_text()) == mpc_rows(text)
 
 
 @pytest.mark.parametrize("args, match", [
@@ -151,6 +160,8 @@ def test_cli_mpc_writes_its_table(tmp_path, capsys):
     (["--horizon", "2", "--states", "0"], "--states must be >= 1"),
     (["--horizon", "2", "--plant", "magman"], "the run is of plant 'pendulum', not 'magman'"),
     (["--horizon", "2", "--codegen", "{tmp}/no/such/dir"], "no such directory"),
+    (["--horizon", "2", "--jobs", "0"], "--jobs must be >= 1"),
+    (["--horizon", "2", "--solver", "ipopt", "--codegen", "{tmp}/c"], "--codegen needs --solver sqpmethod"),
 ])
 def test_cli_mpc_bad_input_writes_nothing(tmp_path, capsys, args, match):
     out = tmp_path / "t.md"
@@ -190,3 +201,19 @@ def test_generated_c_solver_matches_the_python_mpc(tmp_path):
     U_py, U_c = python(X), compiled(X)
     assert np.max(np.abs(U_c - U_py)) <= CODEGEN_TOLERANCE * float(np.max(run.plant.action_upper - run.plant.action_lower))
     assert compiled.failures == python.failures
+
+
+@pytest.mark.slow
+def test_split_over_processes_gives_the_same_returns():
+    """Each row is solved and warm-started on its own: two workers give one process's returns bit for bit."""
+    from casadi_sngp.experiment import Run
+    from casadi_sngp.experiment.mpc import evaluate_mpc, evaluate_mpc_jobs, run_mpc_policy
+
+    run = Run.load(ROOT / "models" / "magman")
+    serial = evaluate_mpc(run, run_mpc_policy(run, 2, "proxy"), "MPC", 3)
+    split = evaluate_mpc_jobs(run.directory, 2, "proxy", "MPC", 3, jobs=2)
+    for a, b in zip(serial, split):
+        assert (a.set, len(a.returns)) == (b.set, 3)
+        np.testing.assert_array_equal(a.returns, b.returns)
+        np.testing.assert_array_equal(a.input_tv, b.input_tv)
+        assert a.failures == b.failures

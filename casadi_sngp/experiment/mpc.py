@@ -14,7 +14,7 @@ import numpy as np
 from ..policy.mpc import MPCPolicy, mpc_policy
 from .simulate import simulate
 
-__all__ = ["MPCRow", "run_mpc_policy", "evaluate_mpc", "run_rows", "format_mpc_table", "SETS"]
+__all__ = ["MPCRow", "run_mpc_policy", "evaluate_mpc", "evaluate_mpc_jobs", "run_rows", "format_mpc_table", "SETS"]
 
 #: the two sets of initial states of a run, as results.json names them
 SETS = ("evaluation", "heldout")
@@ -100,6 +100,61 @@ def evaluate_mpc(run, policy: MPCPolicy, label: str, states: int | None = None) 
         times = np.asarray(policy.solve_times)
         rows.append(MPCRow(label, which, traj.returns, traj.input_total_variation, float(np.median(times)),
                            float(times.max()), policy.failures))
+    return rows
+
+
+def _load_run(run_dir: str, plant: str | None):
+    from .run import Run
+
+    if plant is None:
+        return Run.load(run_dir)
+    from ..cli import load_plant
+
+    return Run.load(run_dir, plant=load_plant(plant))
+
+
+def _evaluate_chunk(run_dir: str, plant: str | None, horizon: int, terminal: str, options: dict, which: str,
+                    index: list[int]):
+    """One worker's rows of :func:`evaluate_mpc_jobs`: (returns, input TV, solve times, failures)."""
+    run = _load_run(run_dir, plant)
+    policy = run_mpc_policy(run, horizon, terminal, **options)
+    X = run.evaluation_states if which == "evaluation" else run.heldout_states
+    traj = simulate(run.plant, policy, X[index])
+    return traj.returns, traj.input_total_variation, list(policy.solve_times), policy.failures
+
+
+def evaluate_mpc_jobs(run_dir, horizon: int, terminal: str, label: str, states: int | None = None, *,
+                      jobs: int = 2, plant: str | None = None, **options) -> list[MPCRow]:
+    """:func:`evaluate_mpc` of ``run_mpc_policy(Run.load(run_dir), horizon, terminal, **options)`` with the
+    initial states split over ``jobs`` processes (each loads the run and builds its own MPC; ``plant``, a
+    ``MODULE:FACTORY`` spec as the CLI's ``--plant``, for a run of a plant that is not built in).
+
+    Every row of the MPC is solved on its own and warm-started from its own previous solution, so the
+    returns and input TV are those of one process, bit for bit, whatever ``jobs``; only the solve times
+    differ (and grow when the workers share cores).
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .._checks import check_positive_int
+
+    jobs = check_positive_int(jobs, "jobs")
+    run_dir = str(run_dir)
+    tasks = []
+    run = _load_run(run_dir, plant)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for which in SETS:
+            n = len(_initial_states(run, which, states))
+            chunks = [c.tolist() for c in np.array_split(np.arange(n), min(jobs, n))]
+            tasks.append((which, [pool.submit(_evaluate_chunk, run_dir, plant, horizon, terminal, options, which, c)
+                                  for c in chunks]))
+        rows = []
+        for which, futures in tasks:
+            parts = [f.result() for f in futures]
+            times = np.concatenate([np.asarray(p[2], dtype=float) for p in parts])
+            rows.append(MPCRow(label, which, np.concatenate([p[0] for p in parts]),
+                               np.concatenate([p[1] for p in parts]), float(np.median(times)), float(times.max()),
+                               sum(p[3] for p in parts)))
     return rows
 
 
