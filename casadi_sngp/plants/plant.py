@@ -46,21 +46,17 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .._checks import as_batch, check_finite, check_number, check_positive_int
-from .._names import check_names
+from .._checks import as_batch, check_number
+from ._arguments import (check_action_rows, check_action_set, check_bounds, check_goal, check_next_states,
+                         check_plant_names, initial_box, pair_rows)
+from ._boundary import BOUNDARY_RULES, check_boundary, project_casadi, project_numpy
+# MAX_SUBSTEPS is not in __all__ but is imported from this module (tests), as before the split
+from ._functions import MAX_SUBSTEPS, check_substeps, raw_transition, reward_functions, rk4_transition
+from ._terminal import TERMINAL_CHECK_STATES, terminal_function
 from .compiled import CompiledFunctions
 
 __all__ = ["BOUNDARY_RULES", "NonFiniteError", "Plant", "make_plant", "rk4_transition", "TERMINAL_CHECK_STATES"]
 
-#: boundary rules per state dimension: wrap into [lo, hi); clip to [lo, hi]; clip and set a velocity to 0
-BOUNDARY_RULES = ("wrap", "clip", "stop")
-
-#: relative slack when checking that actions lie inside their bounds
-_ACTION_TOL = 1e-9
-
-#: seeded uniform states (besides the box's corners, edge midpoints and centre) on which make_plant
-#: checks that a terminal predicate is Boolean-like
-TERMINAL_CHECK_STATES = 256
 
 class NonFiniteError(ValueError):
     """A plant's model (ODE, discrete map or reward) gave NaN or inf.
@@ -68,46 +64,6 @@ class NonFiniteError(ValueError):
     The message names the state and action (and, for a reward, the next state) of the first row where
     it happened.
     """
-
-
-#: most RK4 steps per sampling period :func:`make_plant` takes (each is unrolled into the transition's
-#: graph, which is built once: 1000 steps take about 2 s (10 000 about 20 s), 10**9 would never finish)
-MAX_SUBSTEPS = 1000
-
-
-def rk4_transition(ode: ca.Function, ts: float, substeps: int) -> ca.Function:
-    """Fixed-step RK4 over ``ts`` with ``substeps`` equal steps, as an SX ``casadi.Function`` (x, u) -> x'.
-
-    Equivalent to ``casadi.integrator(..., 'rk', ...)`` with ``number_of_finite_elements=substeps``,
-    written out so the result is a plain SX expression graph (fast to map, easy to differentiate).
-
-    Parameters
-    ----------
-    ode : casadi.Function
-        ẋ = F(x, u), inputs x (n_x) and u (n_u).
-    ts : float
-        The period integrated over.
-    substeps : int
-        The number of equal RK4 steps.
-
-    Returns
-    -------
-    casadi.Function
-        ``rk4(x, u) -> x_next``.
-    """
-    nx = ode.size1_in(0)
-    nu = ode.size1_in(1)
-    x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", nu)
-    h = ts / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = ode(xk, u)
-        k2 = ode(xk + h / 2 * k1, u)
-        k3 = ode(xk + h / 2 * k2, u)
-        k4 = ode(xk + h * k3, u)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4", [x, u], [xk], ["x", "u"], ["x_next"])
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,7 +117,7 @@ class Plant:
         from .._names import check_plant_name  # the name is a folder's (runs/<name>): never a path
 
         check_plant_name(self.name)
-        _check_plant_names(self.state_names, self.action_names)
+        check_plant_names(self.state_names, self.action_names)
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -224,27 +180,10 @@ class Plant:
         numpy.ndarray
             Shape (n, n_u).
         """
-        U = as_batch(U, self.n_actions, name)
-        slack = _ACTION_TOL * np.maximum(1.0, np.abs(self.action_upper - self.action_lower))
-        below = U < self.action_lower - slack
-        above = U > self.action_upper + slack
-        if below.any() or above.any():
-            i, j = np.argwhere(below | above)[0]
-            raise ValueError(
-                f"{name}[{i}, {j}] = {U[i, j]:g} is outside the bounds of action "
-                f"{self.action_names[j]!r}: [{self.action_lower[j]:g}, {self.action_upper[j]:g}]"
-            )
-        return U
+        return check_action_rows(U, self.action_lower, self.action_upper, self.action_names, name)
 
     def _pair(self, X, U):
-        X = self.check_states(X)
-        U = self.check_actions(U)
-        if X.shape[0] != U.shape[0]:
-            if U.shape[0] == 1:
-                U = np.repeat(U, X.shape[0], axis=0)
-            else:
-                raise ValueError(f"X and U must have the same number of rows; got {X.shape[0]} and {U.shape[0]}")
-        return X, U
+        return pair_rows(self.check_states(X), self.check_actions(U))
 
     def _evaluate(self, fn: ca.Function, n_out: int, *args: np.ndarray) -> np.ndarray:
         """``fn`` mapped over the rows of ``args``; returns (n, n_out) (see :class:`CompiledFunctions`)."""
@@ -478,11 +417,7 @@ class Plant:
         numpy.ndarray
             Shape (n, M, n_x).
         """
-        arr = np.asarray(next_states, dtype=float)
-        if arr.shape != (n, M, self.n_states):
-            raise ValueError(f"{name} must have shape ({n}, {M}, {self.n_states}); got {np.shape(next_states)}")
-        check_finite(arr, name)
-        return arr
+        return check_next_states(next_states, n, M, self.n_states, name)
 
     def reward(self, X, U, X_next=None) -> np.ndarray:
         """r(x, u, x') for a batch.
@@ -520,17 +455,7 @@ class Plant:
         numpy.ndarray
             A projected copy of the same shape.
         """
-        X = np.array(X, dtype=float, copy=True)
-        for j, rule in enumerate(self.boundary):
-            lo, hi = self.state_lower[j], self.state_upper[j]
-            if rule == "wrap":
-                X[..., j] = lo + np.mod(X[..., j] - lo, hi - lo)
-            else:
-                hit = (X[..., j] < lo) | (X[..., j] > hi)
-                X[..., j] = np.clip(X[..., j], lo, hi)
-                if rule == "stop":
-                    X[..., self.stop_velocity[j]] = np.where(hit, 0.0, X[..., self.stop_velocity[j]])
-        return X
+        return project_numpy(X, self.state_lower, self.state_upper, self.boundary, self.stop_velocity)
 
     def __repr__(self) -> str:
         return (
@@ -541,35 +466,6 @@ class Plant:
 
 def _named(names, values) -> str:
     return "{" + ", ".join(f"{n}: {float(v):.17g}" for n, v in zip(names, values)) + "}"
-
-
-def _check_plant_names(state_names, action_names) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    # names end up in SymPy, LaTeX, C and the expression strings of results: identifiers only
-    states, actions = check_names(state_names, "state_names"), check_names(action_names, "action_names")
-    check_names(states + actions, "state and action names")
-    return states, actions
-
-
-def _project_casadi(x: ca.SX, lower, upper, boundary, stop_velocity) -> ca.SX:
-    comps = [x[j] for j in range(x.shape[0])]
-    out = list(comps)
-    # velocities are zeroed based on the raw position, so compute all hits first
-    for j, rule in enumerate(boundary):
-        lo, hi = float(lower[j]), float(upper[j])
-        if rule == "wrap":
-            period = hi - lo
-            out[j] = comps[j] - period * ca.floor((comps[j] - lo) / period)
-        else:
-            out[j] = ca.fmin(ca.fmax(comps[j], lo), hi)
-    for j, rule in enumerate(boundary):
-        if rule == "stop":
-            lo, hi = float(lower[j]), float(upper[j])
-            hit = ca.logic_or(comps[j] < lo, comps[j] > hi)
-            v = stop_velocity[j]
-            out[v] = ca.if_else(hit, 0.0, out[v])
-    # a clip would turn a NaN or inf from the model into a bound (a wrong state, no error): keep it
-    # non-finite instead (× exactly 1 or NaN) so the batch check in step_unchecked catches it
-    return ca.vertcat(*(ca.if_else(ca.fabs(c) < ca.inf, 1.0, np.nan) * o for c, o in zip(comps, out)))
 
 
 def make_plant(
@@ -654,166 +550,33 @@ def make_plant(
     Plant
         The frozen plant.
     """
-    state_names, action_names = _check_plant_names(state_names, action_names)
+    state_names, action_names = check_plant_names(state_names, action_names)
     nx, nu = len(state_names), len(action_names)
     if nx == 0 or nu == 0:
         raise ValueError("a plant needs at least one state and one action")
-    sb = np.asarray(state_bounds, dtype=float)
-    ab = np.asarray(action_bounds, dtype=float)
-    if sb.shape != (nx, 2):
-        raise ValueError(f"state_bounds must be {nx} pairs (lo, hi); got shape {sb.shape}")
-    if ab.shape != (nu, 2):
-        raise ValueError(f"action_bounds must be {nu} pairs (lo, hi); got shape {ab.shape}")
-    for what, b, names in (("state", sb, state_names), ("action", ab, action_names)):
-        if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
-            raise ValueError(f"{what} bounds must be finite with lo < hi; got {dict(zip(names, b.tolist()))}")
+    sb, ab = check_bounds(state_bounds, action_bounds, state_names, action_names)
     ts = check_number(ts, "ts", minimum=0.0, strict_minimum=True)
-    if (ode is None) == (transition is None):
-        raise ValueError("give exactly one of ode (a continuous-time model) and transition (a discrete map)")
-    if transition is not None and substeps is not None:
-        raise ValueError("substeps applies to an ode only: a discrete transition is one map per period")
-    # the RK4 default of 10 steps per period; a discrete map is evaluated once per period
-    substeps = check_positive_int(10 if substeps is None else substeps, "substeps") if ode is not None else 1
-    if substeps > MAX_SUBSTEPS:  # the RK4 graph unrolls every substep: 10**9 would never finish building
-        raise ValueError(f"substeps must be at most {MAX_SUBSTEPS} (RK4 steps per sampling period, each "
-                         f"unrolled into the transition's graph); got {substeps}")
-    boundary = tuple(boundary) if boundary is not None else ("clip",) * nx
-    if len(boundary) != nx or any(b not in BOUNDARY_RULES for b in boundary):
-        raise ValueError(f"boundary must give one of {BOUNDARY_RULES} for each of the {nx} states; got {boundary}")
-    stop_velocity = dict(stop_velocity or {})
-    stop = []
-    for j, rule in enumerate(boundary):
-        if rule == "stop":
-            v = stop_velocity.get(j)
-            if v is None or not 0 <= v < nx or v == j:
-                raise ValueError(f"state {state_names[j]!r} has boundary 'stop' but no valid stop_velocity index")
-            stop.append(int(v))
-        else:
-            stop.append(-1)
-    U = np.atleast_2d(np.asarray(actions, dtype=float))
-    if U.ndim != 2 or U.shape[1] != nu or U.shape[0] < 1:
-        raise ValueError(f"actions must have shape (M, {nu}); got {np.shape(actions)}")
-    if np.any(U < ab[:, 0] - 1e-12) or np.any(U > ab[:, 1] + 1e-12):
-        raise ValueError("every action of the discrete set must lie inside the action bounds")
-    goal = np.asarray(goal, dtype=float)
-    if goal.shape != (nx,):
-        raise ValueError(f"goal must have {nx} entries; got shape {goal.shape}")
+    substeps = check_substeps(ode, transition, substeps)
+    boundary, stop = check_boundary(boundary, stop_velocity, state_names)
+    U = check_action_set(actions, ab)
+    goal = check_goal(goal, nx)
 
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     xn = ca.SX.sym("x_next", nx)
-    if ode is not None:
-        xdot = ode(x, u)
-        ode_fn = ca.Function("ode", [x, u], [xdot], ["x", "u"], ["xdot"])
-        if ode_fn.size1_out(0) != nx or ode_fn.size2_out(0) != 1:
-            raise ValueError(f"ode must return a column of {nx} derivatives; got {ode_fn.size_out(0)}")
-        raw = rk4_transition(ode_fn, float(ts), int(substeps))
-    else:
-        ode_fn = None
-        raw = ca.Function("discrete", [x, u], [transition(x, u)], ["x", "u"], ["x_next"])
-        if raw.size1_out(0) != nx or raw.size2_out(0) != 1:
-            raise ValueError(f"transition must return a column of {nx} next states; got {raw.size_out(0)}")
-    x_next = _project_casadi(raw(x, u), sb[:, 0], sb[:, 1], boundary, stop)
+    ode_fn, raw = raw_transition(ode, transition, x, u, ts, substeps)
+    x_next = project_casadi(raw(x, u), sb[:, 0], sb[:, 1], boundary, stop)
     transition = ca.Function("transition", [x, u], [x_next], ["x", "u"], ["x_next"])
-    r = reward(x, u, xn)
-    reward_fn = ca.Function("reward", [x, u, xn], [r], ["x", "u", "x_next"], ["r"])
-    if reward_fn.numel_out(0) != 1:
-        raise ValueError("reward must return a scalar")
-    smooth_fn = None
-    if smooth_reward is not None:
-        s = ca.SX.sym("s")
-        smooth_fn = ca.Function("smooth_reward", [x, u, xn, s], [smooth_reward(x, u, xn, s)], ["x", "u", "x_next", "s"], ["r"])
-        if smooth_fn.numel_out(0) != 1:
-            raise ValueError("smooth_reward must return a scalar")
-    terminal_fn = None if terminal is None else _terminal_function(terminal, x, sb)
+    reward_fn, smooth_fn = reward_functions(reward, smooth_reward, x, u, xn)
+    terminal_fn = None if terminal is None else terminal_function(terminal, x, sb)
     defaults = dict(defaults or {})
     if defaults.get("initial_states") is not None:
-        defaults["initial_states"] = _initial_box(defaults["initial_states"], sb, state_names)
+        defaults["initial_states"] = initial_box(defaults["initial_states"], sb, state_names)
     return Plant(
-        name=name,
-        state_names=state_names,
-        action_names=action_names,
-        state_lower=sb[:, 0].copy(),
-        state_upper=sb[:, 1].copy(),
-        boundary=boundary,
-        stop_velocity=tuple(stop),
-        action_lower=ab[:, 0].copy(),
-        action_upper=ab[:, 1].copy(),
-        actions=U.copy(),
-        goal=goal.copy(),
-        ts=float(ts),
-        substeps=int(substeps),
-        ode=ode_fn,
-        raw_transition=raw,
-        transition=transition,
-        reward_function=reward_fn,
-        params=dict(params or {}),
-        defaults=defaults,
-        smooth_reward_function=smooth_fn,
-        terminal_function=terminal_fn,
+        name=name, state_names=state_names, action_names=action_names,
+        state_lower=sb[:, 0].copy(), state_upper=sb[:, 1].copy(), boundary=boundary, stop_velocity=tuple(stop),
+        action_lower=ab[:, 0].copy(), action_upper=ab[:, 1].copy(), actions=U.copy(), goal=goal.copy(),
+        ts=float(ts), substeps=int(substeps), ode=ode_fn, raw_transition=raw, transition=transition,
+        reward_function=reward_fn, params=dict(params or {}), defaults=defaults,
+        smooth_reward_function=smooth_fn, terminal_function=terminal_fn,
     )
-
-
-def _initial_box(box, bounds: np.ndarray, state_names) -> tuple[tuple[float, float], ...]:
-    """``defaults["initial_states"]`` checked: one finite (low, high) per state, low ≤ high, inside the bounds."""
-    try:
-        b = np.asarray(box, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f'defaults["initial_states"] must be one (low, high) pair per state; got {box!r}') from None
-    if b.shape != bounds.shape:
-        raise ValueError(f'defaults["initial_states"] must be {bounds.shape[0]} (low, high) pairs, one per state; '
-                         f"got shape {b.shape}")
-    for (lo, hi), (blo, bhi), name in zip(b, bounds, state_names):
-        if not (np.isfinite(lo) and np.isfinite(hi) and blo <= lo <= hi <= bhi):
-            raise ValueError(f'defaults["initial_states"] of {name!r} must satisfy {blo:g} <= low <= high <= {bhi:g} '
-                             f"(the state bounds); got ({lo:g}, {hi:g})")
-    return tuple((float(lo), float(hi)) for lo, hi in b)
-
-
-def _terminal_function(terminal, x: ca.SX, bounds: np.ndarray) -> ca.Function:
-    """``terminal`` as the Function "terminal" x -> 0/1, checked for size and on the check states."""
-    nx = x.shape[0]
-    if isinstance(terminal, ca.Function):
-        if terminal.n_in() != 1 or terminal.numel_in(0) != nx:
-            raise ValueError(f"terminal must be a function of the state alone ({nx} values); got inputs "
-                             f"{[terminal.size_in(i) for i in range(terminal.n_in())]}")
-        if terminal.n_out() < 1:
-            raise ValueError("terminal must return a scalar; got no output")
-    elif not callable(terminal):
-        raise TypeError(f"terminal must be a callable x -> SX expression or a casadi.Function; got {type(terminal).__name__}")
-    try:
-        if isinstance(terminal, ca.Function):
-            expr = terminal.call([ca.reshape(x, terminal.size_in(0))])[0]
-        else:
-            expr = terminal(x)
-        expr = ca.SX(expr)
-        fn = ca.Function("terminal", [x], [expr], ["x"], ["terminal"])
-    except (RuntimeError, NotImplementedError, TypeError, IndexError) as exc:
-        # CasADi's own message is many lines; the likely cause is a symbol other than the state
-        raise ValueError(f"terminal(x) failed on the symbolic state x of {nx} values (an index out of range, or a "
-                         f"symbol other than x?): {type(exc).__name__}") from None
-    if fn.numel_out(0) != 1:
-        raise ValueError(f"terminal must return a scalar (1 if terminal, else 0); got shape {fn.size_out(0)}")
-    X = _terminal_check_states(bounds)
-    values = np.asarray(fn.map(X.shape[0])(X.T), dtype=float).ravel()
-    bad = ~((values == 0.0) | (values == 1.0))
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"terminal must be Boolean-like (exactly 0 or 1, e.g. a comparison or if_else(c, 1, 0)); "
-                         f"got {float(values[i])!r} at x = {X[i].tolist()}")
-    return fn
-
-
-def _terminal_check_states(bounds: np.ndarray) -> np.ndarray:
-    """The states a terminal predicate is checked on: the box's corners, edge midpoints and centre
-    (3^n_x, for n_x <= 6) and :data:`TERMINAL_CHECK_STATES` seeded uniform states."""
-    lo, hi = bounds[:, 0], bounds[:, 1]
-    nx = len(lo)
-    parts = []
-    if nx <= 6:
-        levels = np.stack([lo, (lo + hi) / 2, hi], axis=1)
-        idx = np.stack([m.ravel() for m in np.meshgrid(*[np.arange(3)] * nx, indexing="ij")], axis=1)
-        parts.append(levels[np.arange(nx), idx])
-    # a fixed seed: the check, like the plant, is the same on every build
-    parts.append(lo + np.random.default_rng(0).random((TERMINAL_CHECK_STATES, nx)) * (hi - lo))
-    return np.vstack(parts)
