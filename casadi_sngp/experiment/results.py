@@ -25,7 +25,6 @@ strings of a loaded file are safe for :func:`casadi_sngp.export.sympy.parse_expr
 from __future__ import annotations
 
 import numbers
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,11 @@ from typing import Any
 import numpy as np
 
 from .. import _json
-from .._names import check_names
+from ._document import (METHODS, RESULTS_FORMAT, SUPPORTED_VERSIONS, VERSION_1_METHODS, read_header, read_metadata,
+                        results_document)
+from ._fields import SUMMARY_FIELDS, need
+from ._provenance import MAX_RUN_FILE_BYTES, file_sha256, run_environment
+from ._rate_choices import method_rate_penalty, rate_choices_dict, read_rate_choices
 from .selection import RateChoice
 
 __all__ = [
@@ -45,15 +48,8 @@ __all__ = [
 
 #: most bytes a results.json may hold
 MAX_RESULTS_BYTES = 512 * 2**20
-
-RESULTS_FORMAT = "casadi_sngp.reproduce"
+# the other format constants are in ._document; this one is ExperimentResults.version's default
 RESULTS_VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
-#: the policies derived from every proxy (the Baseline is evaluated once per run): Raw and RawGrid use the
-#: proxy alone (on U, and on HybridGrid's action grid), Hybrid and HybridGrid fall back to V̂ where the
-#: proxy does not fit
-METHODS = ("Raw", "RawGrid", "Hybrid", "HybridGrid")
-VERSION_1_METHODS = ("Raw", "Hybrid", "HybridGrid")
 
 
 # ----------------------------------------------------------------------------- summaries
@@ -122,10 +118,10 @@ class RunSummary:
     def from_dict(cls, data: dict, where: str = "", runs: int | None = None) -> "RunSummary":
         """From :meth:`to_dict`'s form, checked: ``where`` prefixes the field names in an error,
         ``runs`` is the number of runs it must hold (None: any)."""
-        for key, kind in _SUMMARY_FIELDS.items():
-            _need(data, key, kind, where)
+        for key, kind in SUMMARY_FIELDS.items():
+            need(data, key, kind, where)
         for key in ("returns", "pr"):
-            values = _need(data, key, list, where)
+            values = need(data, key, list, where)
             if runs is not None and len(values) != runs:
                 raise ValueError(f"results.json: {where}{key} must hold {runs} values, got {len(values)}")
             for k, v in enumerate(values):
@@ -166,7 +162,7 @@ class SplitSummary:
         """From :meth:`to_dict`'s form, checked (``where``, ``runs``: as :meth:`RunSummary.from_dict`;
         the held-out set may hold any number of runs)."""
         evaluation = RunSummary.from_dict(data, where, runs)
-        return cls(evaluation, RunSummary.from_dict(_need(data, "heldout", dict, where), f"{where}heldout."))
+        return cls(evaluation, RunSummary.from_dict(need(data, "heldout", dict, where), f"{where}heldout."))
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,8 +181,8 @@ class CeilingSummary(SplitSummary):
     def from_dict(cls, data: dict, where: str = "ceiling.") -> "CeilingSummary":
         """From :meth:`to_dict`'s form, checked."""
         base = SplitSummary.from_dict(data, where)
-        improved = _need(data, "improved", numbers.Real, where)
-        method = _need(data, "method", str, where)
+        improved = need(data, "improved", numbers.Real, where)
+        method = need(data, "method", str, where)
         return cls(base.evaluation, base.heldout, improved=float(_json.number(improved, f"results.json: {where}improved")),
                    method=method)
 
@@ -236,7 +232,7 @@ class ProxyRecord:
         return {"seed": self.seed, "expression": self.expression, "expression_graph": self.expression_graph,
                 "coverage": self.coverage, "fitness": self.fitness, "iterations": self.iterations,
                 "stopped_by": self.stopped_by, "seconds": self.seconds,
-                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **rate_choices_dict(self.rate_choices)}
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "", *, methods: tuple[str, ...] = METHODS, runs: int | None = None,
@@ -248,71 +244,35 @@ class ProxyRecord:
         from ..export.sympy import check_expression_text
         from ..proxy.proxy import Proxy
 
-        seed = _need(data, "seed", int, where)
-        expression = _need(data, "expression", str, where)
+        seed = need(data, "seed", int, where)
+        expression = need(data, "expression", str, where)
         try:
-            graph = Proxy.from_dict(_need(data, "expression_graph", dict, where))
+            graph = Proxy.from_dict(need(data, "expression_graph", dict, where))
             check_expression_text(expression, graph.expression.variables)
         except ValueError as exc:
             raise ValueError(f"results.json: {where}expression: {exc}") from None
-        number = {k: _json.number(_need(data, k, numbers.Real, where), f"results.json: {where}{k}")
+        number = {k: _json.number(need(data, k, numbers.Real, where), f"results.json: {where}{k}")
                   for k in ("coverage", "fitness")}
-        iterations = _need(data, "iterations", int, where)
-        stopped_by = _need(data, "stopped_by", str, where)
-        seconds = _json.number(_need(data, "seconds", numbers.Real, where), f"results.json: {where}seconds")
+        iterations = need(data, "iterations", int, where)
+        stopped_by = need(data, "stopped_by", str, where)
+        seconds = _json.number(need(data, "seconds", numbers.Real, where), f"results.json: {where}seconds")
         return cls(seed=seed, expression=expression, expression_graph=data["expression_graph"],
                    coverage=number["coverage"], fitness=number["fitness"], iterations=iterations, stopped_by=stopped_by,
                    seconds=seconds, methods=_methods(data, where, methods, runs),
-                   rate_choices=_rate_choices(data, where, methods, auto))
+                   rate_choices=read_rate_choices(data, where, methods, auto))
 
     def rate_penalty(self, method: str, config: dict | None) -> float:
         """The λ ``method`` ran with: chosen by ``auto`` (:attr:`rate_choices`), else the run's ``config``'s."""
-        return _rate_penalty(self.rate_choices, method, config)
-
-
-def _rate_choices_dict(choices) -> dict[str, Any]:
-    # optional key (results.json keeps version 2: files without it read as a run without auto)
-    return {} if choices is None else {"rate_choices": {m: c.to_dict() for m, c in choices.items()}}
+        return method_rate_penalty(self.rate_choices, method, config)
 
 
 def _methods(record: dict, where: str, methods: tuple[str, ...], runs: int | None) -> dict[str, SplitSummary]:
     """The ``methods`` of a record, each checked; ``methods`` (the version's) must be present."""
-    found = _need(record, "methods", dict, where)
+    found = need(record, "methods", dict, where)
     for m in methods:
-        _need(found, m, dict, where + "methods.")
-    return {str(m): SplitSummary.from_dict(_need(found, m, dict, where + "methods."), f"{where}methods.{m}.", runs)
+        need(found, m, dict, where + "methods.")
+    return {str(m): SplitSummary.from_dict(need(found, m, dict, where + "methods."), f"{where}methods.{m}.", runs)
             for m in found}
-
-
-def _rate_choices(record: dict, where: str, methods, auto: bool | None) -> dict[str, RateChoice] | None:
-    """A run with ``rate_penalty`` "auto" records, for every method, how its λ was chosen (and the stored
-    index must be the one the rule gives for the stored figures); other runs record none. ``auto`` None:
-    whatever the record holds."""
-    if auto is None:
-        auto = record.get("rate_choices") is not None
-    if not auto:
-        if record.get("rate_choices") is not None:
-            raise ValueError(f"results.json: {where}rate_choices is recorded by a run with rate_penalty 'auto' only")
-        return None
-    choices = _need(record, "rate_choices", dict, where)
-    for m in methods:
-        _need(choices, m, dict, f"{where}rate_choices.")
-    out = {}
-    for m, entry in choices.items():
-        try:
-            out[str(m)] = RateChoice.from_dict(entry)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"results.json: {where}rate_choices.{m}: {exc}") from None
-    return out
-
-
-def _rate_penalty(choices, method: str, config: dict | None) -> float:
-    if choices is not None:
-        return choices[method].weight
-    value = (config or {}).get("rate_penalty", 0.0) or 0.0
-    if value == "auto":
-        raise ValueError(f"a run with rate_penalty 'auto' must record how {method}'s λ was chosen (rate_choices)")
-    return float(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -330,7 +290,7 @@ class AblationRecord:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON, as an entry of results.json's ``ablations``."""
         return {"name": self.name, "expression": self.expression, "coverage": self.coverage,
-                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **_rate_choices_dict(self.rate_choices)}
+                "methods": {m: s.to_dict() for m, s in self.methods.items()}, **rate_choices_dict(self.rate_choices)}
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "", *, methods: tuple[str, ...] = METHODS, runs: int | None = None,
@@ -339,7 +299,7 @@ class AblationRecord:
         a formula of ``state_names``, when given)."""
         from ..export.sympy import check_expression_text
 
-        coverage = _json.number(_need(data, "coverage", numbers.Real, where), f"results.json: {where}coverage")
+        coverage = _json.number(need(data, "coverage", numbers.Real, where), f"results.json: {where}coverage")
         expression = data.get("expression")
         if isinstance(expression, str) and state_names is not None:
             try:
@@ -347,12 +307,12 @@ class AblationRecord:
             except ValueError as exc:
                 raise ValueError(f"results.json: {where}expression: {exc}") from None
         methods_found = _methods(data, where, methods, runs)
-        return cls(name=_need(data, "name", str, where), expression=expression,
-                   coverage=coverage, methods=methods_found, rate_choices=_rate_choices(data, where, methods, auto))
+        return cls(name=need(data, "name", str, where), expression=expression,
+                   coverage=coverage, methods=methods_found, rate_choices=read_rate_choices(data, where, methods, auto))
 
     def rate_penalty(self, method: str, config: dict | None) -> float:
         """As :meth:`ProxyRecord.rate_penalty`."""
-        return _rate_penalty(self.rate_choices, method, config)
+        return method_rate_penalty(self.rate_choices, method, config)
 
 
 @dataclass(frozen=True, eq=False)
@@ -450,97 +410,34 @@ class ExperimentResults:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``results.json`` document (with the derived ``median``)."""
-        out = {
-            "format": RESULTS_FORMAT,
-            "version": self.version,
-            "benchmark": self.benchmark,
-            "state_names": list(self.state_names),
-            "action_names": list(self.action_names),
-            "n_sims": self.n_sims,
-            "config": self.config,
-            "plant_params": dict(self.plant_params),
-            "value_function": dict(self.value_function),
-            "initial_states": np.asarray(self.initial_states).tolist(),
-            "heldout_initial_states": np.asarray(self.heldout_initial_states).tolist(),
-            "baseline": self.baseline.to_dict(),
-            "proxies": [p.to_dict() for p in self.proxies],
-            "best": self.best,
-            "median": self.median(),
-            "paper": self.paper,
-            "timings": dict(self.timings),
-            "resumed_proxies": self.resumed_proxies,
-        }
-        if self.ceiling is not None:
-            out["ceiling"] = self.ceiling.to_dict()
-        if self.version >= 2:
-            out["ablations"] = {name: a.to_dict() for name, a in self.ablations.items()}
-            out["selection"] = self.selection
-        if self.environment is not None:
-            out["environment"] = dict(self.environment)
-        if self.plant_fingerprint is not None:
-            out["plant_fingerprint"] = self.plant_fingerprint
-        if self.manifest is not None:
-            out["manifest"] = dict(self.manifest)
-        return out
+        return results_document(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> "ExperimentResults":
         """The results of a ``results.json`` document (any of :data:`SUPPORTED_VERSIONS`), every field
         checked first: a one-line ``ValueError`` naming the first field that is missing or of the wrong
         type (the one schema check; :func:`validate_results` is this check alone)."""
-        if not isinstance(data, dict):
-            raise ValueError(f"results.json must be a JSON object, got {type(data).__name__}")
-        if _need(data, "format", str, "") != RESULTS_FORMAT:
-            raise ValueError(f"results.json: format must be {RESULTS_FORMAT!r}")
-        version = _need(data, "version", int, "")
-        if version not in SUPPORTED_VERSIONS:
-            raise ValueError(f"results.json: unsupported version {version!r} (this version reads {SUPPORTED_VERSIONS})")
-        benchmark = _need(data, "benchmark", str, "")
-        names = _need(data, "state_names", list, "")
-        check_names(names, "results.json: state_names")
-        action_names = data.get("action_names", [])
-        check_names(action_names, "results.json: action_names")
-        n = _need(data, "n_sims", int, "")
-        states = _need(data, "initial_states", list, "")
-        if len(states) != n or any(not isinstance(s, list) or len(s) != len(names) for s in states):
-            raise ValueError(f"results.json: initial_states must be {n} rows of {len(names)} numbers")
-        baseline = SplitSummary.from_dict(_need(data, "baseline", dict, ""), "baseline.", n)
+        version, benchmark, names, action_names, n, states = read_header(data)
+        baseline = SplitSummary.from_dict(need(data, "baseline", dict, ""), "baseline.", n)
         methods = METHODS if version >= 2 else VERSION_1_METHODS
         auto = (data.get("config") or {}).get("rate_penalty") == "auto"
-        listed = _need(data, "proxies", list, "")
+        listed = need(data, "proxies", list, "")
         if not listed:
             raise ValueError("results.json: proxies is empty")
         proxies = tuple(ProxyRecord.from_dict(p, f"proxies[{k}].", methods=methods, runs=n, auto=auto)
                         for k, p in enumerate(listed))
-        best = _need(data, "best", int, "")
+        best = need(data, "best", int, "")
         if not 0 <= best < len(proxies):
             raise ValueError(f"results.json: best = {best} is not an index into proxies ({len(proxies)})")
-        timings = _need(data, "timings", dict, "")
-        ablations, selection = {}, None
+        timings = need(data, "timings", dict, "")
+        ablations = {}
         if version >= 2:
             ablations = {k: AblationRecord.from_dict(a, f"ablations.{k}.", methods=methods, runs=n, auto=auto,
                                                      state_names=names)
-                         for k, a in _need(data, "ablations", dict, "").items()}
-            if data.get("selection") is not None:
-                selection = _need(data, "selection", dict, "")
-                _need(selection, "rule", str, "selection.")
-        if data.get("paper") is not None:
-            _need(data, "paper", dict, "")
-        environment = None
-        if "environment" in data:  # optional: what computed the run
-            environment = _need(data, "environment", dict, "")
-            bad = [k for k, v in environment.items() if not isinstance(k, str) or not isinstance(v, str)]
-            if bad:
-                raise ValueError(f"results.json: environment must map names to strings; not {bad[0]!r}")
-        fingerprint = _digest(data["plant_fingerprint"], "plant_fingerprint") if "plant_fingerprint" in data else None
-        manifest = None
-        if "manifest" in data:  # optional: every other file's SHA-256 (issue #26)
-            manifest = _need(data, "manifest", dict, "")
-            for name, digest in manifest.items():
-                _manifest_name(name)
-                _digest(digest, f"manifest[{name!r}]")
+                         for k, a in need(data, "ablations", dict, "").items()}
+        selection, environment, fingerprint, manifest = read_metadata(data, version)
         # optional: the optimal-control ceiling of `--ceiling`
-        ceiling = CeilingSummary.from_dict(_need(data, "ceiling", dict, "")) if "ceiling" in data else None
+        ceiling = CeilingSummary.from_dict(need(data, "ceiling", dict, "")) if "ceiling" in data else None
         return cls(
             benchmark=benchmark,
             state_names=tuple(names),
@@ -582,57 +479,6 @@ def load_results(path) -> ExperimentResults:
     except ValueError as exc:
         raise ValueError(f"cannot read results file {str(path)!r}: {exc}") from exc
     return ExperimentResults.from_dict(data)
-
-
-# ----------------------------------------------------------------------------- the checks of from_dict
-_SUMMARY_FIELDS = {"average_return": numbers.Real, "average_pr": numbers.Real}
-
-
-def _need(obj, key, kind, where):
-    """``obj[key]``, which must be of ``kind`` (numbers.Real: a number or a non-finite string)."""
-    if not isinstance(obj, dict) or key not in obj:
-        raise ValueError(f"results.json: missing field {where}{key}")
-    value = obj[key]
-    if kind is numbers.Real:
-        ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)) or (isinstance(value, str) and value in _json.NONFINITE)
-    else:
-        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
-    if not ok:
-        raise ValueError(f"results.json: {where}{key} must be {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
-    return value
-
-
-_HEX64 = re.compile(r"^[0-9a-f]{64}$")
-#: a manifest entry: a path relative to the run directory, downwards only (no "..", no absolute path)
-_MANIFEST_NAME = re.compile(r"^(?!/)(?:[\w.-]+/)*[\w.-]+$")
-
-
-def _digest(value, where: str) -> str:
-    if not isinstance(value, str) or not _HEX64.match(value):
-        raise ValueError(f"results.json: {where} must be a SHA-256 hex digest")
-    return value
-
-
-def _manifest_name(name) -> str:
-    if (not isinstance(name, str) or not _MANIFEST_NAME.match(name) or {".", ".."} & set(name.split("/"))
-            or len(name) > 200):
-        raise ValueError(f"results.json: manifest entry {str(name)[:80]!r} is not a file of the run directory")
-    return name
-
-
-#: most bytes a file of a run may hold for :func:`file_sha256` (it reads the file whole: a V̂ of
-#: :data:`~casadi_sngp.value.value_function.MAX_GRID_POINTS` points holds about 400 MB)
-MAX_RUN_FILE_BYTES = 2**30
-
-
-def file_sha256(path) -> str:
-    """SHA-256 (hex) of the regular file ``path`` (at most :data:`MAX_RUN_FILE_BYTES`; a device, a FIFO or
-    a larger file is a one-line :class:`~casadi_sngp._io.FileError`)."""
-    import hashlib
-
-    from .._io import read_bounded
-
-    return hashlib.sha256(read_bounded(path, MAX_RUN_FILE_BYTES, what="run file")).hexdigest()
 
 
 class RunMismatchError(ValueError):
@@ -685,26 +531,3 @@ def validate_results(data: dict) -> dict:
     """
     ExperimentResults.from_dict(data)
     return data
-
-
-def run_environment() -> dict[str, str]:
-    """The versions of Python and of the packages that compute a run, the machine and NumPy's BLAS: a seeded
-    run gives the same bits for the same versions on any machine (the search's sums avoid BLAS,
-    :mod:`casadi_sngp.sngp.reductions`), but not across versions of them."""
-    import platform
-
-    import casadi
-    import scipy
-    import sympy
-
-    from .. import __version__
-
-    env = {"casadi_sngp": __version__, "python": platform.python_version(), "numpy": np.__version__,
-           "scipy": scipy.__version__, "casadi": casadi.__version__, "sympy": sympy.__version__,
-           "machine": platform.machine(), "system": platform.system()}
-    try:
-        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
-        env["blas"] = f"{blas.get('name', '?')} {blas.get('version', '?')}"
-    except (KeyError, TypeError, ValueError):  # a NumPy without the dict form of its build configuration
-        pass
-    return env
