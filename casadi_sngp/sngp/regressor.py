@@ -19,16 +19,18 @@ from __future__ import annotations
 import functools
 import inspect
 import sys
-import warnings
 from typing import Callable, Sequence
 
 import numpy as np
 
 from .._checks import check_finite, check_kwargs, check_positive_int
+from ._estimator import check_X, check_y, feature_names, hint_unknown_keywords, same
+# _scaled: imported from here by studies/value_regression
+from ._scaling import linearly_scaled, scaled as _scaled  # noqa: F401
 from .config import SNGPConfig
 from .constants import ConstantTuning, optimize_constants, tune_constants, tuning_seed
 from .engine import SNGP, SNGPResult
-from .expression import Expression, ExprNode
+from .expression import Expression
 from .fitness import MSEFitness
 from .primitives import HEAD_FUNCTIONS, TAIL_FUNCTIONS
 
@@ -42,30 +44,6 @@ class NotFittedError(ValueError, AttributeError):
     """
 
 
-def _hint_unknown_keywords(init):
-    """Wrap ``init`` so that a misspelt keyword gets a "did you mean" hint instead of Python's bare
-    ``TypeError``. The signature stays ``init``'s: ``functools.wraps`` sets ``__wrapped__``, which
-    ``inspect.signature``, ``help()`` and scikit-learn's ``get_params`` follow."""
-    names = tuple(inspect.signature(init).parameters)[1:]
-
-    @functools.wraps(init)
-    def checked(self, *args, **params):
-        check_kwargs(params, names, type(self).__name__)  # UnknownKeywordError: a ValueError and a TypeError
-        init(self, *args, **params)
-
-    return checked
-
-
-def _same(value, default) -> bool:
-    """``value`` is ``default`` (for the repr; a parameter may be anything, e.g. an array, until fit)."""
-    if value is default:
-        return True
-    try:
-        return type(value) is type(default) and bool(value == default)
-    except (TypeError, ValueError):
-        return False
-
-
 @functools.lru_cache(maxsize=None)
 def _not_fitted_subclass(sklearn_error: type) -> type:
     return type("NotFittedError", (NotFittedError, sklearn_error), {"__module__": __name__})
@@ -76,13 +54,6 @@ def _not_fitted_error() -> type[NotFittedError]:
     ``check_is_fitted`` users and estimator checks catch that one); scikit-learn is never imported for it."""
     sklearn_error = getattr(sys.modules.get("sklearn.exceptions"), "NotFittedError", None)
     return NotFittedError if sklearn_error is None else _not_fitted_subclass(sklearn_error)
-
-
-def _column_vector_warning() -> type[Warning]:
-    """scikit-learn's ``DataConversionWarning`` when scikit-learn is loaded (so its users' warning
-    filters catch it), else ``UserWarning``: scikit-learn is never imported for it."""
-    sklearn_exceptions = sys.modules.get("sklearn.exceptions")
-    return getattr(sklearn_exceptions, "DataConversionWarning", UserWarning)
 
 
 class SNGPRegressor:
@@ -178,7 +149,7 @@ class SNGPRegressor:
     'x_{0}^{2} + x_{1}'
     """
 
-    @_hint_unknown_keywords
+    @hint_unknown_keywords
     def __init__(
         self,
         *,
@@ -277,60 +248,10 @@ class SNGPRegressor:
 
     def __repr__(self) -> str:
         defaults = self._param_defaults()
-        changed = {k: v for k, v in self.get_params().items() if not _same(v, defaults[k])}
+        changed = {k: v for k, v in self.get_params().items() if not same(v, defaults[k])}
         return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in changed.items())})"
 
     # ------------------------------------------------------------------------------------------------
-    def _check_X(self, X, n_features: int | None = None) -> np.ndarray:
-        if hasattr(X, "tocsr") or hasattr(X, "todense"):  # scipy.sparse without importing it
-            raise TypeError(f"{type(self).__name__} does not support sparse input: pass X.toarray()")
-        X = np.asarray(X)
-        if np.iscomplexobj(X):
-            raise ValueError("Complex data not supported: X must be real")
-        X = X.astype(float, copy=False)
-        if X.ndim != 2:
-            raise ValueError(
-                f"X must be a 2-D array (n_samples, n_features); got shape {X.shape}"
-                + (". Reshape your data with X.reshape(-1, 1) for a single feature or X.reshape(1, -1) for "
-                   "a single sample" if X.ndim == 1 else "")
-            )
-        # scikit-learn's wording, which its estimator checks look for
-        for axis, what in ((0, "sample"), (1, "feature")):
-            if X.shape[axis] < 1:
-                raise ValueError(f"Found array with 0 {what}(s) (shape={X.shape}) while a minimum of 1 is required.")
-        if n_features is not None and X.shape[1] != n_features:
-            raise ValueError(
-                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting {n_features} features as input"
-            )
-        check_finite(X, "X")
-        return X
-
-    def _check_y(self, y, n_samples: int) -> np.ndarray:
-        if y is None:
-            raise ValueError(f"{type(self).__name__} requires y to be passed, but the target y is None")
-        y = np.asarray(y)
-        if np.iscomplexobj(y):
-            raise ValueError("Complex data not supported: y must be real")
-        y = y.astype(float, copy=False)
-        if y.ndim == 2 and y.shape[1] == 1:
-            warnings.warn("A column-vector y was passed when a 1d array was expected: y is used as y.ravel()",
-                          _column_vector_warning(), stacklevel=3)
-            y = y[:, 0]
-        if y.ndim != 1:
-            raise ValueError(f"y must be 1-D (n_samples,); got shape {y.shape}")
-        if y.shape[0] != n_samples:
-            raise ValueError(f"X and y have different numbers of samples: {n_samples} vs {y.shape[0]}")
-        check_finite(y, "y")
-        return y
-
-    @staticmethod
-    def _feature_names(X) -> np.ndarray | None:
-        columns = getattr(X, "columns", None)
-        if columns is None:
-            return None
-        names = np.asarray(columns, dtype=object)
-        return names if names.size and all(isinstance(n, str) for n in names) else None
-
     def sngp_config(self) -> SNGPConfig:
         """The engine settings of these parameters.
 
@@ -396,9 +317,9 @@ class SNGPRegressor:
         ValueError
             For bad data or a bad parameter (named).
         """
-        feature_names = self._feature_names(X)
-        X = self._check_X(X)
-        y = self._check_y(y, X.shape[0])
+        names = feature_names(X)
+        X = check_X(X, type(self).__name__)
+        y = check_y(y, X.shape[0], type(self).__name__)
         if not isinstance(self.linear_scaling, (bool, np.bool_)):
             raise ValueError(f"linear_scaling must be True or False; got {self.linear_scaling!r}")
         config = self.sngp_config()
@@ -420,8 +341,8 @@ class SNGPRegressor:
         self.result_: SNGPResult = result
         self.history_ = result.history
         self.n_features_in_ = X.shape[1]
-        if feature_names is not None:
-            self.feature_names_in_ = feature_names
+        if names is not None:
+            self.feature_names_in_ = names
         elif hasattr(self, "feature_names_in_"):
             del self.feature_names_in_  # a refit on unnamed columns forgets the names
         return self
@@ -477,7 +398,7 @@ class SNGPRegressor:
             ``expression_`` evaluated row by row.
         """
         expression = self._check_fitted()
-        X = self._check_X(X, self.n_features_in_)
+        X = check_X(X, type(self).__name__, self.n_features_in_)
         return expression.evaluate(X)
 
     def score(self, X, y) -> float:
@@ -592,42 +513,3 @@ class SNGPRegressor:
 
         return to_c(self._check_fitted(), name=name, fold_constants=fold_constants)
 
-
-def linearly_scaled(shape: Expression, outputs: np.ndarray, fitness: MSEFitness) -> tuple[Expression, float, float]:
-    """The linearly scaled model ``a + b·shape``.
-
-    Parameters
-    ----------
-    shape : Expression
-        The evolved shape P.
-    outputs : numpy.ndarray of shape (n_samples,)
-        P's values on the training inputs.
-    fitness : MSEFitness
-        The fitness whose closed-form least-squares ``a, b`` are used.
-
-    Returns
-    -------
-    tuple of (Expression, float, float)
-        ``a + b·shape`` (no extra nodes for ``a = 0, b = 1``), ``a`` and ``b``.
-    """
-    a, b = fitness.scaling(np.asarray(outputs)[None, :])
-    a, b = float(a[0]), float(b[0])
-    return _scaled(shape, a, b), a, b
-
-
-def _scaled(expr: Expression, a: float, b: float) -> Expression:
-    """``a + b·expr`` as an Expression (no extra nodes when a = 0 and b = 1)."""
-    if a == 0.0 and b == 1.0:
-        return expr
-    nodes = list(expr.nodes)
-    root = len(nodes) - 1
-    if b == 0.0:
-        return Expression((ExprNode("const", value=a),), expr.variables)
-    if b != 1.0:
-        nodes.append(ExprNode("const", value=b))
-        nodes.append(ExprNode("mul", (len(nodes) - 1, root)))
-        root = len(nodes) - 1
-    if a != 0.0:
-        nodes.append(ExprNode("const", value=a))
-        nodes.append(ExprNode("add", (root, len(nodes) - 1)))
-    return Expression(tuple(nodes), expr.variables)
