@@ -40,30 +40,13 @@ import numpy as np
 
 from .expression import Expression, ExprNode
 from .kernels import head_kernel, tail_kernel
+from ._staging import MEMO_SIZE, Staged, stage
 from .primitives import HEAD_LIMIT, PRIMITIVES
 
 __all__ = ["Population", "Change"]
 
 _CONSTANT = -1
 _VARIABLE = -2
-_MEMO_SIZE = 1_000_000
-_MISSING = object()
-
-
-@dataclass
-class _Staged:
-    """A smut evaluated into the staging buffer but not yet committed (see ``Population._stage``)."""
-
-    node: int
-    slot: int
-    old: int
-    new: int
-    dirty: list
-    fitness: np.ndarray
-    #: new constant value (float) or None (row node) of every dirty node
-    new_values: dict
-    #: dirty nodes computed as rows: staging rows [0, len(rows))
-    rows: list
 
 
 @dataclass
@@ -397,7 +380,7 @@ class Population:
             v = self._constant_value[j]
             if not math.isfinite(v):
                 self.fitness[j] = np.inf
-            elif len(memo) < _MEMO_SIZE:
+            elif len(memo) < MEMO_SIZE:
                 memo.setdefault(v, float(self.fitness[j]))
 
     def evaluate_from_scratch(self) -> tuple[np.ndarray, np.ndarray]:
@@ -413,104 +396,12 @@ class Population:
             self.evaluations = saved[3]
 
     # ---------------------------------------------------------------- variation
-    def _stage(self, node: int, slot: int, operand: int) -> _Staged:
-        """Change the operand and evaluate ``node`` and its dependents into the staging buffer.
+    def _stage(self, node: int, slot: int, operand: int) -> Staged:
+        """Change the operand and evaluate ``node`` and its dependents into the staging buffer
+        (:func:`._staging.stage`); :meth:`_commit` or :meth:`_discard` ends it."""
+        return stage(self, node, slot, operand)
 
-        The caches (``outputs``, ``fitness``, constant values) are untouched: :meth:`_commit` copies
-        the staged results in, :meth:`_discard` restores the operand. Cheap paths, none of which
-        changes a result: a constant-valued node (head, or tail node over constants only) is computed
-        as a scalar and, if its value did not change, does not propagate; constant values reach row
-        kernels as scalars (broadcast); the fitness of a constant node comes from the fitness's
-        ``constant_fitness`` hook, or is looked up by value when that constant has been seen before.
-        """
-        if not 0 <= slot < self._arity[node]:
-            raise ValueError(f"node {node} has no operand slot {slot}")
-        if not self.is_valid_operand(node, operand):
-            raise ValueError(f"node {operand} is not a valid operand of {self.region(node)} node {node}")
-        old = self._operand0[node] if slot == 0 else self._operand1[node]
-        self._set_operand(node, slot, old, operand)
-        out, staged = self.outputs, self._staging_rows
-        op_code, first, second = self._op_code, self._operand0, self._operand1
-        constant_value = self._constant_value
-        head_kernels, tail_kernels = self._head_kernels, self._tail_kernels
-        memo = self._constant_fitness_memo
-        constant_fitness_hook = self._constant_fitness_hook
-        tail_start, size = self.tail_start, self.size
-        missing = _MISSING
-        mark = bytearray(size)
-        staged_row: dict[int, int] = {}  # node -> its row in the staging buffer
-        new_values: dict[int, float | None] = {}
-        dirty: list[int] = []
-        constant_slots: list[int] = []  # positions in ``dirty`` of the nodes that came out constant
-        constant_results: list[float] = []
-        row_slots: list[int] = []  # positions in ``dirty`` of the nodes computed as rows
-        k = 0
-        with np.errstate(all="ignore"):
-            for j in range(node, size):
-                p, q = first[j], second[j]
-                if j != node and not (mark[p] or mark[q]):
-                    continue
-                a = new_values.get(p, missing)
-                if a is missing:
-                    a = constant_value[p]
-                b = new_values.get(q, missing)
-                if b is missing:
-                    b = constant_value[q]
-                if a is not None and b is not None:
-                    v = head_kernels[op_code[j]](a, b)
-                    if j < tail_start:
-                        v = HEAD_LIMIT if v > HEAD_LIMIT else (-HEAD_LIMIT if v < -HEAD_LIMIT else v)
-                    if v == constant_value[j] and j != node:
-                        continue  # unchanged constant: dependents need no re-evaluation
-                    new_values[j] = v
-                    constant_slots.append(len(dirty))
-                    constant_results.append(v)
-                else:
-                    if a is None:
-                        r = staged_row.get(p)
-                        a = out[p] if r is None else staged[r]
-                    if b is None:
-                        r = staged_row.get(q)
-                        b = out[q] if r is None else staged[r]
-                    tail_kernels[op_code[j]](staged[k], a, b)
-                    new_values[j] = None
-                    staged_row[j] = k
-                    row_slots.append(len(dirty))
-                    k += 1
-                mark[j] = 1
-                dirty.append(j)
-            n_rows = k
-            self.evaluations += len(dirty)
-            dirty_fitness = np.empty(len(dirty))
-            constant_fitness = None
-            # constants whose fitness is not memoised yet: (index in constant_results, staging row, value)
-            memo_misses: list[tuple[int, int, float]] = []
-            if constant_results:
-                if constant_fitness_hook is not None:
-                    constant_fitness = self._constant_fitness(np.array(constant_results))
-                else:
-                    constant_fitness = np.empty(len(constant_results))
-                    for t, v in enumerate(constant_results):
-                        fv = memo.get(v) if v - v == 0.0 else math.inf  # v - v != 0 for inf/nan
-                        if fv is None:
-                            staged[k].fill(v)
-                            memo_misses.append((t, k, v))
-                            k += 1
-                        else:
-                            constant_fitness[t] = fv
-            if k:
-                fit = self._fitness_of(staged[:k])
-                for t, r, v in memo_misses:
-                    constant_fitness[t] = fit[r]
-                    if len(memo) < _MEMO_SIZE:
-                        memo[v] = float(fit[r])
-                if n_rows:
-                    dirty_fitness[row_slots] = fit[:n_rows]
-            if constant_results:
-                dirty_fitness[constant_slots] = constant_fitness
-        return _Staged(node, slot, old, operand, dirty, dirty_fitness, new_values, [dirty[i] for i in row_slots])
-
-    def _commit(self, staged: _Staged, save: bool) -> Change | None:
+    def _commit(self, staged: Staged, save: bool) -> Change | None:
         dirty = staged.dirty
         out = self.outputs
         constant_value = self._constant_value
@@ -534,7 +425,7 @@ class Population:
         self.fitness[dirty] = staged.fitness
         return change
 
-    def _discard(self, staged: _Staged) -> None:
+    def _discard(self, staged: Staged) -> None:
         self._set_operand(staged.node, staged.slot, staged.new, staged.old)
 
     def smut(self, node: int, slot: int, operand: int) -> Change:
