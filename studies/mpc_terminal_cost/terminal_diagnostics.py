@@ -69,6 +69,8 @@ def along_directions(run, proxy, n: int = 4000, seed: int = 0) -> dict:
 
     gV, gP = grad(run.value_function), grad(proxy)
     ok = (np.abs(gV[:, 1]) > 1e-9) & (np.abs(gP[:, 1]) > 1e-12)
+    if not ok.any():
+        return {"states": 0, "why": f"dP/d{plant.state_names[1]} is zero everywhere"}
     out = {f"sign of dP/d{name} agrees": float(np.mean(np.sign(gP[ok, j]) == np.sign(gV[ok, j])))
            for j, name in enumerate(plant.state_names)}
     q = (gP[ok, 0] / gP[ok, 1]) / (gV[ok, 0] / gV[ok, 1])
