@@ -30,7 +30,6 @@ uses of a :class:`~casadi_sngp.value.ValueFunction` (``__call__``, ``check_plant
 from __future__ import annotations
 
 import io
-import itertools
 import math
 import os
 import time
@@ -41,94 +40,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .. import _json
 from .._checks import as_batch, check_choice, check_kwargs, check_number, check_positive_int
 from .._io import read_bounded, write_atomic
 from ..plants.plant import NonFiniteError, Plant
+from ._fitted_bases import BASES, DEFAULT_SIZES, embedded, embedded_width, feature_count, knn_weights, monomials, scaled
+from ._fitted_file import FITTED_FORMAT, FITTED_VERSION, MAX_FILE_BYTES, MAX_SAMPLES, checked_fields, read_npz
+from ._fitted_solvers import averager, chunked, least_squares
 from .fuzzy_v_iteration import ConvergenceWarning
 
 __all__ = ["FittedValueFunction", "fitted_value_iteration", "fitted_memory_bytes", "sample_states", "BASES",
            "DEFAULT_SIZES", "FITTED_FORMAT", "FITTED_VERSION", "MAX_SAMPLES"]
 
-#: the regressions of :func:`fitted_value_iteration` (module docstring)
-BASES = ("knn", "rff", "poly")
-#: each basis's default ``size``: neighbours (knn), features (rff), total degree (poly)
-DEFAULT_SIZES = {"knn": 8, "rff": 400, "poly": 4}
-#: the ``format`` entry of a fitted value function's file
-FITTED_FORMAT = "casadi_sngp.fitted_value_function"
-#: its version (:meth:`FittedValueFunction.load` reads this one only)
-FITTED_VERSION = 1
-#: most samples (and coefficients) a file may hold
-MAX_SAMPLES = 10_000_000
-_MAX_META_BYTES = 16 * 2**20
-#: a file larger than this is refused before it is parsed
-_MAX_FILE_BYTES = 2 * 2**30
-_ARRAYS = ("meta", "states", "theta", "residuals", "frequencies", "phases", "exponents")
-
-
-# ---------------------------------------------------------------------------------------------- bases
-def _scaled(X: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrap: np.ndarray) -> np.ndarray:
-    """States in [0, 1) per dimension: wrapped dimensions modulo their period, the others clipped."""
-    Z = (X - lower) / (upper - lower)
-    Z = np.where(wrap, np.mod(Z, 1.0), np.clip(Z, 0.0, 1.0))
-    # mod can round up to exactly 1.0; the k-d tree's periodic box wants [0, 1)
-    return np.where(wrap, np.minimum(Z, np.nextafter(1.0, 0.0)), Z)
-
-
-def _embedded(X: np.ndarray, lower, upper, wrap) -> np.ndarray:
-    """The smooth bases' input: non-wrapping states scaled to [-1, 1], angles as (cos, sin) of their phase."""
-    Z = _scaled(X, lower, upper, wrap)
-    cols = []
-    for j in range(Z.shape[1]):
-        if wrap[j]:
-            phase = 2 * np.pi * Z[:, j]
-            cols += [np.cos(phase), np.sin(phase)]
-        else:
-            cols.append(2 * Z[:, j] - 1)
-    return np.column_stack(cols)
-
-
-def _knn_weights(tree: cKDTree, Z: np.ndarray, k: int, n_centres: int) -> sp.csr_matrix:
-    """Modified Shepard weights of the k nearest centres, a CSR (n, n_centres) with rows summing to 1."""
-    k = min(k, n_centres - 1) if n_centres > 1 else 1
-    d, idx = tree.query(Z, k=k + 1)
-    d = d.reshape(len(Z), k + 1)
-    idx = idx.reshape(len(Z), k + 1)
-    R = d[:, -1:]
-    near = d[:, :k]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w = (np.maximum(R - near, 0.0) / (R * near)) ** 2
-    # on a centre: that centre alone (the weight's limit); all k at distance R (ties): equal weights
-    exact = near[:, 0] <= 1e-12
-    w[exact] = 0.0
-    w[exact, 0] = 1.0
-    total = w.sum(axis=1)
-    flat = ~exact & ~(total > 0) | ~np.isfinite(total)
-    w[flat] = 1.0
-    w /= w.sum(axis=1, keepdims=True)
-    rows = np.repeat(np.arange(len(Z)), k)
-    out = sp.csr_matrix((w.ravel(), (rows, idx[:, :k].ravel())), shape=(len(Z), n_centres))
-    out.sum_duplicates()
-    return out
-
-
-def _monomials(width: int, degree: int) -> np.ndarray:
-    """Exponents of every monomial of ``width`` variables up to total ``degree``, (K, width), constant first."""
-    rows = [e for d in range(degree + 1) for e in itertools.product(range(d + 1), repeat=width) if sum(e) == d]
-    return np.asarray(rows, dtype=np.int64).reshape(-1, width)
-
-
-def _embedded_width(wrap) -> int:
-    return int(sum(2 if w else 1 for w in wrap))
-
-
-def _feature_count(basis: str, size: int, width: int) -> int:
-    if basis == "rff":
-        return size + 1
-    return math.comb(width + size, size)
 
 
 # ------------------------------------------------------------------------------------- value function
@@ -222,10 +147,10 @@ class FittedValueFunction:
         """
         if self.basis == "knn":
             if self._tree is None:
-                self._tree = cKDTree(_scaled(self.states, self.lower, self.upper, self._wrap),
+                self._tree = cKDTree(scaled(self.states, self.lower, self.upper, self._wrap),
                                      boxsize=np.where(self._wrap, 1.0, 0.0))
-            return _knn_weights(self._tree, _scaled(X, self.lower, self.upper, self._wrap), self.size, self.n_samples)
-        E = _embedded(X, self.lower, self.upper, self._wrap)
+            return knn_weights(self._tree, scaled(X, self.lower, self.upper, self._wrap), self.size, self.n_samples)
+        E = embedded(X, self.lower, self.upper, self._wrap)
         if self.basis == "rff":
             scale = math.sqrt(2.0 / self.phases.shape[0])
             return np.hstack([np.ones((E.shape[0], 1)), scale * np.cos(E @ self.frequencies + self.phases)])
@@ -245,7 +170,7 @@ class FittedValueFunction:
         """
         X = as_batch(X, self.n_dims, "X")
         # in chunks: a dense feature matrix of a large batch would otherwise be (n, K) at once
-        return _chunked(self, X, lambda F: F @ self.theta)
+        return chunked(self, X, lambda F: F @ self.theta)
 
     def evaluate(self, X) -> np.ndarray:
         """V̂ at a batch of states (the same as calling it).
@@ -379,12 +304,12 @@ class FittedValueFunction:
             One line naming the file and the bad field.
         """
         try:
-            raw = read_bounded(path, _MAX_FILE_BYTES, what="fitted value-function file")
+            raw = read_bounded(path, MAX_FILE_BYTES, what="fitted value-function file")
         except ValueError as exc:
             raise ValueError(str(exc)) from None
         try:
-            arrays, meta = _read_npz(raw)
-            vf = _from_parts(arrays, meta)
+            arrays, meta = read_npz(raw)
+            vf = FittedValueFunction(**checked_fields(arrays, meta))
         except KeyError as exc:
             raise ValueError(f"{path}: not a fitted value-function file (missing field {exc})") from None
         except (ValueError, TypeError, OSError, zipfile.BadZipFile, EOFError) as exc:
@@ -399,109 +324,6 @@ class FittedValueFunction:
     def __repr__(self) -> str:
         return (f"FittedValueFunction({self.plant_name!r}, basis={self.basis!r}, size={self.size}, "
                 f"samples={self.n_samples}, gamma={self.gamma}, iterations={self.iterations}, converged={self.converged})")
-
-
-def _chunked(vf: FittedValueFunction, X: np.ndarray, use) -> np.ndarray:
-    """``use(features(chunk))`` stacked over chunks of X: a dense feature matrix of a large batch (and the
-    poly basis's (n, K, width) powers) would otherwise be built at once."""
-    per_row = vf.size if vf.basis == "knn" else vf.theta.shape[0] or _feature_count(vf.basis, vf.size, len(vf.lower) + sum(vf.wrap))
-    step = max(1, 2**22 // (max(1, per_row) * (1 if vf.basis != "poly" else _embedded_width(vf.wrap))))
-    parts = [use(vf.features(X[start:start + step])) for start in range(0, X.shape[0], step)]
-    if not parts:
-        return use(vf.features(X))
-    return np.concatenate(parts) if parts[0].ndim == 1 else np.vstack(parts)
-
-
-def _read_npz(raw: bytes) -> tuple[dict, dict]:
-    with zipfile.ZipFile(io.BytesIO(raw)) as zf:
-        names = sorted(n[:-4] for n in zf.namelist() if n.endswith(".npy"))
-        if names != sorted(_ARRAYS) or len(zf.namelist()) != len(_ARRAYS):
-            raise ValueError(f"arrays {names}, expected {', '.join(sorted(_ARRAYS))}")
-        # the sizes the archive declares bound what is decompressed (zipfile stops at the declared size)
-        declared = sum(info.file_size for info in zf.infolist())
-        if declared > 8 * (4 * MAX_SAMPLES * 8 + _MAX_META_BYTES):
-            raise ValueError(f"its arrays hold {declared} bytes, more than a fitted value function may")
-    with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-        arrays = {name: np.asarray(data[name]) for name in _ARRAYS}
-    text = arrays.pop("meta")
-    if text.dtype.kind != "U" or text.shape != ():
-        raise ValueError("'meta' must be one JSON string")
-    meta = _json.loads(str(text), where="meta", max_bytes=_MAX_META_BYTES)
-    if not isinstance(meta, dict):
-        raise ValueError("'meta' must be a JSON object")
-    if meta.get("format") != FITTED_FORMAT:
-        raise ValueError(f"format is {meta.get('format')!r}, expected {FITTED_FORMAT!r}")
-    if meta.get("version") != FITTED_VERSION:
-        raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FITTED_VERSION})")
-    return arrays, meta
-
-
-def _finite(a: np.ndarray, name: str, shape: tuple) -> np.ndarray:
-    if a.dtype.kind not in "fiu" or a.shape != shape:
-        raise ValueError(f"{name} must be numbers of shape {shape}; got {a.dtype} {a.shape}")
-    a = a.astype(float)
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name} holds NaN or inf")
-    return a
-
-
-def _from_parts(arrays: dict, meta: dict) -> FittedValueFunction:
-    basis = meta["basis"]
-    if basis not in BASES:
-        raise ValueError(f"basis must be one of {BASES}; got {basis!r}")
-    size = meta["size"]
-    if type(size) is not int or not 1 <= size <= MAX_SAMPLES:
-        raise ValueError(f"size must be an integer >= 1; got {size!r}")
-    wrap = meta["wrap"]
-    if not isinstance(wrap, list) or not wrap or not all(isinstance(w, bool) for w in wrap):
-        raise ValueError("wrap must be a non-empty list of true/false")
-    n = len(wrap)
-    lower = _finite(np.asarray(meta["lower"]), "lower", (n,))
-    upper = _finite(np.asarray(meta["upper"]), "upper", (n,))
-    if not np.all(lower < upper):
-        raise ValueError("lower must be below upper in every dimension")
-    states = arrays["states"]
-    if states.ndim != 2 or not 2 <= states.shape[0] <= MAX_SAMPLES:
-        raise ValueError(f"states must be (N, {n}) with 2 <= N <= {MAX_SAMPLES}; got {states.shape}")
-    states = _finite(states, "states", (states.shape[0], n))
-    width = _embedded_width(wrap)
-    if basis == "knn":
-        K = states.shape[0]
-        freq, phases, exps = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0), dtype=np.int64)
-        for name in ("frequencies", "phases", "exponents"):
-            if arrays[name].size:
-                raise ValueError(f"a knn value function has no {name}")
-    elif basis == "rff":
-        K = size + 1
-        freq = _finite(arrays["frequencies"], "frequencies", (width, size))
-        phases = _finite(arrays["phases"], "phases", (size,))
-        exps = np.zeros((0, 0), dtype=np.int64)
-    else:
-        exps_raw = arrays["exponents"]
-        expected = _monomials(width, size)
-        if exps_raw.dtype.kind not in "iu" or not np.array_equal(exps_raw, expected):
-            raise ValueError(f"exponents must be the {expected.shape[0]} monomials of degree <= {size}")
-        K, freq, phases, exps = expected.shape[0], np.zeros((0, 0)), np.zeros(0), expected
-    theta = _finite(arrays["theta"], "theta", (K,))
-    residuals = arrays["residuals"]
-    if residuals.dtype.kind not in "fiu" or residuals.ndim != 1 or np.isnan(residuals.astype(float)).any():
-        raise ValueError("residuals must be a 1-D array of numbers (no NaN)")
-    gamma = _json.number(meta["gamma"], "gamma", finite=True)
-    epsilon = _json.number(meta["epsilon"], "epsilon", finite=True)
-    if not 0 < gamma < 1 or not epsilon > 0:
-        raise ValueError(f"gamma must be in (0, 1) and epsilon > 0; got {gamma!r}, {epsilon!r}")
-    for name in ("iterations", "seed"):
-        if type(meta[name]) is not int or meta[name] < 0:
-            raise ValueError(f"{name} must be an integer >= 0; got {meta[name]!r}")
-    if not isinstance(meta["converged"], bool) or not isinstance(meta["plant"], str):
-        raise ValueError("converged must be true/false and plant a string")
-    if not isinstance(meta.get("metadata", {}), dict):
-        raise ValueError("metadata must be an object")
-    return FittedValueFunction(basis=basis, size=size, states=states, theta=theta, lower=lower, upper=upper,
-                               wrap=tuple(wrap), plant_name=meta["plant"], gamma=gamma, epsilon=epsilon,
-                               iterations=meta["iterations"], converged=meta["converged"],
-                               residuals=residuals.astype(float), seed=meta["seed"], frequencies=freq, phases=phases,
-                               exponents=exps, metadata=dict(meta.get("metadata", {})))
 
 
 # ------------------------------------------------------------------------------------------- solver
@@ -556,7 +378,7 @@ def fitted_memory_bytes(n_states: int, n_actions: int, samples: int, basis: str 
     if basis == "knn":
         # per action a CSR of k weights per row, and the query's distances/indices/temporaries (~5 x)
         return base + rows * size * 12 + 5 * samples * (size + 1) * 16
-    K = _feature_count(basis, size, n_states + n_wrapped)
+    K = feature_count(basis, size, n_states + n_wrapped)
     # φ(f(x, u)) of every row, φ(x) and the least-squares operator, with one temporary of φ(f)
     return base + 2 * rows * K * 8 + 3 * samples * K * 8
 
@@ -691,18 +513,18 @@ def fitted_value_iteration(
                              epsilon=epsilon, iterations=0, converged=False, residuals=np.zeros(0), seed=seed)
     if basis == "rff":
         rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))  # a stream apart from the samples'
-        vf.frequencies = rng.normal(0.0, 1.0 / length_scale, size=(_embedded_width(wrap), size))
+        vf.frequencies = rng.normal(0.0, 1.0 / length_scale, size=(embedded_width(wrap), size))
         vf.phases = rng.uniform(0.0, 2 * np.pi, size=size)
     elif basis == "poly":
-        vf.exponents = _monomials(_embedded_width(wrap), size)
+        vf.exponents = monomials(embedded_width(wrap), size)
     seconds_transitions = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     if basis == "knn":
         phis = [vf.features(Xn[:, j, :]) for j in range(M)]
-        theta, residuals, ok = _averager(R, phis, gamma, epsilon, max_iter)
+        theta, residuals, ok = averager(R, phis, gamma, epsilon, max_iter)
     else:
-        theta, residuals, ok = _least_squares(vf, X, Xn, R, gamma, epsilon, max_iter, ridge)
+        theta, residuals, ok = least_squares(vf, X, Xn, R, gamma, epsilon, max_iter, ridge)
     seconds_features = time.perf_counter() - t0
     vf.theta, vf.residuals, vf.converged, vf.iterations = theta, np.asarray(residuals), ok, len(residuals)
     vf.metadata = {"params": dict(plant.params), "actions": plant.actions.tolist(), "ridge": ridge,
@@ -723,45 +545,3 @@ def _largest_fitting(n_states, M, basis, size, n_wrapped, limit) -> int:
         else:
             hi = mid - 1
     return lo
-
-
-def _averager(R: np.ndarray, phis: list, gamma: float, epsilon: float, max_iter: int):
-    """θ ← max_u [r + γ W_u θ], W_u row-stochastic: a γ-contraction, as the grid's sweeps."""
-    theta = np.zeros(R.shape[0])
-    residuals = []
-    for _ in range(max_iter):
-        new = (R + gamma * np.column_stack([W @ theta for W in phis])).max(axis=1)
-        res = float(np.max(np.abs(new - theta)))
-        theta = new
-        residuals.append(res)
-        if res <= epsilon:
-            return theta, residuals, True
-    return theta, residuals, False
-
-
-def _least_squares(vf: FittedValueFunction, X, Xn, R, gamma, epsilon, max_iter, ridge):
-    """w ← argmin ‖φ(X) w − y‖² + λ‖w‖², y = max_u [r + γ φ(f) w]; values at the samples compared."""
-    n, M = R.shape
-    Phi = vf.features(X)
-    Phi_next = _chunked(vf, Xn.reshape(n * M, -1), lambda F: F)
-    gram = Phi.T @ Phi
-    lam = ridge * float(np.trace(gram)) / gram.shape[0]
-    # the least-squares operator once: every update is then two matrix products
-    solve = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), Phi.T)
-    w = np.zeros(Phi.shape[1])
-    values = np.zeros(n)
-    # beyond this the fit has left every value the rewards allow: diverging, not converging slowly
-    bound = 1e3 * (float(np.max(np.abs(R))) + 1.0) / (1.0 - gamma)
-    residuals = []
-    for _ in range(max_iter):
-        y = (R + gamma * (Phi_next @ w).reshape(n, M)).max(axis=1)
-        w = solve @ y
-        new = Phi @ w
-        res = float(np.max(np.abs(new - values)))
-        values = new
-        residuals.append(res)
-        if not np.isfinite(res) or np.max(np.abs(values)) > bound:
-            return w if np.isfinite(w).all() else np.zeros_like(w), residuals, False
-        if res <= epsilon:
-            return w, residuals, True
-    return w, residuals, False
