@@ -449,6 +449,8 @@ def _mpc(args) -> int:
     except _PlantNotBuiltIn as exc:
         raise ValueError(f"the run is of plant {exc.plant_name!r}, which is not built in: give --plant "
                          "MODULE:FACTORY") from None
+    # built here even with --jobs: its checks (horizon, a non-finite terminal) fail before any worker starts,
+    # and --codegen generates this one
     policy = run_mpc_policy(run, args.horizon, args.terminal, solver=solver)
     label = f"MPC {args.terminal} N={args.horizon}"
     if args.jobs > 1:
