@@ -455,7 +455,7 @@ def _mpc(args) -> int:
     label = f"MPC {args.terminal} N={args.horizon}"
     if args.jobs > 1:
         mpc_rows = evaluate_mpc_jobs(run_dir, args.horizon, args.terminal, label, args.states, jobs=args.jobs,
-                                     plant=args.plant, solver=solver)
+                                     plant_spec=args.plant, solver=solver)
     else:
         mpc_rows = evaluate_mpc(run, policy, label, args.states)
     rows = run_rows(run, args.states) + mpc_rows

@@ -103,30 +103,29 @@ def evaluate_mpc(run, policy: MPCPolicy, label: str, states: int | None = None) 
     return rows
 
 
-def _load_run(run_dir: str, plant: str | None):
+def _load_run(run_dir: str, plant_spec: str | None):
     from .run import Run
 
-    if plant is None:
+    if plant_spec is None:
         return Run.load(run_dir)
     from ..cli import load_plant
 
-    return Run.load(run_dir, plant=load_plant(plant))
+    return Run.load(run_dir, plant=load_plant(plant_spec))
 
 
-def _evaluate_chunk(run_dir: str, plant: str | None, horizon: int, terminal: str, options: dict, which: str,
+def _evaluate_chunk(run_dir: str, plant_spec: str | None, horizon: int, terminal: str, options: dict, which: str,
                     index: list[int]):
     """One worker's rows of :func:`evaluate_mpc_jobs`: (returns, input TV, solve times, failures)."""
-    run = _load_run(run_dir, plant)
+    run = _load_run(run_dir, plant_spec)
     policy = run_mpc_policy(run, horizon, terminal, **options)
-    X = run.evaluation_states if which == "evaluation" else run.heldout_states
-    traj = simulate(run.plant, policy, X[index])
+    traj = simulate(run.plant, policy, _initial_states(run, which, None)[index])
     return traj.returns, traj.input_total_variation, list(policy.solve_times), policy.failures
 
 
 def evaluate_mpc_jobs(run_dir, horizon: int, terminal: str, label: str, states: int | None = None, *,
-                      jobs: int = 2, plant: str | None = None, **options) -> list[MPCRow]:
+                      jobs: int = 2, plant_spec: str | None = None, **options) -> list[MPCRow]:
     """:func:`evaluate_mpc` of ``run_mpc_policy(Run.load(run_dir), horizon, terminal, **options)`` with the
-    initial states split over ``jobs`` processes (each loads the run and builds its own MPC; ``plant``, a
+    initial states split over ``jobs`` processes (each loads the run and builds its own MPC; ``plant_spec``, a
     ``MODULE:FACTORY`` spec as the CLI's ``--plant``, for a run of a plant that is not built in).
 
     Every row of the MPC is solved on its own and warm-started from its own previous solution, so the
@@ -141,12 +140,12 @@ def evaluate_mpc_jobs(run_dir, horizon: int, terminal: str, label: str, states: 
     jobs = check_positive_int(jobs, "jobs")
     run_dir = str(run_dir)
     tasks = []
-    run = _load_run(run_dir, plant)
+    run = _load_run(run_dir, plant_spec)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for which in SETS:
             n = len(_initial_states(run, which, states))
             chunks = [c.tolist() for c in np.array_split(np.arange(n), min(jobs, n))]
-            tasks.append((which, [pool.submit(_evaluate_chunk, run_dir, plant, horizon, terminal, options, which, c)
+            tasks.append((which, [pool.submit(_evaluate_chunk, run_dir, plant_spec, horizon, terminal, options, which, c)
                                   for c in chunks]))
         rows = []
         for which, futures in tasks:
