@@ -2,21 +2,21 @@
 
 Run:  python -m bench.mpc [--plants pendulum,magman,gym-pendulum] [--horizons 1,2,5,10,20,50]
                           [--terminals proxy,value,zero,quadratic] [--states K] [--c-horizons 5,10]
-                          [--jobs J] [--value-solver ipopt]
+                          [--jobs J] [--solver ipopt|sqpmethod]
       python -m bench.mpc --smoke    # tiny budget (tests/test_bench.py)
 
 For each plant the shipped run ``models/<plant>`` gives the initial states (its first ``--states`` of the
 evaluation and of the held-out set), the best proxy, V̂ and the stored Baseline, RawGrid, HybridGrid and
-optimal-control ceiling (per-state figures of ``results.json``, the same states). Every MPC (sqpmethod with
-qrqp through CasADi, in Python) is simulated over the plant's evaluation horizon with its own reward.
+optimal-control ceiling (per-state figures of ``results.json``, the same states). Every MPC (through
+CasADi, in Python) is simulated over the plant's evaluation horizon with its own reward.
 Printed per plant: one markdown table (set, method, runs, average return, return ratio = Baseline's
 average / the method's, share of the ceiling's gain over the Baseline, input TV, solve time per step median
 and worst, failed steps). Then, for ``--c-horizons``, the same MPC's solver generated as C, compiled
 (``cc -O2``) and run in the closed loop in place of CasADi's: its solve time per step against the sampling
 period. Stops after ``--budget`` seconds of MPC runs (what is left is skipped and named). ``--jobs`` splits
 the initial states over processes (the same returns bit for bit; the solve times are those of workers sharing
-the cores). V̂'s terminal cost, a piecewise-linear interpolant, is solved by ``--value-solver`` (IPOPT by
-default: the SQP's exact Hessian of an interpolant is zero almost everywhere and its solves often fail).
+the cores). The Python MPC is solved by ``--solver`` (IPOPT by default; the generated C is sqpmethod with
+qrqp, the solver CasADi generates).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def compiled_times(run, horizon: int, terminal: str, states: int, workdir: Path) -> tuple[float, float, float, int]:
     """(compile seconds, median and worst solve seconds per step, failed steps) of the generated C in the closed loop."""
-    policy = run_mpc_policy(run, horizon, terminal, name=f"mpc_{terminal}_{horizon}")
+    policy = run_mpc_policy(run, horizon, terminal, solver="sqpmethod", name=f"mpc_{terminal}_{horizon}")
     source = policy.generate(workdir)
     lib = workdir / f"{policy.name}.so"
     t0 = time.perf_counter()
@@ -64,8 +64,8 @@ def main(argv=None) -> int:
     ap.add_argument("--c-horizons", default="5,10", help="horizons whose generated C is timed (proxy and quadratic)")
     ap.add_argument("--budget", type=float, default=float("inf"), help="seconds of MPC runs before the rest is skipped")
     ap.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over")
-    ap.add_argument("--value-solver", default="ipopt", choices=("ipopt", "sqpmethod"),
-                    help="the NLP solver of the value terminal cost")
+    ap.add_argument("--solver", default="ipopt", choices=("ipopt", "sqpmethod"),
+                    help="the NLP solver of the Python MPC (the generated C is always sqpmethod with qrqp)")
     ap.add_argument("--smoke", action="store_true", help="pendulum, N 1 and 2, zero and proxy, 1 state, no C")
     args = ap.parse_args(argv)
     if args.smoke:
@@ -88,8 +88,8 @@ def main(argv=None) -> int:
                 if time.perf_counter() - t_start > args.budget:
                     skipped.append(f"{name} {terminal} N={N}")
                     continue
-                options = {"solver": args.value_solver} if terminal == "value" else {}
-                label = f"MPC {terminal} N={N}" + (f" ({args.value_solver})" if terminal == "value" else "")
+                options = {"solver": args.solver}
+                label = f"MPC {terminal} N={N}" + (" (sqp)" if args.solver == "sqpmethod" else "")
                 t0 = time.perf_counter()
                 if args.jobs > 1:
                     rows += evaluate_mpc_jobs(run.directory, N, terminal, label, args.states, jobs=args.jobs, **options)

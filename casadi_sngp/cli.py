@@ -79,8 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--states", type=int, default=None, help="only the first K initial states of each set (default all)")
     m.add_argument("--codegen", default=None, metavar="DIR", help="also write the MPC's solver (sqpmethod, qrqp) as C "
                    "into DIR/csngp_mpc.c and .h")
-    m.add_argument("--solver", default=None, choices=("sqpmethod", "ipopt"), help="the NLP solver (default "
-                   "sqpmethod with qrqp; ipopt for --terminal value, whose interpolant the SQP often fails on)")
+    m.add_argument("--solver", default=None, choices=("ipopt", "sqpmethod"), help="the NLP solver (default "
+                   "ipopt; sqpmethod with qrqp with --codegen, the solver CasADi generates as C)")
     m.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over (same returns)")
     m.add_argument("-o", "--output", default=None, help="the table's file (default RUN_DIR/mpc_<terminal>_N<N>.md)")
     m.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
@@ -430,7 +430,7 @@ def _mpc(args) -> int:
         raise ValueError(f"--states must be >= 1; got {args.states}")
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
-    solver = args.solver or ("ipopt" if args.terminal == "value" and args.codegen is None else "sqpmethod")
+    solver = args.solver or ("ipopt" if args.codegen is None else "sqpmethod")
     if args.codegen is not None and solver != "sqpmethod":
         raise ValueError("--codegen needs --solver sqpmethod (CasADi generates sqpmethod with qrqp as C, not IPOPT)")
     run_dir = Path(args.run_dir)

@@ -67,6 +67,22 @@ def test_warm_start_changes_iterations_not_the_answer(pendulum):
     np.testing.assert_array_equal(warm.iterations, cold.iterations)
 
 
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+def test_a_solve_stopped_by_a_nan_derivative_does_not_win(pendulum, solver):
+    """A last stage finite everywhere whose derivative is NaN at u = 0, the box's middle and a cold start: IPOPT
+    stops there ("Invalid_Number_Detected") reporting f = 0, which must not beat the real solves. The MPC's
+    action scores at least as well as every cold start, on the objective evaluated anew."""
+    x, u, xn = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("xn", 2)
+    L = ca.Function("L", [x, u, xn], [pendulum.reward_function(x, u, xn) + 0.5 * ca.sqrt(ca.fmax(u[0] ** 2, 0.0))])
+    mpc = MPCPolicy(pendulum, 1, last_stage=L, solver=solver)
+    X = np.array([[np.pi, 0.0], [1.0, 0.0], [-2.0, 1.0]])
+    U = mpc(X)
+    for x0, u0 in zip(X, U):
+        starts = [mpc.objective(x0, g) for g in (np.zeros(1), pendulum.action_lower, pendulum.action_upper)]
+        assert mpc.objective(x0, u0) >= max(starts) - 1e-9
+        assert abs(u0[0]) == pytest.approx(2.0)  # |u| is rewarded: the optimum is on the box's edge
+
+
 def test_simulate_takes_it_and_returns_keep_the_plants_reward(magman):
     X = states(magman, 2, seed=2)
     mpc = mpc_policy(magman, 3, "quadratic")
@@ -191,11 +207,11 @@ def test_generated_c_solver_matches_the_python_mpc(tmp_path):
     from casadi_sngp.experiment.mpc import run_mpc_policy
 
     run = Run.load(ROOT / "models" / "pendulum")
-    python = run_mpc_policy(run, 5, "proxy")
+    python = run_mpc_policy(run, 5, "proxy", solver="sqpmethod")
     source = python.generate(tmp_path)
     lib = tmp_path / "csngp_mpc.so"
     subprocess.run(["cc", "-O1", "-shared", "-fPIC", str(source), "-o", str(lib), "-lm"], check=True)
-    compiled = run_mpc_policy(run, 5, "proxy")
+    compiled = run_mpc_policy(run, 5, "proxy", solver="sqpmethod")
     compiled.use_library(lib)
     X = states(run.plant, 200, seed=3)
     U_py, U_c = python(X), compiled(X)

@@ -28,13 +28,17 @@ current state, so the solver starts on a feasible trajectory and the guess itsel
 MPC never returns a sequence worse (on its own objective) than its guesses. A warm solve that fails is
 repeated from the cold starts, and so is one that a cold guess beats on its own.
 
-The solver is CasADi's ``sqpmethod`` with the ``qrqp`` QP solver by default (exact Hessian, convexified
-by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`), or IPOPT.
+The solver is IPOPT by default, or CasADi's ``sqpmethod`` with the ``qrqp`` QP solver (exact Hessian,
+convexified by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`).
+IPOPT is the default because it is the more robust of the two on these problems: on magman at N = 20 the
+SQP stopped at its iteration limit on 37 % of the steps of three runs, IPOPT on none, in a twelfth of
+the time (``studies/mpc_terminal_cost``).
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -48,7 +52,7 @@ __all__ = ["MPCPolicy", "mpc_policy", "TERMINAL_COSTS", "MPC_SOLVERS", "quadrati
 #: the terminal costs :func:`mpc_policy` builds
 TERMINAL_COSTS = ("proxy", "value", "zero", "quadratic")
 #: the NLP solvers :class:`MPCPolicy` runs (``sqpmethod`` with ``qrqp`` can be generated as C)
-MPC_SOLVERS = ("sqpmethod", "ipopt")
+MPC_SOLVERS = ("ipopt", "sqpmethod")
 
 
 def evaluation_steps(plant: Plant) -> int:
@@ -84,8 +88,8 @@ class MPCPolicy(Policy):
         a·P); exclusive with ``terminal``.
     gamma : float, default 1
         Discount of the predicted rewards.
-    solver : {"sqpmethod", "ipopt"}
-        The NLP solver.
+    solver : {"ipopt", "sqpmethod"}
+        The NLP solver (``sqpmethod`` with ``qrqp`` for :meth:`generate`).
     max_iter : int, default 50
         Iterations per solve.
     tol : float, default 1e-8
@@ -112,7 +116,7 @@ class MPCPolicy(Policy):
     """
 
     def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
-                 last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "sqpmethod",
+                 last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "ipopt",
                  max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
                  max_defect: float = 1e-4, name: str = "csngp_mpc"):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
@@ -179,8 +183,10 @@ class MPCPolicy(Policy):
                     "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
                                       "error_on_fail": False}}
         else:
-            opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter,
-                                                    "tol": self.tol}}
+            # a proxy's kink (sqrt, log at 0) can give a NaN derivative at a trial point: IPOPT backs off
+            # from it on its own, so CasADi's warning per evaluation is noise
+            opts = {"print_time": False, "show_eval_warnings": False,
+                    "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": self.tol}}
         self.nlp_solver = ca.nlpsol(name, self.solver_name, nlp, opts)
         self._solve = self.nlp_solver  # replaced by a compiled library (use_library)
         self._lbw = np.concatenate([np.tile(plant.action_lower, N), np.tile(np.where(self._wrap, -np.inf, 0.0), N)])
@@ -250,7 +256,7 @@ class MPCPolicy(Policy):
         """Solve with a compiled library of :meth:`generate`'s C (``cc -shared``) instead of CasADi's solver."""
         self._solve = ca.external(self.name, str(path))
 
-    def generate(self, directory) -> "Path":
+    def generate(self, directory) -> Path:
         """Write the solver as C (``sqpmethod`` with ``qrqp`` only): ``DIRECTORY/<name>.c``, returned.
 
         The C function ``<name>`` takes CasADi's nlpsol inputs (x0, p, lbx, ubx, lbg, ubg, lam_x0,
@@ -258,7 +264,6 @@ class MPCPolicy(Policy):
         it with ``cc -O2 -shared -fPIC <name>.c -o <name>.so -lm`` and load it with :meth:`use_library`.
         """
         import os
-        from pathlib import Path
 
         if self.solver_name != "sqpmethod":
             raise ValueError("only the sqpmethod solver can be generated as C: build the MPC with solver='sqpmethod'")
@@ -302,7 +307,9 @@ class MPCPolicy(Policy):
                     raise
                 continue
             w = np.asarray(sol["x"]).ravel()
-            f = float(sol["f"])
+            # the objective is evaluated here, not taken from the solver: IPOPT stopped by a NaN derivative
+            # ("Invalid_Number_Detected") reports f = 0 at its last point, which would beat every real solve
+            f = -float(self._objective(w, x0))
             defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
             if self._solve is self.nlp_solver:
                 iters += int(self.nlp_solver.stats().get("iter_count", 0))
