@@ -31,7 +31,7 @@ repeated from the cold starts, and so is one that a cold guess beats on its own.
 The solver is IPOPT by default, or CasADi's ``sqpmethod`` with the ``qrqp`` QP solver (exact Hessian,
 convexified by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`).
 IPOPT is the default because it is the more robust of the two on these problems: on magman at N = 20 the
-SQP stopped at its iteration limit on 37 % of the steps of three runs, IPOPT on none, in a twelfth of
+SQP stopped at its iteration limit on 37 % of the steps of three runs, IPOPT on none, in under a tenth of
 the time (``studies/mpc_terminal_cost``).
 """
 
