@@ -80,7 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--codegen", default=None, metavar="DIR", help="also write the MPC's solver (sqpmethod, qrqp) as C "
                    "into DIR/csngp_mpc.c and .h")
     m.add_argument("--solver", default=None, choices=("ipopt", "sqpmethod"), help="the NLP solver (default "
-                   "ipopt; sqpmethod with qrqp with --codegen, the solver CasADi generates as C)")
+                   "ipopt, with sqpmethod on the steps it fails; sqpmethod with qrqp with --codegen, the solver "
+                   "CasADi generates as C)")
     m.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over (same returns)")
     m.add_argument("-o", "--output", default=None, help="the table's file (default RUN_DIR/mpc_<terminal>_N<N>.md)")
     m.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
@@ -459,7 +460,7 @@ def _mpc(args) -> int:
     else:
         mpc_rows = evaluate_mpc(run, policy, label, args.states)
     rows = run_rows(run, args.states) + mpc_rows
-    what = "sqpmethod with qrqp" if solver == "sqpmethod" else "IPOPT"
+    what = "sqpmethod with qrqp" if solver == "sqpmethod" else "IPOPT, sqpmethod on the steps IPOPT fails"
     title = (f"# {label} on {run.plant.name} ({run_dir})\n\nReturns with the plant's own reward over its evaluation "
              f"horizon; return ratio = Baseline's average return / the method's (> 100 %: better); ceiling's gain = "
              f"share of the optimal-control ceiling's gain over the Baseline; solve time per step of the MPC "

@@ -83,6 +83,23 @@ def test_a_solve_stopped_by_a_nan_derivative_does_not_win(pendulum, solver):
         assert abs(u0[0]) == pytest.approx(2.0)  # |u| is rewarded: the optimum is on the box's edge
 
 
+def test_the_fallback_solves_what_ipopt_fails_and_leaves_the_rest():
+    """gym-pendulum at N = 20 from cold starts: IPOPT alone fails on some states, on which the SQP fallback finds
+    a feasible solution; the states IPOPT solves get the same actions with or without the fallback."""
+    plant = get_plant("gym-pendulum")
+    X = states(plant, 30)
+    alone = mpc_policy(plant, 20, "zero", fallback=None)
+    U_alone = alone(X)
+    both = mpc_policy(plant, 20, "zero")
+    U_both = both(X)
+    assert alone.failures > 0 and alone.fallbacks == 0
+    assert both.failures == 0 and both.fallbacks == alone.failures
+    assert mpc_policy(plant, 2, "zero", solver="sqpmethod").fallback_name is None  # its C has no fallback
+    rescued = np.array([not np.array_equal(a, b) for a, b in zip(U_alone, U_both)])
+    assert 0 < rescued.sum() <= alone.failures
+    np.testing.assert_array_equal(U_alone[~rescued], U_both[~rescued])
+
+
 def test_simulate_takes_it_and_returns_keep_the_plants_reward(magman):
     X = states(magman, 2, seed=2)
     mpc = mpc_policy(magman, 3, "quadratic")
@@ -118,6 +135,8 @@ BAD = [
     (dict(horizon=2, terminal=ca.Function("t", [_y], [_y[0]]), last_stage=ca.Function("p", [_y, _u, _z], [_z[0]])),
      ValueError, "not both"),
     (dict(horizon=2, solver="osqp"), ValueError, "solver"),
+    (dict(horizon=2, fallback="osqp"), ValueError, "fallback"),
+    (dict(horizon=2, solver="ipopt", fallback="ipopt"), ValueError, "fallback solver must differ from the solver"),
 ]
 
 

@@ -38,6 +38,8 @@ class MPCRow:
         Seconds per step of the MPC's solves (median and worst); None for the stored methods.
     failures : int
         MPC steps whose solves all failed.
+    fallbacks : int
+        MPC steps solved again by the fallback solver (:class:`~casadi_sngp.policy.MPCPolicy`).
     """
 
     method: str
@@ -47,6 +49,7 @@ class MPCRow:
     solve_median: float | None = None
     solve_worst: float | None = None
     failures: int = 0
+    fallbacks: int = 0
 
     @property
     def average_return(self) -> float:
@@ -99,7 +102,7 @@ def evaluate_mpc(run, policy: MPCPolicy, label: str, states: int | None = None) 
         traj = simulate(run.plant, policy, _initial_states(run, which, states))
         times = np.asarray(policy.solve_times)
         rows.append(MPCRow(label, which, traj.returns, traj.input_total_variation, float(np.median(times)),
-                           float(times.max()), policy.failures))
+                           float(times.max()), policy.failures, policy.fallbacks))
     return rows
 
 
@@ -115,11 +118,11 @@ def _load_run(run_dir: str, plant_spec: str | None):
 
 def _evaluate_chunk(run_dir: str, plant_spec: str | None, horizon: int, terminal: str, options: dict, which: str,
                     index: list[int]):
-    """One worker's rows of :func:`evaluate_mpc_jobs`: (returns, input TV, solve times, failures)."""
+    """One worker's rows of :func:`evaluate_mpc_jobs`: (returns, input TV, solve times, failures, fallbacks)."""
     run = _load_run(run_dir, plant_spec)
     policy = run_mpc_policy(run, horizon, terminal, **options)
     traj = simulate(run.plant, policy, _initial_states(run, which, None)[index])
-    return traj.returns, traj.input_total_variation, list(policy.solve_times), policy.failures
+    return traj.returns, traj.input_total_variation, list(policy.solve_times), policy.failures, policy.fallbacks
 
 
 def evaluate_mpc_jobs(run_dir, horizon: int, terminal: str, label: str, states: int | None = None, *,
@@ -153,7 +156,7 @@ def evaluate_mpc_jobs(run_dir, horizon: int, terminal: str, label: str, states: 
             times = np.concatenate([np.asarray(p[2], dtype=float) for p in parts])
             rows.append(MPCRow(label, which, np.concatenate([p[0] for p in parts]),
                                np.concatenate([p[1] for p in parts]), float(np.median(times)), float(times.max()),
-                               sum(p[3] for p in parts)))
+                               sum(p[3] for p in parts), sum(p[4] for p in parts)))
     return rows
 
 
@@ -161,7 +164,7 @@ def format_mpc_table(rows: list[MPCRow], plant) -> str:
     """A markdown table: per set and method the average return, its ratio to the Baseline's (> 100 %:
     better), the share of the ceiling's gain over the Baseline, input TV and the MPC's solve time per step."""
     lines = ["| set | method | runs | average return | return ratio | ceiling's gain | input TV | "
-             "solve median | solve worst | failed steps |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "solve median | solve worst | failed steps | fallback steps |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for which in SETS:
         mine = [r for r in rows if r.set == which]
         base = next(r for r in mine if r.method == "Baseline")
@@ -174,6 +177,7 @@ def format_mpc_table(rows: list[MPCRow], plant) -> str:
             med = "—" if r.solve_median is None else f"{1e3 * r.solve_median:.2f} ms"
             worst = "—" if r.solve_worst is None else f"{1e3 * r.solve_worst:.1f} ms"
             fails = "—" if r.solve_median is None else str(r.failures)
+            falls = "—" if r.solve_median is None else str(r.fallbacks)
             lines.append(f"| {which} | {r.method} | {len(r.returns)} | {r.average_return:.4g} | {ratio} | {share} | "
-                         f"{tv} | {med} | {worst} | {fails} |")
+                         f"{tv} | {med} | {worst} | {fails} | {falls} |")
     return "\n".join(lines) + "\n"

@@ -30,9 +30,10 @@ repeated from the cold starts, and so is one that a cold guess beats on its own.
 
 The solver is IPOPT by default, or CasADi's ``sqpmethod`` with the ``qrqp`` QP solver (exact Hessian,
 convexified by eigenvalue reflection), which CasADi can generate as C (:meth:`MPCPolicy.generate`).
-IPOPT is the default because it is the more robust of the two on these problems: on magman at N = 20 the
-SQP stopped at its iteration limit on 37 % of the steps of three runs, IPOPT on none, in under a tenth of
-the time (``studies/mpc_terminal_cost``).
+Neither is the more robust everywhere: on magman at N = 20 the SQP found no feasible solution on 37 % of
+the steps of three runs and IPOPT on none; on gym-pendulum at N = 50 IPOPT failed on 7 % and the SQP on
+none (``studies/mpc_terminal_cost/solver_failures.py``). So by default a step whose IPOPT solves all
+fail is solved again by the SQP (``fallback``); a step IPOPT solves never runs the SQP.
 """
 
 from __future__ import annotations
@@ -90,6 +91,10 @@ class MPCPolicy(Policy):
         Discount of the predicted rewards.
     solver : {"ipopt", "sqpmethod"}
         The NLP solver (``sqpmethod`` with ``qrqp`` for :meth:`generate`).
+    fallback : {"auto", "ipopt", "sqpmethod", None}
+        The solver of a step whose solves by ``solver`` all failed, from the same starting guesses;
+        "auto" (default): ``sqpmethod`` for IPOPT, none for ``sqpmethod`` (so the Python MPC makes the choices
+        of its generated C).
     max_iter : int, default 50
         Iterations per solve.
     tol : float, default 1e-8
@@ -112,12 +117,14 @@ class MPCPolicy(Policy):
     solve_times : list of float
         Seconds of every row's solve(s), appended call after call (:meth:`reset_stats` clears them).
     failures : int
-        Rows whose solves all failed (their action is the starting guess's first action).
+        Rows whose solves all failed, the fallback's too (their action is the best starting guess's first).
+    fallbacks : int
+        Rows solved again by the fallback solver.
     """
 
     def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
                  last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "ipopt",
-                 max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
+                 fallback: str | None = "auto", max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
                  max_defect: float = 1e-4, name: str = "csngp_mpc"):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
@@ -132,6 +139,13 @@ class MPCPolicy(Policy):
         self.gamma = check_number(gamma, "gamma", minimum=0.0, maximum=1.0, strict_minimum=True)
         check_choice(solver, MPC_SOLVERS, "solver")
         self.solver_name = solver
+        if fallback == "auto":
+            fallback = "sqpmethod" if solver == "ipopt" else None
+        if fallback is not None:
+            check_choice(fallback, MPC_SOLVERS, "fallback")
+            if fallback == solver:
+                raise ValueError(f"the fallback solver must differ from the solver ({solver!r}); give None for none")
+        self.fallback_name = fallback
         self.max_iter = check_positive_int(max_iter, "max_iter")
         self.tol = check_number(tol, "tol", minimum=0.0, strict_minimum=True)
         self.smoothing = check_number(smoothing, "smoothing", minimum=0.0)
@@ -176,7 +190,20 @@ class MPCPolicy(Policy):
             rolled.append((x - ca.DM(lo)) / ca.DM(span))
         self._rollout = ca.Function("mpc_rollout", [x0, U], [ca.veccat(U, ca.horzcat(*rolled))])
         self._predict = ca.Function("mpc_model", [x0, U[:, 0]], [self._model(x0, U[:, 0])])
-        if self.solver_name == "sqpmethod":
+        self.nlp_solver = ca.nlpsol(name, solver, nlp, self._solver_options(solver))
+        self._solve = self.nlp_solver  # replaced by a compiled library (use_library)
+        self._fallback = (None if fallback is None else
+                          ca.nlpsol(f"{name}_fallback", fallback, nlp, self._solver_options(fallback)))
+        self._lbw = np.concatenate([np.tile(plant.action_lower, N), np.tile(np.where(self._wrap, -np.inf, 0.0), N)])
+        self._ubw = np.concatenate([np.tile(plant.action_upper, N), np.tile(np.where(self._wrap, np.inf, 1.0), N)])
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None  # (solutions (n, n_w), first actions (n, n_u))
+        self.iterations = np.zeros(0, dtype=int)
+        self.solve_times: list[float] = []
+        self.failures = 0
+        self.fallbacks = 0
+
+    def _solver_options(self, solver: str) -> dict:
+        if solver == "sqpmethod":
             opts = {"qpsol": "qrqp", "convexify_strategy": "eigen-reflect", "max_iter": self.max_iter,
                     "tol_pr": self.tol, "tol_du": self.tol, "print_header": False, "print_iteration": False,
                     "print_status": False, "print_time": False, "error_on_fail": False,
@@ -187,14 +214,7 @@ class MPCPolicy(Policy):
             # from it on its own, so CasADi's warning per evaluation is noise
             opts = {"print_time": False, "show_eval_warnings": False,
                     "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": self.tol}}
-        self.nlp_solver = ca.nlpsol(name, self.solver_name, nlp, opts)
-        self._solve = self.nlp_solver  # replaced by a compiled library (use_library)
-        self._lbw = np.concatenate([np.tile(plant.action_lower, N), np.tile(np.where(self._wrap, -np.inf, 0.0), N)])
-        self._ubw = np.concatenate([np.tile(plant.action_upper, N), np.tile(np.where(self._wrap, np.inf, 1.0), N)])
-        self._warm: tuple[np.ndarray, np.ndarray] | None = None  # (solutions (n, n_w), first actions (n, n_u))
-        self.iterations = np.zeros(0, dtype=int)
-        self.solve_times: list[float] = []
-        self.failures = 0
+        return opts
 
     # ------------------------------------------------------------ model
     def _model(self, x, u):
@@ -291,7 +311,8 @@ class MPCPolicy(Policy):
         U = w[: self._nu_all].reshape(self.horizon, self.plant.n_actions)
         return self._guess(x0, np.vstack([U[1:], U[-1:]]))
 
-    def _solve_row(self, x0: np.ndarray, guesses: list[np.ndarray]) -> tuple[np.ndarray, float, int, bool]:
+    def _solve_row(self, x0: np.ndarray, guesses: list[np.ndarray], solve=None) -> tuple[np.ndarray, float, int, bool]:
+        solve = self._solve if solve is None else solve
         best_w, best_f, iters, ok_any = guesses[0], np.inf, 0, False
         for g in guesses:
             # the guess itself: a feasible trajectory, never worse than nothing when a solve fails
@@ -299,11 +320,11 @@ class MPCPolicy(Policy):
             if np.isfinite(f_guess) and f_guess < best_f:
                 best_w, best_f = g, f_guess
             try:
-                sol = self._solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
+                sol = solve(x0=g, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
             except RuntimeError:
                 # a compiled solver reports a failed solve by its return flag, which CasADi raises on;
-                # CasADi's own solver (error_on_fail off) never does: anything else is a real error
-                if self._solve is self.nlp_solver:
+                # CasADi's own solvers (error_on_fail off) never do: anything else is a real error
+                if solve is self.nlp_solver or solve is self._fallback:
                     raise
                 continue
             w = np.asarray(sol["x"]).ravel()
@@ -311,8 +332,8 @@ class MPCPolicy(Policy):
             # ("Invalid_Number_Detected") reports f = 0 at its last point, which would beat every real solve
             f = -float(self._objective(w, x0))
             defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
-            if self._solve is self.nlp_solver:
-                iters += int(self.nlp_solver.stats().get("iter_count", 0))
+            if solve is self.nlp_solver or solve is self._fallback:
+                iters += int(solve.stats().get("iter_count", 0))
             ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= self.max_defect)
             ok_any = ok_any or ok
             if ok and f < best_f:
@@ -355,6 +376,11 @@ class MPCPolicy(Policy):
             if not ok:
                 w, f, it, ok = self._solve_row(x0, self._cold_guesses(x0))
                 self.iterations[i] += it
+            if not ok and self._fallback is not None:
+                starts = ([self._shifted(warm[i], x0)] if warm is not None else []) + self._cold_guesses(x0)
+                w, f, it, ok = self._solve_row(x0, starts, self._fallback)
+                self.iterations[i] += it
+                self.fallbacks += 1
             if not ok:
                 self.failures += 1
             W[i] = w
@@ -376,12 +402,13 @@ class MPCPolicy(Policy):
         return float(self._objective(np.concatenate([U.ravel(), np.concatenate(xs)]), x0))
 
     def reset_stats(self) -> None:
-        """Clear :attr:`solve_times` and :attr:`failures` (the warm starts are kept)."""
-        self.solve_times, self.failures = [], 0
+        """Clear :attr:`solve_times`, :attr:`failures` and :attr:`fallbacks` (the warm starts are kept)."""
+        self.solve_times, self.failures, self.fallbacks = [], 0, 0
 
     def __repr__(self) -> str:
         kind = "proxy" if self.last_stage is not None else ("terminal" if self.terminal is not None else "zero")
-        return f"MPCPolicy({self.plant.name!r}, N={self.horizon}, {kind}, {self.solver_name})"
+        solvers = self.solver_name + ("" if self.fallback_name is None else f" then {self.fallback_name}")
+        return f"MPCPolicy({self.plant.name!r}, N={self.horizon}, {kind}, {solvers})"
 
 
 def quadratic_terminal(plant: Plant, weight: float | None = None) -> ca.Function:
@@ -430,7 +457,8 @@ def mpc_policy(plant: Plant, horizon: int, terminal: str = "zero", *, proxy=None
     quadratic_weight : float, optional
         The weight of ``terminal="quadratic"``.
     **options
-        Passed to :class:`MPCPolicy` (``solver``, ``max_iter``, ``tol``, ``smoothing``, ``warm_start``, ``name``).
+        Passed to :class:`MPCPolicy` (``solver``, ``fallback``, ``max_iter``, ``tol``, ``smoothing``,
+        ``warm_start``, ``name``).
 
     Returns
     -------

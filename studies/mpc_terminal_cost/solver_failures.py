@@ -1,9 +1,10 @@
-"""The MPC's two NLP solvers on the same closed loop: failed steps, returns and wall time (issue #27).
+"""The MPC's two NLP solvers, and IPOPT with the SQP as fallback, on the same closed loop (issue #27).
 
 Run:  python -m studies.mpc_terminal_cost.solver_failures [RUN_DIR] [--horizon 20] [--terminal zero]
                                                           [--states 3]
 
-For each solver (IPOPT, sqpmethod with qrqp) the MPC of ``RUN_DIR`` (default ``models/magman``) is simulated
+For each solver (IPOPT alone, sqpmethod with qrqp alone, and IPOPT with the SQP on the steps it fails, the
+default) the MPC of ``RUN_DIR`` (default ``models/magman``) is simulated
 from the run's first ``--states`` held-out initial states over the plant's evaluation horizon. Printed
 per solver: the steps whose solves all failed (of states × steps), the average return, the wall time and
 the solve time per step (median and worst). Both MPCs start from the same guesses; a failed step applies
@@ -36,15 +37,16 @@ def main(argv=None) -> int:
     run = Run.load(args.run_dir)
     X = run.heldout_states[: args.states]
     print(f"{run.plant.name}, N = {args.horizon}, terminal {args.terminal}, {len(X)} held-out states\n")
-    print("| solver | failed steps | average return | wall | solve median | solve worst |")
-    print("|---|---|---|---|---|---|")
-    for solver in MPC_SOLVERS:
-        policy = run_mpc_policy(run, args.horizon, args.terminal, solver=solver)
+    print("| solver | failed steps | fallback steps | average return | wall | solve median | solve worst |")
+    print("|---|---|---|---|---|---|---|")
+    for solver, fallback in [(s, None) for s in MPC_SOLVERS] + [("ipopt", "sqpmethod")]:
+        policy = run_mpc_policy(run, args.horizon, args.terminal, solver=solver, fallback=fallback)
         t0 = time.perf_counter()
         traj = simulate(run.plant, policy, X)
         wall = time.perf_counter() - t0
         times = np.asarray(policy.solve_times)
-        print(f"| {solver} | {policy.failures} of {times.size} | {traj.returns.mean():.4g} | {wall:.1f} s | "
+        name = solver if fallback is None else f"{solver}, then {fallback}"
+        print(f"| {name} | {policy.failures} of {times.size} | {policy.fallbacks} | {traj.returns.mean():.4g} | {wall:.1f} s | "
               f"{1e3 * np.median(times):.2f} ms | {1e3 * times.max():.1f} ms |", flush=True)
     return 0
 
