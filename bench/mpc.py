@@ -11,8 +11,8 @@ optimal-control ceiling (per-state figures of ``results.json``, the same states)
 CasADi, in Python) is simulated over the plant's evaluation horizon with its own reward.
 Printed per plant: one markdown table (set, method, runs, average return, return ratio = Baseline's
 average / the method's, share of the ceiling's gain over the Baseline, input TV, solve time per step median
-and worst, failed steps, steps solved by the fallback solver). Then, for ``--c-horizons``, the same MPC's solver generated as C, compiled
-(``cc -O2``) and run in the closed loop in place of CasADi's: its solve time per step against the sampling
+and worst, failed steps, steps solved by the fallback solver). Then, for ``--c-horizons``, the same MPC's
+solver generated as C, compiled (``cc -O2``) and run in the closed loop in place of CasADi's: its solve time per step against the sampling
 period. Stops after ``--budget`` seconds of MPC runs (what is left is skipped and named). ``--jobs`` splits
 the initial states over processes (the same returns bit for bit; the solve times are those of workers sharing
 the cores). The Python MPC is solved by ``--solver`` (IPOPT by default, with sqpmethod on the steps it fails;

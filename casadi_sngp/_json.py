@@ -19,7 +19,7 @@ import numpy as np
 
 from ._io import FileError, read_bounded
 
-__all__ = ["NONFINITE", "MAX_DEPTH", "encode", "dumps", "number", "json_depth", "loads", "read"]
+__all__ = ["NONFINITE", "MAX_DEPTH", "encode", "dumps", "number", "json_depth", "loads", "read", "check_header"]
 
 #: the strings that stand for non-finite floats in every file the package writes
 NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
@@ -145,3 +145,14 @@ def read(path, *, max_bytes: int, max_depth: int = MAX_DEPTH):
         raise FileError(f"{path}: {size} bytes is more than the {max_bytes} bytes this file may hold")
     data = read_bounded(path, max_bytes, what="file")
     return loads(data, where=str(path), max_bytes=max_bytes, max_depth=max_depth)
+
+
+def check_header(meta, file_format: str, version: int) -> dict:
+    """``meta``, a file's decoded header, if it is a JSON object of ``file_format`` at ``version``; else a ValueError."""
+    if not isinstance(meta, dict):
+        raise ValueError("'meta' must be a JSON object")
+    if meta.get("format") != file_format:
+        raise ValueError(f"format is {meta.get('format')!r}, expected {file_format!r}")
+    if meta.get("version") != version:
+        raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {version})")
+    return meta

@@ -124,8 +124,8 @@ class MPCPolicy(Policy):
 
     def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
                  last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "ipopt",
-                 fallback: str | None = "auto", max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1, warm_start: bool = True,
-                 max_defect: float = 1e-4, name: str = "csngp_mpc"):
+                 fallback: str | None = "auto", max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1,
+                 warm_start: bool = True, max_defect: float = 1e-4, name: str = "csngp_mpc"):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
         limit = evaluation_steps(plant)
@@ -204,17 +204,15 @@ class MPCPolicy(Policy):
 
     def _solver_options(self, solver: str) -> dict:
         if solver == "sqpmethod":
-            opts = {"qpsol": "qrqp", "convexify_strategy": "eigen-reflect", "max_iter": self.max_iter,
+            return {"qpsol": "qrqp", "convexify_strategy": "eigen-reflect", "max_iter": self.max_iter,
                     "tol_pr": self.tol, "tol_du": self.tol, "print_header": False, "print_iteration": False,
                     "print_status": False, "print_time": False, "error_on_fail": False,
                     "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
                                       "error_on_fail": False}}
-        else:
-            # a proxy's kink (sqrt, log at 0) can give a NaN derivative at a trial point: IPOPT backs off
-            # from it on its own, so CasADi's warning per evaluation is noise
-            opts = {"print_time": False, "show_eval_warnings": False,
-                    "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": self.tol}}
-        return opts
+        # a proxy's kink (sqrt, log at 0) can give a NaN derivative at a trial point: IPOPT backs off
+        # from it on its own, so CasADi's warning per evaluation is noise
+        return {"print_time": False, "show_eval_warnings": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iter, "tol": self.tol}}
 
     # ------------------------------------------------------------ model
     def _model(self, x, u):
@@ -313,6 +311,7 @@ class MPCPolicy(Policy):
 
     def _solve_row(self, x0: np.ndarray, guesses: list[np.ndarray], solve=None) -> tuple[np.ndarray, float, int, bool]:
         solve = self._solve if solve is None else solve
+        casadi_own = solve is self.nlp_solver or solve is self._fallback  # not a compiled library
         best_w, best_f, iters, ok_any = guesses[0], np.inf, 0, False
         for g in guesses:
             # the guess itself: a feasible trajectory, never worse than nothing when a solve fails
@@ -324,7 +323,7 @@ class MPCPolicy(Policy):
             except RuntimeError:
                 # a compiled solver reports a failed solve by its return flag, which CasADi raises on;
                 # CasADi's own solvers (error_on_fail off) never do: anything else is a real error
-                if solve is self.nlp_solver or solve is self._fallback:
+                if casadi_own:
                     raise
                 continue
             w = np.asarray(sol["x"]).ravel()
@@ -332,7 +331,7 @@ class MPCPolicy(Policy):
             # ("Invalid_Number_Detected") reports f = 0 at its last point, which would beat every real solve
             f = -float(self._objective(w, x0))
             defect = float(np.max(np.abs(np.asarray(sol["g"])))) if np.asarray(sol["g"]).size else 0.0
-            if solve is self.nlp_solver or solve is self._fallback:
+            if casadi_own:
                 iters += int(solve.stats().get("iter_count", 0))
             ok = bool(np.all(np.isfinite(w)) and np.isfinite(f) and defect <= self.max_defect)
             ok_any = ok_any or ok

@@ -41,13 +41,7 @@ def read_npz(raw: bytes) -> tuple[dict, dict]:
     if text.dtype.kind != "U" or text.shape != ():
         raise ValueError("'meta' must be one JSON string")
     meta = _json.loads(str(text), where="meta", max_bytes=MAX_META_BYTES)
-    if not isinstance(meta, dict):
-        raise ValueError("'meta' must be a JSON object")
-    if meta.get("format") != FITTED_FORMAT:
-        raise ValueError(f"format is {meta.get('format')!r}, expected {FITTED_FORMAT!r}")
-    if meta.get("version") != FITTED_VERSION:
-        raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FITTED_VERSION})")
-    return arrays, meta
+    return arrays, _json.check_header(meta, FITTED_FORMAT, FITTED_VERSION)
 
 
 def finite_array(a: np.ndarray, name: str, shape: tuple) -> np.ndarray:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._fitted_bases import embedded_width, feature_count
+from .fuzzy_v_iteration import sweep_to_fixed_point
 
 if TYPE_CHECKING:
     from .fitted import FittedValueFunction
@@ -28,16 +29,8 @@ def chunked(vf: "FittedValueFunction", X: np.ndarray, use) -> np.ndarray:
 
 def averager(R: np.ndarray, phis: list, gamma: float, epsilon: float, max_iter: int):
     """θ ← max_u [r + γ W_u θ], W_u row-stochastic: a γ-contraction, as the grid's sweeps."""
-    theta = np.zeros(R.shape[0])
-    residuals = []
-    for _ in range(max_iter):
-        new = (R + gamma * np.column_stack([W @ theta for W in phis])).max(axis=1)
-        res = float(np.max(np.abs(new - theta)))
-        theta = new
-        residuals.append(res)
-        if res <= epsilon:
-            return theta, residuals, True
-    return theta, residuals, False
+    return sweep_to_fixed_point(lambda theta: (R + gamma * np.column_stack([W @ theta for W in phis])).max(axis=1),
+                                np.zeros(R.shape[0]), epsilon, max_iter)
 
 
 def least_squares(vf: "FittedValueFunction", X, Xn, R, gamma, epsilon, max_iter, ridge):

@@ -133,17 +133,23 @@ def _check_finite_transitions(plant: Plant, tr: GridTransitions) -> None:
                                  f"{plant.describe(tr.grid.points[i], plant.actions[j])}; refusing to sweep")
 
 
-def _plain(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):
+def sweep_to_fixed_point(update, theta0: np.ndarray, epsilon: float, max_iter: int):
+    """θ ← update(θ) until the largest change is at most ``epsilon`` or ``max_iter`` sweeps:
+    (θ, the residual of every sweep, converged)."""
     theta = theta0.copy()
     residuals = []
     for _ in range(max_iter):
-        new = tr.q_values(theta, gamma).max(axis=1)
+        new = update(theta)
         res = float(np.max(np.abs(new - theta)))
         theta = new
         residuals.append(res)
         if res <= epsilon:
             return theta, residuals, True
     return theta, residuals, False
+
+
+def _plain(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):
+    return sweep_to_fixed_point(lambda theta: tr.q_values(theta, gamma).max(axis=1), theta0, epsilon, max_iter)
 
 
 def _policy(tr: GridTransitions, gamma: float, epsilon: float, max_iter: int, theta0: np.ndarray):

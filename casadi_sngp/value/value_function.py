@@ -324,13 +324,8 @@ class ValueFunction:
                     names = sorted(name[:-4] if name.endswith(".npy") else name for name in members)
                     raise ValueError(f"arrays {names}, expected meta, residuals, theta")
                 raw = _read_member(z, members["meta.npy"], _meta_header)
-                meta = _json.loads(str(raw[()]), where="meta", max_bytes=_MAX_META_BYTES)
-                if not isinstance(meta, dict):
-                    raise ValueError("'meta' must be a JSON object")
-                if meta.get("format") != FORMAT:
-                    raise ValueError(f"format is {meta.get('format')!r}, expected {FORMAT!r}")
-                if meta.get("version") != FORMAT_VERSION:
-                    raise ValueError(f"unsupported version {meta.get('version')!r} (this is version {FORMAT_VERSION})")
+                meta = _json.check_header(_json.loads(str(raw[()]), where="meta", max_bytes=_MAX_META_BYTES),
+                                          FORMAT, FORMAT_VERSION)
                 grid = _grid(meta)
                 theta = _read_member(z, members["theta.npy"], lambda shape, dtype: _theta_header(shape, dtype, grid))
                 residuals = _read_member(z, members["residuals.npy"], _residuals_header)
