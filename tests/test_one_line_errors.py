@@ -325,6 +325,26 @@ def test_a_lost_dask_worker_or_scheduler_is_one_line(one_worker_cluster, monkeyp
 
 
 @pytest.mark.slow
+def test_the_client_sides_dask_logs_are_quiet_while_the_workers_are_open(one_worker_cluster):
+    # what a lost scheduler makes the client's comms log (an INFO line with a traceback, seen in CI beside
+    # ClusterLost's line) and the client's own warning: in a fresh process, where distributed's handlers
+    # write to the real stderr
+    script = textwrap.dedent(f"""
+        import logging
+        from casadi_sngp.experiment._parallel import Workers
+        batched, client = logging.getLogger("distributed.batched"), logging.getLogger("distributed.client")
+        with Workers(backend="dask", scheduler={one_worker_cluster.scheduler_address!r}):
+            batched.info("Batched Comm Closed", exc_info=OSError("closed"))
+            client.warning("Failed to reconnect to scheduler after 30.00 seconds, closing client")
+            batched.error("an error of the comms")
+        batched.warning("logged after close")
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=_env(), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert [line.split(" - ")[-1] for line in proc.stderr.splitlines()] == ["logged after close"], proc.stderr
+
+
+@pytest.mark.slow
 def test_a_task_that_kills_its_worker_is_one_line():
     import logging
 

@@ -31,6 +31,8 @@ __all__ = ["BACKENDS", "DASK_EXTRA", "PARENT_POLL", "NO_WORKER_TIMEOUT", "Cluste
 BACKENDS = ("joblib", "dask")
 #: what installs the Dask backend
 DASK_EXTRA = 'pip install "casadi-sngp[dask]"'
+# quieted in this process while a Dask client is open (Workers._connect)
+_CLIENT_LOGGERS = ("distributed", "distributed.client")
 #: thread pools of native libraries inside a worker process: the workers are the parallelism
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
                      "NUMEXPR_NUM_THREADS")
@@ -128,7 +130,7 @@ class Workers:
         self._executor = None
         self._client = None
         self._cluster = None
-        self._client_log_level = None
+        self._saved_log_levels: dict[str, int] = {}
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> "Workers":
@@ -150,23 +152,26 @@ class Workers:
         if self._cluster is not None:
             cluster, self._cluster = self._cluster, None
             cluster.close()
-        if self._client_log_level is not None:
+        if self._saved_log_levels:
             import logging
 
-            logging.getLogger("distributed.client").setLevel(self._client_log_level)
-            self._client_log_level = None
+            for name, level in self._saved_log_levels.items():
+                logging.getLogger(name).setLevel(level)
+            self._saved_log_levels = {}
 
     def _connect(self) -> None:
         import logging
 
         from distributed import Client, LocalCluster
 
-        # the client's own log of a lost scheduler ("Failed to reconnect ...") would be a second line
-        # beside ClusterLost's one: quiet while this object is open (restored by close)
-        client_log = logging.getLogger("distributed.client")
-        if self._client_log_level is None:
-            self._client_log_level = client_log.level
-        client_log.setLevel(logging.CRITICAL)
+        # the client side's own logs of a lost scheduler ("Failed to reconnect ..." from the client,
+        # "Batched Comm Closed" with a traceback from its comms) would be more lines beside ClusterLost's
+        # one: quiet while this object is open (restored by close). "distributed" is the level its
+        # other loggers inherit; "distributed.client" has a level of its own.
+        for name in _CLIENT_LOGGERS:
+            log = logging.getLogger(name)
+            self._saved_log_levels.setdefault(name, log.level)
+            log.setLevel(logging.CRITICAL)
         try:
             if self.scheduler is None:
                 self._cluster = LocalCluster(n_workers=self._jobs, threads_per_worker=1, processes=True,
