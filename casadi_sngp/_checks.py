@@ -13,6 +13,7 @@ import numpy as np
 __all__ = [
     "UnknownKeywordError", "check_kwargs", "did_you_mean", "as_batch", "check_positive_int", "check_number",
     "is_real", "check_finite", "check_choice", "check_output_dir", "check_output_file",
+    "one_line",
 ]
 
 
@@ -136,3 +137,8 @@ def check_output_file(path) -> Path:
     else:
         return out
     raise ValueError(f"cannot write {str(out)!r}: {reason}")
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line (a user's exception message may span several)."""
+    return " ".join(line.strip() for line in str(text).splitlines() if line.strip())

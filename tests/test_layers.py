@@ -26,6 +26,10 @@ FORBIDDEN = {
     "sngp": {"export", "proxy", "policy", "experiment", "cli"},
     "policy": {"experiment", "cli"},
     "export": {"proxy", "policy", "experiment", "cli"},
+    # the command line sits on top: what it shares with the layers (load_plant) lives in them
+    "experiment": {"cli"},
+    "controller": {"cli"},
+    "envs": {"cli"},
 }
 
 #: layer -> the higher subpackages it may import inside a function only (called after import, never loaded
@@ -98,7 +102,7 @@ def test_the_resolver_sees_relative_absolute_and_nested_imports(tmp_path, monkey
     ]
 
 
-@pytest.mark.parametrize("layer", ["plants", "value", "proxy", "policy"])
+@pytest.mark.parametrize("layer", ["plants", "value", "proxy", "policy", "experiment", "controller", "envs"])
 def test_layer_imports_only_lower_layers(layer):
     assert violations(layer) == []
 

@@ -20,7 +20,8 @@ import pytest
 
 from casadi_sngp import make_plant
 from casadi_sngp._names import check_plant_name
-from casadi_sngp.cli import load_plant, main
+from casadi_sngp.cli import main
+from casadi_sngp.plants import load_plant
 from casadi_sngp.experiment import _parallel
 from casadi_sngp.experiment import reproduce as reproduce_module
 from casadi_sngp.experiment._parallel import ClusterLost, Workers

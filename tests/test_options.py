@@ -43,7 +43,8 @@ def _sections(help_text: str) -> dict[str, list[str]]:
 
 
 @pytest.mark.parametrize("command", ["reproduce", "design"])
-def test_help_lists_the_essentials_first_and_every_option_once(command):
+def test_help_lists_the_essentials_first_and_every_option_once(command, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")  # argparse wraps to the terminal's width
     parser = _subparser(command)
     help_text = parser.format_help()
     sections = _sections(help_text)
@@ -60,7 +61,13 @@ def test_help_lists_the_essentials_first_and_every_option_once(command):
     assert all(flag in sections[title] for flag, title in flags.items())
     # the usage line names the command's positional, not 45 options
     assert help_text.splitlines()[0].endswith("[options]")
-    assert len(help_text.splitlines()) < 209
+    # short enough to read: the essentials on the first screen, no option's help longer than 8 lines
+    lines = help_text.splitlines()
+    assert lines.index("evaluation:") < 40, lines[:40]
+    starts = [k for k, line in enumerate(lines) if line.startswith("  -")]
+    lengths = {lines[k].split()[0]: next((j for j in range(k + 1, len(lines)) if not lines[j].startswith("   ")), len(lines)) - k
+               for k in starts}
+    assert max(lengths.values()) <= 8, {flag: n for flag, n in lengths.items() if n > 8}
 
 
 def test_every_run_setting_declares_its_group_and_sngp_ones_are_mapped():

@@ -105,13 +105,11 @@ class ReproduceConfig:
     #: λ‖(u − u_prev)/span‖² against a·P (a: casadi_sngp.proxy.calibration.proxy_scale) or RHS (README,
     #: "Input-rate penalty"); "auto" chooses λ per proxy and policy on the training stream
     #: (casadi_sngp.experiment.selection.choose_rate), since a λ does not carry over between proxies
-    rate_penalty: float | str = setting(0.0, "λ >= 0 or auto: at run time, Raw, RawGrid, Hybrid and HybridGrid of the "
-                                        "evolved and the ablation proxies choose argmax of score − λ·||(u − u_prev)/span||² "
-                                        "(proxy scores scaled to RHS units; no penalty at the first step); never the "
-                                        "Baseline; reported returns keep the plant's reward. auto: per proxy and policy, "
-                                        "the λ (of 0 and 1/64 … --rate-max, default 1/2, of the run's median RHS range over a state's actions) "
-                                        "with the least input TV on the training stream whose average return there is "
-                                        "within --rate-tolerance of the best of them", parse=rate_value, metavar="λ|auto", group="advanced")
+    rate_penalty: float | str = setting(0.0, "λ >= 0 or auto: the proxies' policies (never the Baseline) choose "
+                                        "argmax of score − λ·||(u − u_prev)/span||², scores in RHS units; reported "
+                                        "returns keep the plant's reward. auto: per proxy and policy, the λ of 0, "
+                                        "1/64 … --rate-max with the least input TV on the training stream within "
+                                        "--rate-tolerance of the best return there", parse=rate_value, metavar="λ|auto", group="advanced")
     #: 5 %: what the issue that asked for the penalty accepts for a smoother input
     rate_tolerance: float = setting(0.05, "with --rate-penalty auto: the largest relative loss of average return on "
                                     "the training stream accepted for a smoother input (0: the best-returning λ)",

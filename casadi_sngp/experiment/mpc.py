@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..plants import load_plant
 from ..policy.mpc import MPCPolicy, mpc_policy
 from .simulate import simulate
 
@@ -109,11 +110,7 @@ def evaluate_mpc(run, policy: MPCPolicy, label: str, states: int | None = None) 
 def _load_run(run_dir: str, plant_spec: str | None):
     from .run import Run
 
-    if plant_spec is None:
-        return Run.load(run_dir)
-    from ..cli import load_plant
-
-    return Run.load(run_dir, plant=load_plant(plant_spec))
+    return Run.load(run_dir, plant=None if plant_spec is None else load_plant(plant_spec))
 
 
 def _evaluate_chunk(run_dir: str, plant_spec: str | None, horizon: int, terminal: str, options: dict, which: str,

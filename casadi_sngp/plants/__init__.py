@@ -9,6 +9,7 @@ from .._checks import did_you_mean
 from .compiled import CompiledFunctions, JitSettings
 from .gym_classic import gym_acrobot, gym_cartpole, gym_mountaincar
 from .gym_pendulum import GymPendulumParams, gym_pendulum
+from .loading import load_plant
 from .magman import MagmanParams, magman
 from .pendulum import PendulumParams, pendulum
 from .plant import BOUNDARY_RULES, Plant, make_plant, rk4_transition
@@ -30,6 +31,7 @@ __all__ = [
     "gym_acrobot",
     "gym_cartpole",
     "get_plant",
+    "load_plant",
     "PLANTS",
 ]
 
