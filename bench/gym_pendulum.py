@@ -1,6 +1,7 @@
 """External validation: our Baseline and RawGrid policies in Gymnasium's own ``Pendulum-v1``.
 
-Run:  python -m bench.gym_pendulum [--quick] [--proxies K] [--iterations N] [--episodes 100] [--out DIR]
+Run:  python -m bench.gym_pendulum [--quick] [--proxies K] [--iterations N] [--time-limit S] [--episodes 100]
+                                    [--out DIR]
       python -m bench.gym_pendulum --smoke    # tiny budget (tests/test_bench.py)
 
 A ``design`` run on the built-in ``gym-pendulum`` plant (in memory, nothing written) gives V̂ and the best
@@ -58,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--proxies", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--time-limit", type=float, default=None,
+                    help="seconds per SNGP run (design's default: 300); a proxy the clock stops depends on the load")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--out", default=None, help="also write the design run there (e.g. models/gym-pendulum)")
     ap.add_argument("--smoke", action="store_true",
@@ -74,7 +77,8 @@ def main(argv=None) -> int:
     plant = get_plant("gym-pendulum")
     t0 = time.perf_counter()
     run = design(plant, quick=args.quick, write=args.out is not None, out=args.out, proxies=args.proxies,
-                 iterations=args.iterations, seed=args.seed, progress=False, **small)
+                 iterations=args.iterations, seed=args.seed, progress=False,
+                 **({} if args.time_limit is None else {"time_limit": args.time_limit}), **small)
     print(f"design: {time.perf_counter() - t0:.0f} s, best proxy {run.results.best}: {run.results.best_proxy.expression}")
     policies = {
         "Baseline": BaselinePolicy(plant, run.value_function),

@@ -275,3 +275,30 @@ def test_the_papers_protocol_is_one_set_of_settings_beside_our_defaults():
     epilog = " ".join(sub.choices["reproduce"].epilog.split())
     assert ("The paper's settings: --proxy-fitness order --weighting inverse_square --head-fraction 0.5 "
             "--iterations 5000 --select paper.") in epilog
+
+
+def test_the_time_limit_note_counts_the_proxies_it_stopped():
+    from types import SimpleNamespace
+
+    from casadi_sngp.experiment.report import time_limit_note
+
+    def proxy(stopped_by, iterations):
+        return SimpleNamespace(stopped_by=stopped_by, iterations=iterations)
+
+    assert time_limit_note([proxy("iterations", 5000), proxy("target", 12)], 5000, 300.0) is None
+    assert time_limit_note([proxy("time", 3120), proxy("iterations", 5000)], 5000, 300.0) == (
+        "1 of 2 proxies were stopped by the time limit of 300 s after 3120 of their 5000 iterations: they depend on "
+        "this machine's speed and load, not on the seed alone; a larger --time-limit gives the run its seed's result.")
+    assert time_limit_note([proxy("time", 900), proxy("time", 40)], 5000, 0.5).startswith(
+        "2 of 2 proxies were stopped by the time limit of 0.5 s after 40 to 900 of their 5000 iterations:")
+
+
+@pytest.mark.slow
+def test_a_run_whose_proxies_the_time_limit_stopped_says_so(tmp_path, tiny_budget):
+    with pytest.warns(RuntimeWarning, match=r"^2 of 2 proxies were stopped by the time limit of 0\.05 s after \d+"):
+        run = reproduce("magman", **{**tiny_budget, "proxies": 2, "iterations": 10**7}, time_limit=0.05,
+                        out=str(tmp_path))
+    assert [p.stopped_by for p in run.results.proxies] == ["time", "time"]
+    assert all(p.iterations < 10**7 for p in run.results.proxies)
+    table = (tmp_path / "table.md").read_text()
+    assert "**2 of 2 proxies were stopped by the time limit of 0.05 s" in table

@@ -13,7 +13,7 @@ import numpy as np
 
 from .results import ExperimentResults, RunSummary, validate_results
 
-__all__ = ["write_report", "format_table", "ceiling_share", "STAGING"]
+__all__ = ["write_report", "format_table", "ceiling_share", "time_limit_note", "STAGING"]
 
 
 def _pct(x: float) -> str:
@@ -62,6 +62,20 @@ def _chosen_by(selection: dict) -> str:
     return "RawGrid's average return on a training stream of initial states"
 
 
+def time_limit_note(proxies, max_iterations: int, time_limit: float | None) -> str | None:
+    """What the run says when the SNGP time limit, not the iteration count, ended some of its ``proxies``
+    (each with ``stopped_by`` and ``iterations``), else None: those proxies, and all that follows from them,
+    depend on the machine's speed and load, not on the seed alone."""
+    stopped = [p.iterations for p in proxies if p.stopped_by == "time"]
+    if not stopped:
+        return None
+    limit = "the time limit" if time_limit is None else f"the time limit of {float(time_limit):g} s"
+    return (f"{len(stopped)} of {len(proxies)} proxies were stopped by {limit} after {min(stopped)}"
+            f"{'' if len(stopped) == 1 else f' to {max(stopped)}'} of their {max_iterations} iterations: they "
+            "depend on this machine's speed and load, not on the seed alone; a larger --time-limit gives "
+            "the run its seed's result.")
+
+
 def format_table(results: ExperimentResults) -> str:
     """The paper's table layout: our best proxy, the median over proxies, the trivial-proxy ablations and
     the paper's numbers (for the paper's benchmarks)."""
@@ -85,6 +99,10 @@ def format_table(results: ExperimentResults) -> str:
         "",
     ]
     config = results.config or {}
+    sngp = config.get("sngp") or {}
+    timed = time_limit_note(results.proxies, sngp.get("max_iterations", "?"), sngp.get("time_limit"))
+    if timed is not None:
+        lines += [f"**{timed}**", ""]
     rate = config.get("rate_penalty", 0.0) or 0.0
     auto = rate == "auto"
     if auto or float(rate) > 0:

@@ -14,6 +14,7 @@ import contextlib
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +40,7 @@ from .config import QUICK, ReproduceConfig
 from .evaluate import evaluate_policy, performance_ratio
 from .optimal_control import optimal_control
 from .paper import paper_results
+from .report import time_limit_note
 from .run import build_policies
 from .selection import RateChoice, auto_rate_factors, choose_rate, rate_candidates, smoothest_of, smoothest_within
 from .results import MAX_RESULTS_BYTES, METHODS, AblationRecord, CeilingSummary, ExperimentResults, ProxyRecord, SplitSummary, run_environment
@@ -132,6 +134,9 @@ def _evolve_all(training_set, seeds, cfg: ReproduceConfig, workers: Workers) -> 
                      progress=cfg.progress, desc="evolving proxies", postfix=lambda ev: {"coverage": f"{ev.coverage:.3f}"})
     for k, ev in zip(todo, done):
         out[k] = ev
+    timed = time_limit_note(out, cfg.sngp.max_iterations, cfg.sngp.time_limit)
+    if timed is not None:
+        warnings.warn(timed, RuntimeWarning, stacklevel=2)
     return out, resumed
 
 
