@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--time-limit", type=float, default=None,
-                    help="seconds per SNGP run (design's default: 300); a proxy the clock stops depends on the load")
+                    help="seconds per SNGP run (design's default: 3600); a proxy the clock stops depends on the load")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--out", default=None, help="also write the design run there (e.g. models/gym-pendulum)")
     ap.add_argument("--smoke", action="store_true",

@@ -85,3 +85,25 @@ def magman_table_ii(table_ii):
 def tiny_budget():
     """`TINY_BUDGET`, the one tiny search budget for end-to-end runs (read-only; extend it with ``{**tiny_budget, ...}``)."""
     return TINY_BUDGET
+
+
+def copy_shipped_run(name: str, to, files=("results.json", "best_proxy.json", "value_function.npz"),
+                      drop=("manifest",)) -> Path:
+    """``files`` of the shipped run ``models/<name>`` copied into the new folder ``to``, with the fields
+    ``drop`` taken out of its results.json: without its ``manifest`` it reads as a run written before
+    results.json recorded the other files' SHA-256, so a test that copies some files or edits one meets
+    the check it is about, not the manifest's. (A plain function: ``from conftest import copy_shipped_run``.)"""
+    import json
+    import shutil
+
+    to = Path(to)
+    to.mkdir(parents=True)
+    models = Path(__file__).resolve().parent.parent / "models" / name
+    for f in files:
+        shutil.copy(models / f, to / f)
+    data = json.loads((to / "results.json").read_text())
+    for field in drop:
+        data.pop(field, None)
+    (to / "results.json").write_text(json.dumps(data))
+    return to
+

@@ -25,6 +25,7 @@ from casadi_sngp.policy.proxy_policies import HybridPolicy, RawPolicy, action_gr
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.sngp.expression import Expression, ExprNode
 from casadi_sngp.value import ValueFunction
+from conftest import copy_shipped_run
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 RUN_FILES = ("results.json", "best_proxy.json", "value_function.npz")
@@ -207,10 +208,7 @@ def test_generator_refuses_bad_input(run):
 
 # ------------------------------------------------------------------------------------------ the command
 def copy_run(name: str, to: Path) -> Path:
-    to.mkdir()
-    for f in RUN_FILES:
-        shutil.copy(MODELS / name / f, to / f)
-    return to
+    return copy_shipped_run(name, to, RUN_FILES)
 
 
 def test_cli_writes_both_files(tmp_path, capsys):

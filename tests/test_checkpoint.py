@@ -81,8 +81,11 @@ def test_interrupted_run_resumes_to_the_uninterrupted_results(first_run, tmp_pat
 @pytest.mark.parametrize(
     "change,expected",
     [({"iterations": 151}, 2), ({"weighting": "inverse_square"}, 2), ({"move_best": "left"}, 2), ({"tune_constants": 20}, 2),
-     ({"resume": False}, 2), ({}, 0)],
+     ({"resume": False}, 2), ({}, 0),
+     # the clock stopped neither search: a larger limit resumes them, one below their wall time evolves anew
+     ({"time_limit": 10_000.0}, 0), ({"time_limit": 1e-9}, 2)],
 )
+@pytest.mark.filterwarnings("ignore:2 of 2 proxies were stopped by the time limit")
 def test_other_settings_or_no_resume_evolve_anew(first_run, tmp_path, monkeypatch, change, expected):
     out, _ = first_run
     copy = tmp_path / "run"
@@ -151,3 +154,22 @@ def test_cli_resumes_by_default_and_not_with_no_resume(first_run, monkeypatch, c
     assert main(args) == 0 and calls == []
     assert main([*args, "--no-resume"]) == 0 and len(calls) == 2
     assert "| magman | Baseline | Raw | RawGrid | Hybrid | HybridGrid |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("stored_limit, stopped_by, seconds, limit, same", [
+    (300.0, "iterations", 120.0, 3600.0, True),
+    (300.0, "target", 12.0, None, True),
+    (3600.0, "iterations", 120.0, 300.0, True),
+    (3600.0, "iterations", 500.0, 300.0, False),   # the new limit would have bound it
+    (300.0, "time", 300.2, 3600.0, False),         # the clock stopped it: the load's result, not the seed's
+    (300.0, "callback", 5.0, 3600.0, False),
+])
+def test_a_time_limit_that_did_not_bind_does_not_part_the_checkpoint_from_the_run(stored_limit, stopped_by, seconds,
+                                                                                   limit, same):
+    from casadi_sngp.experiment.checkpoint import _same_settings
+
+    stored = {"proxy_seed": 7, "iterations": 20000, "time_limit": stored_limit}
+    evolved = {"stopped_by": stopped_by, "seconds": seconds}
+    assert _same_settings(stored, {**stored, "time_limit": limit}, evolved) is same
+    assert _same_settings(stored, {**stored, "time_limit": limit, "iterations": 5000}, evolved) is False
+    assert _same_settings(stored, dict(stored), evolved) is True

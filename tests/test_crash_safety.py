@@ -34,6 +34,7 @@ from casadi_sngp.experiment.reproduce import design
 from casadi_sngp.experiment.results import RunMismatchError
 from casadi_sngp.experiment.run import Run
 from casadi_sngp.plants import pendulum
+from conftest import copy_shipped_run
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 #: the smallest run that still writes every file: 1 proxy of 20 iterations of a small population, 2 runs per set
@@ -463,10 +464,13 @@ def test_a_fingerprint_of_another_casadi_version_is_not_compared_and_says_so(tmp
         assert Run.load(run, plant=tiny_plant()).results.plant_fingerprint == "0" * 64
 
 
-def test_shipped_runs_without_fingerprint_or_manifest_still_load():
+def test_runs_without_fingerprint_or_manifest_still_load(tmp_path):
+    # as results.json was written before it recorded them (the shipped runs until 2026-12-20)
     for name in ("pendulum", "magman"):
-        run = Run.load(MODELS / name)
+        folder = copy_shipped_run(name, tmp_path / name, drop=("manifest", "plant_fingerprint"))
+        run = Run.load(folder)
         assert run.results.plant_fingerprint is None and run.results.manifest is None
+        assert run.results.to_dict()["proxies"] == Run.load(MODELS / name).results.to_dict()["proxies"]
 
 
 def test_a_run_of_a_plant_with_a_nan_parameter_resumes_itself(tmp_path, blank_figures):

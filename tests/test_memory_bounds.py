@@ -12,7 +12,6 @@ import json
 import math
 import os
 import resource
-import shutil
 import subprocess
 import sys
 import tracemalloc
@@ -38,6 +37,7 @@ from casadi_sngp.plants.plant import MAX_SUBSTEPS, make_plant
 from casadi_sngp.policy.proxy_policies import MAX_ACTION_CANDIDATES, action_grid, check_action_grid
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.sngp.expression import Expression, ExprNode
+from conftest import copy_shipped_run
 from casadi_sngp.value import GridMemoryError, check_grid_fits, fuzzy_v_iteration, grid_memory, largest_grid
 from casadi_sngp.value import memory as memory_module
 from casadi_sngp.value.value_function import MAX_FILE_BYTES, ValueFunction
@@ -313,9 +313,7 @@ def test_the_controller_generator_refuses_a_huge_grid_before_any_work(kind):
 
 
 def _copy_run(tmp_path, name="pendulum"):
-    run = tmp_path / name
-    shutil.copytree(REPO / "models" / name, run, ignore=shutil.ignore_patterns("checkpoints", "*.png"))
-    return run
+    return copy_shipped_run(name, tmp_path / name, ("results.json", "best_proxy.json", "value_function.npz", "table.md"))
 
 
 def test_run_load_refuses_a_results_json_with_a_huge_grid(tmp_path):

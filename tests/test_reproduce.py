@@ -178,8 +178,9 @@ def test_quick_budget_and_explicit_override():
     assert (cfg.proxies, cfg.sngp.max_iterations) == (2, 50)
     default = ReproduceConfig.make("magman")
     assert (default.proxies, default.sngp.max_iterations, default.sngp.head_fraction, default.sims) == (10, 20000, 0.0, 50)
+    assert default.sngp.time_limit == 3600.0  # a safety net: the iteration count is the budget
     # the paper's SNGP settings stay one flag each away
-    paper = ReproduceConfig.make("magman", head_fraction=0.5, iterations=5000)
+    paper = ReproduceConfig.make("magman", head_fraction=0.5, iterations=5000, time_limit=300)
     assert paper.sngp == SNGPConfig()
 
 
@@ -260,7 +261,8 @@ def test_runs_from_before_the_select_tolerance_read_as_the_best_return_alone():
 
 def test_the_papers_protocol_is_one_set_of_settings_beside_our_defaults():
     """PAPER_PROTOCOL gives the paper's experiment on either plant (order-class proxies, 1/d², a head of
-    half the nodes, 5000 iterations, selection by HybridGrid's P_r); the help names the same options."""
+    half the nodes, 5000 iterations in at most 300 s, selection by HybridGrid's P_r); the help names the same
+    options."""
     from casadi_sngp.cli import _parser
     from casadi_sngp.experiment.config import PAPER_PROTOCOL
     from casadi_sngp.proxy.training import DEFAULT_WEIGHTING
@@ -268,13 +270,13 @@ def test_the_papers_protocol_is_one_set_of_settings_beside_our_defaults():
     for name in ("pendulum", "magman"):
         cfg = ReproduceConfig.make(name, **PAPER_PROTOCOL)
         assert (cfg.proxy_fitness, cfg.weighting, cfg.select) == ("order", "inverse_square", "paper")
-        assert (cfg.sngp.head_fraction, cfg.sngp.max_iterations, cfg.sngp.genes) == (0.5, 5000, 1)
+        assert (cfg.sngp.head_fraction, cfg.sngp.max_iterations, cfg.sngp.time_limit, cfg.sngp.genes) == (0.5, 5000, 300.0, 1)
         ours = ReproduceConfig.make(name)
         assert ours.weighting == DEFAULT_WEIGHTING and ours.sngp.head_fraction == 0.0
     sub = next(a for a in _parser()._actions if a.dest == "command")
     epilog = " ".join(sub.choices["reproduce"].epilog.split())
     assert ("The paper's settings: --proxy-fitness order --weighting inverse_square --head-fraction 0.5 "
-            "--iterations 5000 --select paper.") in epilog
+            "--iterations 5000 --time-limit 300 --select paper.") in epilog
 
 
 def test_the_time_limit_note_counts_the_proxies_it_stopped():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from casadi_sngp.plants import get_plant, pendulum
 from casadi_sngp.proxy.proxy import Proxy
 from casadi_sngp.proxy.trivial import trivial_proxies
 from casadi_sngp.policy import BaselinePolicy, HybridPolicy, RatePenaltyPolicy, RawPolicy
+from conftest import copy_shipped_run
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 #: every shipped run and its plant
@@ -111,10 +111,7 @@ def test_build_policies_without_penalty_are_the_plain_policies(runs):
 
 # ----------------------------------------------------------------------------- bad inputs
 def _copy(name: str, to: Path) -> Path:
-    to.mkdir()
-    for f in RUN_FILES:
-        shutil.copy(MODELS / name / f, to / f)
-    return to
+    return copy_shipped_run(name, to, RUN_FILES)
 
 
 def _missing_file(tmp_path):

@@ -19,7 +19,7 @@ import pytest
 
 from bench.value_scaling import integrator_plant
 from casadi_sngp.experiment.config import ReproduceConfig
-from casadi_sngp.experiment.checkpoint import checkpoint_key
+from casadi_sngp.experiment.checkpoint import _same_settings, checkpoint_key
 from casadi_sngp.experiment.reproduce import run_training_set
 from casadi_sngp.plants import make_plant
 from casadi_sngp.policy import BaselinePolicy
@@ -286,10 +286,14 @@ def test_training_states_enter_the_checkpoint_key_only_when_set(pendulum_table_i
     plant, vf = pendulum_table_ii
     default = ReproduceConfig.make("pendulum")
     assert default.training_states is None and "training_states" not in checkpoint_key(default, plant, 7)
-    shipped = json.loads(open("models/pendulum/checkpoints/proxy_000.json", encoding="utf-8").read())["key"]
+    stored = json.loads(open("models/pendulum/checkpoints/proxy_000.json", encoding="utf-8").read())
+    shipped = stored["key"]
     results = json.loads(open("models/pendulum/results.json", encoding="utf-8").read())
     cfg = ReproduceConfig.from_dict(results["config"])
-    assert checkpoint_key(cfg, plant, shipped["proxy_seed"]) == shipped  # shipped checkpoints still resume
+    # shipped checkpoints still resume: the same key but the time limit (evolved under 300 s, which did not bind)
+    key = checkpoint_key(cfg, plant, shipped["proxy_seed"])
+    assert {k: v for k, v in key.items() if k != "time_limit"} == {k: v for k, v in shipped.items() if k != "time_limit"}
+    assert _same_settings(shipped, key, stored["evolved"])
     sub = ReproduceConfig.make("pendulum", training_states=200)
     key = checkpoint_key(sub, plant, 7)
     assert key["training_states"] == 200 and {k: v for k, v in key.items() if k != "training_states"} == \

@@ -6,7 +6,8 @@ same evolution settings loads those files instead of evolving again; since a pro
 of its seed and settings (unless the time limit stopped it), the resumed run gives the same results.
 
 A checkpoint cannot lie. It is used only if its ``key`` (benchmark, plant parameters, value-function
-and fitness settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) matches, and only after:
+and fitness settings, SNGP settings, the proxy's seed; :func:`checkpoint_key`) matches (the time limit
+aside for a search its clock did not stop that took no longer than the new limit), and only after:
 
 * the file passed the bounds, checked before any work: at most :data:`MAX_CHECKPOINT_BYTES` bytes,
   :data:`casadi_sngp._json.MAX_DEPTH` levels of nesting, a history no longer than the key's iterations,
@@ -53,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _json
+from .._checks import is_real
 from .._io import write_atomic
 from ..proxy.evolve import EvolvedProxy
 from ..proxy.fitness import OrderClassFitness, fitted_flags
@@ -176,7 +178,7 @@ def load_checkpoint(path: Path, key: dict, training_set) -> EvolvedProxy | None:
             raise ValueError(f"the fields must be {', '.join(fields)}; got {', '.join(sorted(map(str, data)))}")
         if data["version"] >= 2 and data["sha256"] != checkpoint_digest(data):
             raise ValueError("its content does not match its sha256 (the file was changed after it was written)")
-        if data["key"] != key:
+        if not _same_settings(data["key"], key, data["evolved"]):
             return None
         evolved = _verified(data["evolved"], key, training_set)
     except _Rejected as exc:
@@ -186,6 +188,23 @@ def load_checkpoint(path: Path, key: dict, training_set) -> EvolvedProxy | None:
         warnings.warn(f"ignoring damaged checkpoint {path}: {exc}; evolving the proxy again", RuntimeWarning, stacklevel=2)
         return None
     return evolved
+
+
+def _same_settings(stored: dict, key: dict, evolved) -> bool:
+    """Whether a checkpoint of key ``stored`` is the proxy ``key`` asks for. Equal keys, or keys that differ
+    in the time limit alone when the stored search was not stopped by its clock and took no longer than
+    the new limit: the limit did not bind, so the proxy is its seed's under either (a time limit is a
+    safety net, the iteration count the budget)."""
+    if stored == key:
+        return True
+    if not (isinstance(stored, dict) and isinstance(evolved, dict)):
+        return False
+    without = {k: v for k, v in stored.items() if k != "time_limit"}
+    if without != {k: v for k, v in key.items() if k != "time_limit"}:
+        return False
+    seconds, limit = evolved.get("seconds"), key.get("time_limit")
+    return evolved.get("stopped_by") in ("iterations", "target") and is_real(seconds) and (
+        limit is None or seconds <= limit)
 
 
 def _verified(raw, key: dict, training_set) -> EvolvedProxy:

@@ -45,16 +45,19 @@ SELECTION_RULES = ("training", "paper")
 #: its function nodes on the tail fits far better, so the reproduction uses no head: constants are then
 #: the terminal constants and what the tail builds from them. ``--head-fraction 0.5 --iterations 5000``
 #: gives the paper's settings.
-REPRODUCTION_SNGP = SNGPConfig(max_iterations=20000, head_fraction=0.0)
+#: the time limit, 3600 s (the paper's 300 s in PAPER_PROTOCOL), is a safety net, not the budget: the
+#: iteration count is, so a run is its seed's result. 300 s stopped 3 of gym-pendulum's 10 default proxies
+#: beside other runs on 2 cores (each about 100 s alone; studies/gym_pendulum).
+REPRODUCTION_SNGP = SNGPConfig(max_iterations=20000, head_fraction=0.0, time_limit=3600.0)
 #: the paper's own protocol, where it differs from our defaults (``reproduce(name, **PAPER_PROTOCOL)``, or
 #: the options the command line's help lists): order-class proxies, 1/d² weights, a head of half the
-#: nodes, 5000 iterations, and the best proxy chosen by HybridGrid's P_r on the evaluation set itself.
+#: nodes, 5000 iterations in at most 300 s, and the best proxy chosen by HybridGrid's P_r on the evaluation set itself.
 #: Our defaults differ where a study measured better (each comment at its field says which); the SNGP
 #: library's own defaults (``SNGPConfig()``: head_fraction 0.5, genes 1) stay the paper's algorithm, and
 #: a benchmark plant's integrator keeps its declared ``substeps`` (5; ``make_plant``'s 10 is for an ODE
 #: of unknown stiffness): both are the settings of their own layer, not a second default of a run's.
 PAPER_PROTOCOL: dict[str, Any] = {"proxy_fitness": "order", "weighting": "inverse_square", "head_fraction": 0.5,
-                                  "iterations": 5000, "select": "paper"}
+                                  "iterations": 5000, "time_limit": 300, "select": "paper"}
 #: `--quick`: first contact and smoke tests, well under a minute
 QUICK: dict[str, Any] = {"proxies": 2, "max_iterations": 300}
 #: defaults of one built-in benchmark over the generic ones (``reproduce`` only, not ``design``), each
