@@ -15,6 +15,7 @@ grouped as :data:`casadi_sngp._settings.OPTION_GROUPS` orders them: the essentia
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 __all__ = ["main", "EXPORT_TARGETS", "load_proxy_file", "load_plant"]
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                 "value": _value, "mpc": _mpc}
     try:
         # SIGTERM unwinds like Ctrl-C, so the workers are stopped and the finished proxies kept
-        with sigterm_raises():
+        with sigterm_raises(), _warnings_as_lines():
             return commands[args.command](args)
     except ValueError as exc:
         out = getattr(args, "out_dir", None)
@@ -139,6 +140,31 @@ def main(argv: list[str] | None = None) -> int:
         kept = f"; finished proxies are kept in {out}/checkpoints: run the same command again to resume" if out else ""
         print(f"casadi-sngp: interrupted by {number.name}{kept}", file=sys.stderr)
         return 128 + int(number)
+
+
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """The toolbox's own warnings shown as ``casadi-sngp: warning: ...`` lines, like its errors (not a
+    file, a line number and a source line of casadi_sngp); warnings from elsewhere keep Python's form.
+    Only the text changes (``formatwarning``): a recorder of warnings, such as pytest's, still gets them."""
+    import os
+    import warnings
+
+    from ._checks import one_line
+
+    package = os.path.dirname(os.path.abspath(__file__)) + os.sep
+    python_form = warnings.formatwarning
+
+    def form(message, category, filename, lineno, line=None):
+        if os.path.abspath(filename).startswith(package):
+            return f"casadi-sngp: warning: {one_line(message)}\n"
+        return python_form(message, category, filename, lineno, line)
+
+    warnings.formatwarning = form
+    try:
+        yield
+    finally:
+        warnings.formatwarning = python_form
 
 
 def _run_pipeline(args, run, target, name: str) -> int:

@@ -503,3 +503,15 @@ def test_a_scheduler_lost_between_two_stages_is_cluster_lost():
     with pytest.raises(ClusterLost, match=r"^the Dask cluster at tcp://127\.0\.0\.1:1 stopped running the tasks "
                                           r"\(lost the connection to the scheduler: OSError\) between two stages"):
         workers.size
+
+
+@pytest.mark.slow
+def test_the_toolbox_s_own_warnings_are_one_line_each(tmp_path):
+    # in a fresh process, where Python shows the warning (pytest would record it instead)
+    proc = subprocess.run([sys.executable, "-m", "casadi_sngp.cli", "reproduce", "magman", *TINY[:-3], "--proxies", "2",
+                           "--iterations", "1000000", "--time-limit", "0.05", "--no-progress", "--out", str(tmp_path / "run")],
+                          capture_output=True, text=True, env=_env(), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert re.fullmatch(r"casadi-sngp: warning: 2 of 2 proxies were stopped by the time limit of 0\.05 s after \d+ "
+                        r"(to \d+ )?of their 1000000 iterations: they depend on this machine's speed and load, not on "
+                        r"the seed alone; a larger --time-limit gives the run its seed's result\.\n", proc.stderr), proc.stderr

@@ -65,7 +65,8 @@ class SNGPConfig:
     constants: tuple[float, ...] = setting(DEFAULT_CONSTANTS, "constant terminals, comma-separated", parse=numbers)
     max_iterations: int = setting(5000, "SNGP iterations per run (the paper: 5000)", flag="--iterations",
                                   parse=nonnegative_int)
-    time_limit: float | None = setting(300.0, "seconds per SNGP run (None: no limit)", parse=number)
+    time_limit: float | None = setting(300.0, "wall-time limit in seconds per SNGP run, a safety net: a run it stops "
+                                       "depends on the load (the paper: 300)", parse=number)
     target_fitness: float | None = setting(None, "stop a run once its best fitness is at most this", parse=number)
     mutations_per_iteration: int = setting(1, "smut mutations per iteration, accepted or undone together",
                                            parse=positive_int)
