@@ -172,7 +172,9 @@ def defined_in(module, name: str) -> bool:
 def api_page(sub: str) -> str:
     mods = _modules(f"{PACKAGE}.{sub}")
     out = [f"# `{PACKAGE}.{sub}`", ""]
-    options = "    options:\n      show_root_heading: true\n      show_root_full_path: true\n      heading_level: 2"
+    # inherited_members: the value functions take rhs from their shared mixin (value._state_value)
+    options = ("    options:\n      show_root_heading: true\n      show_root_full_path: true\n      heading_level: 2\n"
+               "      inherited_members: true")
     documented: set[str] = set()
     for k, mod in enumerate(mods):
         names = public_names(mod)

@@ -49,6 +49,7 @@ from ..plants.plant import NonFiniteError, Plant
 from ._fitted_bases import BASES, DEFAULT_SIZES, embedded, embedded_width, feature_count, knn_weights, monomials, scaled
 from ._fitted_file import FITTED_FORMAT, FITTED_VERSION, MAX_FILE_BYTES, MAX_SAMPLES, checked_fields, read_npz
 from ._fitted_solvers import averager, chunked, least_squares
+from ._state_value import StateValue
 from .fuzzy_v_iteration import ConvergenceWarning
 
 __all__ = ["FittedValueFunction", "fitted_value_iteration", "fitted_memory_bytes", "sample_states", "BASES",
@@ -58,7 +59,7 @@ __all__ = ["FittedValueFunction", "fitted_value_iteration", "fitted_memory_bytes
 
 # ------------------------------------------------------------------------------------- value function
 @dataclass(eq=False)
-class FittedValueFunction:
+class FittedValueFunction(StateValue):
     """V̂ fitted on sampled states (:func:`fitted_value_iteration`), or read by :meth:`load`.
 
     Offers what the policies and the proxy's training set use of a grid
@@ -201,64 +202,10 @@ class FittedValueFunction:
         ValueError
             Naming the mismatch.
         """
-        if self.n_dims != plant.n_states:
-            raise ValueError(f"value function has {self.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}")
-        _refuse_terminal(plant)
-        if not strict:
-            return
-        if self.plant_name != plant.name:
-            raise ValueError(f"value function was computed for plant {self.plant_name!r}, not {plant.name!r}")
-        wrap = tuple(b == "wrap" for b in plant.boundary)
-        if not (np.array_equal(self.lower, plant.state_lower) and np.array_equal(self.upper, plant.state_upper)
-                and tuple(self.wrap) == wrap):
-            raise ValueError(f"value function's box ({self.lower.tolist()} .. {self.upper.tolist()}, wrap "
-                             f"{list(self.wrap)}) is not plant {plant.name!r}'s state domain")
-        params = self.metadata.get("params")
-        if params is not None and params != _json.encode(dict(plant.params)):
-            raise ValueError(f"value function was computed for parameters {params}, plant {plant.name!r} has {dict(plant.params)}")
-        actions = self.metadata.get("actions")
-        if actions is not None and actions != plant.actions.tolist():
-            raise ValueError(f"value function was computed for actions {actions}, plant {plant.name!r} has {plant.actions.tolist()}")
+        self._check_plant_box(plant, strict, extra=_refuse_terminal)
 
-    def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
-        """RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)), as :meth:`ValueFunction.rhs`.
-
-        Parameters
-        ----------
-        plant : Plant
-        X : array-like of shape (n, n_x)
-        actions : array-like of shape (M, n_u)
-        next_states : array-like of shape (n, M, n_x), optional
-            f(x, u), when at hand.
-
-        Returns
-        -------
-        numpy.ndarray of shape (n, M)
-        """
-        self.check_plant(plant)
-        X = plant.check_states(X)
-        actions = plant.check_actions(actions, "actions")
-        if next_states is not None:
-            next_states = plant.check_next_states(next_states, X.shape[0], actions.shape[0])
-        return self.rhs_unchecked(plant, X, actions, next_states)
-
-    def rhs_unchecked(self, plant: Plant, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
-        """:meth:`rhs` without input validation.
-
-        Parameters
-        ----------
-        plant : Plant
-        X : numpy.ndarray of shape (n, n_x)
-        actions : numpy.ndarray of shape (M, n_u)
-        next_states : numpy.ndarray of shape (n, M, n_x), optional
-
-        Returns
-        -------
-        numpy.ndarray of shape (n, M)
-        """
-        Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
-        n, M = Xn.shape[:2]
-        return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
+    def _box(self):
+        return self.n_dims, self.lower, self.upper, tuple(self.wrap), "box"
 
     # ------------------------------------------------------------------------------------------ files
     def save(self, path) -> Path:

@@ -21,6 +21,7 @@ from .. import _json
 from .._checks import as_batch
 from .._io import FileError, _describe, write_atomic
 from ..plants.plant import Plant
+from ._state_value import StateValue
 from .basis import Grid, make_grid
 
 __all__ = ["ValueFunction", "FORMAT", "FORMAT_VERSION", "MAX_GRID_POINTS", "MAX_RESIDUALS", "MAX_FILE_BYTES"]
@@ -47,7 +48,7 @@ _METHODS = ("plain", "policy")
 
 
 @dataclass(eq=False)
-class ValueFunction:
+class ValueFunction(StateValue):
     """V̂(x) = θᵀφ(x): a value function on an equidistant grid with the triangular basis.
 
     Made by :func:`~casadi_sngp.value.fuzzy_v_iteration` or read by :meth:`load`; call it on a batch of
@@ -121,85 +122,10 @@ class ValueFunction:
         ValueError
             Naming the mismatch.
         """
-        if self.grid.n_dims != plant.n_states:
-            raise ValueError(
-                f"value function has {self.grid.n_dims} state dimensions, plant {plant.name!r} has {plant.n_states}"
-            )
-        if not strict:
-            return
-        if self.plant_name != plant.name:
-            raise ValueError(f"value function was computed for plant {self.plant_name!r}, not {plant.name!r}")
-        wrap = tuple(b == "wrap" for b in plant.boundary)
-        if not (np.array_equal(self.grid.lower, plant.state_lower) and np.array_equal(self.grid.upper, plant.state_upper)
-                and tuple(self.grid.wrap) == wrap):
-            raise ValueError(f"value function's grid ({self.grid.lower.tolist()} .. {self.grid.upper.tolist()}, wrap "
-                             f"{list(self.grid.wrap)}) is not plant {plant.name!r}'s state domain "
-                             f"({plant.state_lower.tolist()} .. {plant.state_upper.tolist()}, wrap {list(wrap)})")
-        params = self.metadata.get("params")
-        if params is not None and params != _json.encode(dict(plant.params)):
-            raise ValueError(f"value function was computed for parameters {params}, plant {plant.name!r} has {dict(plant.params)}")
-        actions = self.metadata.get("actions")
-        if actions is not None and actions != plant.actions.tolist():
-            raise ValueError(f"value function was computed for actions {actions}, plant {plant.name!r} has {plant.actions.tolist()}")
+        self._check_plant_box(plant, strict)
 
-    def rhs(self, plant: Plant, X, actions, next_states=None) -> np.ndarray:
-        """The Bellman right-hand side RHS(x, u) = r(x, u, f(x, u)) + γ V̂(f(x, u)).
-
-        For a plant with a terminal set (absorbing), RHS(x, u) = r + γ (1 − terminal(f(x, u))) V̂(f(x, u)),
-        and 0 from a terminal x, as fuzzy V-iteration computes its Q-values.
-
-        Parameters
-        ----------
-        plant : Plant
-            The plant (f and r).
-        X : array-like of shape (n, n_x)
-            States.
-        actions : array-like of shape (M, n_u)
-            Candidate actions.
-        next_states : array-like of shape (n, M, n_x), optional
-            f(x, u) as from ``plant.step_all``, when already at hand.
-
-        Returns
-        -------
-        numpy.ndarray of shape (n, M)
-            RHS of every state and candidate action.
-        """
-        self.check_plant(plant)
-        X = plant.check_states(X)
-        actions = plant.check_actions(actions, "actions")
-        if next_states is not None:
-            next_states = plant.check_next_states(next_states, X.shape[0], actions.shape[0])
-        return self.rhs_unchecked(plant, X, actions, next_states)
-
-    def rhs_unchecked(self, plant: Plant, X: np.ndarray, actions: np.ndarray, next_states=None) -> np.ndarray:
-        """:meth:`rhs` without input validation, for inner loops that already hold valid arrays.
-
-        Parameters
-        ----------
-        plant : Plant
-            The plant.
-        X : numpy.ndarray of shape (n, n_x)
-            Valid states.
-        actions : numpy.ndarray of shape (M, n_u)
-            Valid actions.
-        next_states : numpy.ndarray of shape (n, M, n_x), optional
-            f(x, u), when at hand.
-
-        Returns
-        -------
-        numpy.ndarray of shape (n, M)
-        """
-        Xn = plant.step_all_unchecked(X, actions) if next_states is None else next_states
-        n, M = Xn.shape[:2]
-        if plant.terminal_function is None:
-            return plant.reward_all_unchecked(X, actions, Xn) + self.gamma * self(Xn.reshape(n * M, -1)).reshape(n, M)
-        # absorbing terminal set: no γ V̂ after a terminal next state, nothing at all from a terminal state
-        # (fuzzy V-iteration's Q-values); non-terminal rows are the sum above, to the bit
-        flat = Xn.reshape(n * M, -1)
-        v = np.where(plant.is_terminal_unchecked(flat).reshape(n, M), 0.0, self(flat).reshape(n, M))
-        out = plant.reward_all_unchecked(X, actions, Xn) + self.gamma * v
-        out[plant.is_terminal_unchecked(X)] = 0.0
-        return out
+    def _box(self):
+        return self.grid.n_dims, self.grid.lower, self.grid.upper, tuple(self.grid.wrap), "grid"
 
     @property
     def theta_grid(self) -> np.ndarray:
