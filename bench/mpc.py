@@ -2,7 +2,7 @@
 
 Run:  python -m bench.mpc [--plants pendulum,magman,gym-pendulum] [--horizons 1,2,5,10,20,50]
                           [--terminals proxy,value,zero,quadratic] [--states K] [--c-horizons 5,10]
-                          [--jobs J] [--solver ipopt|sqpmethod]
+                          [--jobs J] [--solver ipopt|sqpmethod] [--greedy-guess]
       python -m bench.mpc --smoke    # tiny budget (tests/test_bench.py)
 
 For each plant the shipped run ``models/<plant>`` gives the initial states (its first ``--states`` of the
@@ -66,6 +66,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over")
     ap.add_argument("--solver", default="ipopt", choices=("ipopt", "sqpmethod"),
                     help="the NLP solver of the Python MPC (the generated C is always sqpmethod with qrqp)")
+    ap.add_argument("--greedy-guess", action="store_true",
+                    help="also start cold solves from the last stage's greedy sequence (MPCPolicy greedy_guess)")
     ap.add_argument("--smoke", action="store_true", help="pendulum, N 1 and 2, zero and proxy, 1 state, no C")
     args = ap.parse_args(argv)
     if args.smoke:
@@ -88,8 +90,9 @@ def main(argv=None) -> int:
                 if time.perf_counter() - t_start > args.budget:
                     skipped.append(f"{name} {terminal} N={N}")
                     continue
-                options = {"solver": args.solver}
-                label = f"MPC {terminal} N={N}" + (" (sqp)" if args.solver == "sqpmethod" else "")
+                options = {"solver": args.solver, **({"greedy_guess": True} if args.greedy_guess else {})}
+                label = (f"MPC {terminal} N={N}" + (" (sqp)" if args.solver == "sqpmethod" else "")
+                         + (" greedy" if args.greedy_guess else ""))
                 t0 = time.perf_counter()
                 if args.jobs > 1:
                     rows += evaluate_mpc_jobs(run.directory, N, terminal, label, args.states, jobs=args.jobs, **options)

@@ -83,6 +83,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--solver", default=None, choices=("ipopt", "sqpmethod"), help="the NLP solver (default "
                    "ipopt, with sqpmethod on the steps it fails; sqpmethod with qrqp with --codegen, the solver "
                    "CasADi generates as C)")
+    m.add_argument("--greedy-guess", action="store_true", help="also start cold solves from the greedy sequence of "
+                   "the last stage's score over the plant's actions (the proxy's Raw policy)")
     m.add_argument("--jobs", type=int, default=1, help="processes the initial states are split over (same returns)")
     m.add_argument("-o", "--output", default=None, help="the table's file (default RUN_DIR/mpc_<terminal>_N<N>.md)")
     m.add_argument("--plant", default=None, help="MODULE:FACTORY returning the run's plant, for a run of a plant that "
@@ -386,11 +388,12 @@ def _mpc(args) -> int:
                          "MODULE:FACTORY") from None
     # built here even with --jobs: its checks (horizon, a non-finite terminal) fail before any worker starts,
     # and --codegen generates this one
-    policy = run_mpc_policy(run, args.horizon, args.terminal, solver=solver)
-    label = f"MPC {args.terminal} N={args.horizon}"
+    options = {"solver": solver, **({"greedy_guess": True} if args.greedy_guess else {})}
+    policy = run_mpc_policy(run, args.horizon, args.terminal, **options)
+    label = f"MPC {args.terminal} N={args.horizon}" + (" greedy" if args.greedy_guess else "")
     if args.jobs > 1:
         mpc_rows = evaluate_mpc_jobs(run_dir, args.horizon, args.terminal, label, args.states, jobs=args.jobs,
-                                     plant_spec=args.plant, solver=solver)
+                                     plant_spec=args.plant, **options)
     else:
         mpc_rows = evaluate_mpc(run, policy, label, args.states)
     rows = run_rows(run, args.states) + mpc_rows

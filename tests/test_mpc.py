@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -12,6 +13,8 @@ from casadi_sngp.experiment.simulate import simulate
 from casadi_sngp.plants import get_plant
 from casadi_sngp.policy import MPCPolicy, action_grid, mpc_policy
 from casadi_sngp.policy.mpc import quadratic_terminal
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
 @pytest.fixture(scope="module")
@@ -83,6 +86,39 @@ def test_a_solve_stopped_by_a_nan_derivative_does_not_win(pendulum, solver):
         assert abs(u0[0]) == pytest.approx(2.0)  # |u| is rewarded: the optimum is on the box's edge
 
 
+def test_the_greedy_guess_is_the_last_stage_s_argmax_rolled_out():
+    """With a zero terminal the greedy sequence picks, at each predicted step, the plant action of the best
+    reward (on states inside the domain, where the model's clip and wrap do nothing)."""
+    plant = get_plant("gym-pendulum")
+    pol = mpc_policy(plant, 4, "zero", greedy_guess=True)
+    x = np.array([0.4, -1.0])
+    U = pol._greedy_actions(x)
+    for k in range(4):
+        rewards = plant.reward_all(x[None], plant.actions)[0]
+        assert U[k].tolist() == plant.actions[int(np.argmax(rewards))].tolist()
+        x = plant.step(x[None], U[k][None])[0]
+    assert len(pol._cold_guesses(x)) == 4 and len(mpc_policy(plant, 4, "zero")._cold_guesses(x)) == 3
+
+
+def test_the_greedy_guess_keeps_a_long_horizon_off_a_constant_start_s_optimum():
+    """The shipped pendulum proxy as the last stage at N = 50, the pendulum swinging into the goal fast: from
+    the constant starts the MPC's best plan pushes on into a full turn; from the proxy's greedy sequence it
+    brakes, which its own objective scores far higher (it is one more candidate, never a worse answer)."""
+    from casadi_sngp.experiment import Run
+    from casadi_sngp.experiment.mpc import run_mpc_policy
+
+    run = Run.load(MODELS / "pendulum")
+    x0 = np.array([-0.23, 5.11])
+    found = {}
+    for greedy in (False, True):
+        pol = run_mpc_policy(run, 50, "proxy", greedy_guess=greedy)
+        _, f, _, ok = pol._solve_row(x0, pol._cold_guesses(x0))
+        found[greedy] = (f, float(pol.act(x0[None])[0, 0]), ok)
+    (f_plain, u_plain, ok_plain), (f_greedy, u_greedy, ok_greedy) = found[False], found[True]
+    assert ok_plain and ok_greedy and f_greedy < f_plain - 100.0, found  # f is minus the objective
+    assert u_plain > 1.0 and u_greedy < -1.0, found
+
+
 def test_the_fallback_solves_what_ipopt_fails_and_leaves_the_rest():
     """gym-pendulum at N = 20 from cold starts: IPOPT alone fails on some states, on which the SQP fallback finds
     a feasible solution; the states IPOPT solves get the same actions with or without the fallback."""
@@ -137,6 +173,7 @@ BAD = [
     (dict(horizon=2, solver="osqp"), ValueError, "solver"),
     (dict(horizon=2, fallback="osqp"), ValueError, "fallback"),
     (dict(horizon=2, solver="ipopt", fallback="ipopt"), ValueError, "fallback solver must differ from the solver"),
+    (dict(horizon=2, greedy_guess="yes"), TypeError, "greedy_guess must be True or False"),
 ]
 
 
@@ -159,7 +196,6 @@ def test_bad_factory_inputs(pendulum, kwargs, match):
 
 
 # ------------------------------------------------------------------ the command line and the generated C
-from pathlib import Path  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
 

@@ -23,7 +23,9 @@ Warm start: after a step the policy keeps each row's solution; when it is next c
 it applied (``act_after(X, U_prev)``, what :func:`~casadi_sngp.experiment.simulate` does) each row
 starts from its own solution's actions shifted by one step (the last one repeated). Otherwise — the
 first step of a run, or :meth:`act` — every row starts cold from constant action sequences (the box's
-middle, lower and upper corner) and keeps the best. Every guess is rolled out on the model from the
+middle, lower and upper corner) and keeps the best; with ``greedy_guess`` also from the greedy sequence
+of the last stage's score over the plant's actions (a proxy's Raw policy, V̂'s Baseline, rolled out on
+the model), which keeps a long horizon off the local optima constant starts lead to. Every guess is rolled out on the model from the
 current state, so the solver starts on a feasible trajectory and the guess itself is a candidate: the
 MPC never returns a sequence worse (on its own objective) than its guesses. A warm solve that fails is
 repeated from the cold starts, and so is one that a cold guess beats on its own.
@@ -103,6 +105,11 @@ class MPCPolicy(Policy):
         For a plant with a ``smooth_reward``: the width of its rounding, as a multiple of the plant's.
     warm_start : bool, default True
         Start each row from its shifted previous solution (else always cold).
+    greedy_guess : bool, default False
+        Also start cold solves from the greedy sequence of the last stage's score over the plant's actions
+        (the proxy's Raw policy, V̂'s Baseline, the reward alone for a zero terminal). On the pendulum's
+        proxy MPC at N = 50 it lifted the average return over 10 evaluation states from −398.5 to −264.4
+        (``studies/mpc_terminal_cost``); off by default until the whole bench table is measured with it.
     max_defect : float, default 1e-4
         A solve counts if its largest scaled defect is at most this (a share of the domain's span), even
         when the solver stopped short of its tolerance: near a stop or a clip the model's kinks can keep
@@ -125,7 +132,8 @@ class MPCPolicy(Policy):
     def __init__(self, plant: Plant, horizon: int, *, terminal: ca.Function | None = None,
                  last_stage: ca.Function | None = None, gamma: float = 1.0, solver: str = "ipopt",
                  fallback: str | None = "auto", max_iter: int = 50, tol: float = 1e-8, smoothing: float = 0.1,
-                 warm_start: bool = True, max_defect: float = 1e-4, name: str = "csngp_mpc"):
+                 warm_start: bool = True, max_defect: float = 1e-4, greedy_guess: bool = False,
+                 name: str = "csngp_mpc"):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"the MPC horizon N must be an integer >= 1; got {horizon!r}")
         limit = evaluation_steps(plant)
@@ -150,6 +158,9 @@ class MPCPolicy(Policy):
         self.tol = check_number(tol, "tol", minimum=0.0, strict_minimum=True)
         self.smoothing = check_number(smoothing, "smoothing", minimum=0.0)
         self.warm_start = bool(warm_start)
+        if not isinstance(greedy_guess, (bool, np.bool_)):
+            raise TypeError(f"greedy_guess must be True or False; got {greedy_guess!r}")
+        self.greedy_guess = bool(greedy_guess)
         self.max_defect = check_number(max_defect, "max_defect", minimum=0.0)
         self.name = name
         nx, nu = plant.n_states, plant.n_actions
@@ -190,6 +201,12 @@ class MPCPolicy(Policy):
             rolled.append((x - ca.DM(lo)) / ca.DM(span))
         self._rollout = ca.Function("mpc_rollout", [x0, U], [ca.veccat(U, ca.horzcat(*rolled))])
         self._predict = ca.Function("mpc_model", [x0, U[:, 0]], [self._model(x0, U[:, 0])])
+        # greedy_guess: one more cold guess, the greedy policy of the last stage's own score over the plant's
+        # actions (for a proxy its Raw policy, for V̂ the Baseline), so a long horizon also starts from a
+        # sequence that follows the terminal cost's advice, not only from constant actions
+        self._greedy_step = None
+        if self.greedy_guess:
+            self._greedy_step = self._greedy_function(terminal, last_stage)
         self.nlp_solver = ca.nlpsol(name, solver, nlp, self._solver_options(solver))
         self._solve = self.nlp_solver  # replaced by a compiled library (use_library)
         self._fallback = (None if fallback is None else
@@ -201,6 +218,18 @@ class MPCPolicy(Policy):
         self.solve_times: list[float] = []
         self.failures = 0
         self.fallbacks = 0
+
+    def _greedy_function(self, terminal, last_stage) -> ca.Function:
+        """(x repeated per action, the plant's actions) -> (each action's last-stage score, its next state)."""
+        plant = self.plant
+        xs, us = ca.SX.sym("x", plant.n_states), ca.SX.sym("u", plant.n_actions)
+        xn = self._model(xs, us)
+        xw, xnw = self._smooth_wrap(xs), self._smooth_wrap(xn)
+        if last_stage is not None:
+            score = last_stage(xw, us, xnw)
+        else:
+            score = self._reward(xw, us, xnw) + (0 if terminal is None else self.gamma * terminal(xnw))
+        return ca.Function("mpc_greedy_step", [xs, us], [score, xn]).map(plant.actions.shape[0])
 
     def _solver_options(self, solver: str) -> dict:
         if solver == "sqpmethod":
@@ -298,7 +327,19 @@ class MPCPolicy(Policy):
     def _cold_guesses(self, x0: np.ndarray) -> list[np.ndarray]:
         plant, N = self.plant, self.horizon
         lo, hi = plant.action_lower, plant.action_upper
-        return [self._guess(x0, np.tile(u, (N, 1))) for u in ((lo + hi) / 2, lo, hi)]
+        constant = [self._guess(x0, np.tile(u, (N, 1))) for u in ((lo + hi) / 2, lo, hi)]
+        return constant if self._greedy_step is None else constant + [self._guess(x0, self._greedy_actions(x0))]
+
+    def _greedy_actions(self, x0: np.ndarray) -> np.ndarray:
+        """(N, n_u): at each predicted step the plant's action of the best last-stage score (the first on a tie)."""
+        actions = self.plant.actions
+        out, x = np.empty((self.horizon, actions.shape[1])), np.asarray(x0, dtype=float)
+        for k in range(self.horizon):
+            scores, Xn = self._greedy_step(np.tile(x[:, None], (1, actions.shape[0])), actions.T)
+            scores = np.asarray(scores).ravel()
+            j = int(np.argmax(np.where(np.isfinite(scores), scores, -np.inf)))
+            out[k], x = actions[j], np.asarray(Xn)[:, j]
+        return out
 
     def _guess(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The decision vector of actions U (N, n_u) and the states they lead to from x0."""
@@ -457,7 +498,7 @@ def mpc_policy(plant: Plant, horizon: int, terminal: str = "zero", *, proxy=None
         The weight of ``terminal="quadratic"``.
     **options
         Passed to :class:`MPCPolicy` (``solver``, ``fallback``, ``max_iter``, ``tol``, ``smoothing``,
-        ``warm_start``, ``name``).
+        ``warm_start``, ``greedy_guess``, ``name``).
 
     Returns
     -------
