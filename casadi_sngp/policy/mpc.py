@@ -107,9 +107,10 @@ class MPCPolicy(Policy):
         Start each row from its shifted previous solution (else always cold).
     greedy_guess : bool, default False
         Also start cold solves from the greedy sequence of the last stage's score over the plant's actions
-        (the proxy's Raw policy, V̂'s Baseline, the reward alone for a zero terminal). On the pendulum's
-        proxy MPC at N = 50 it lifted the average return over 10 evaluation states from −398.5 to −264.4
-        (``studies/mpc_terminal_cost``); off by default until the whole bench table is measured with it.
+        (the proxy's Raw policy, V̂'s Baseline, the reward alone for a zero terminal). On the pendulum at
+        N = 50 it lifted the proxy's held-out share of the ceiling's gain from −272 % to 10 % and the
+        quadratic's from −50 % to 29 %, but dropped V̂'s from 66 % to 34 % (``studies/mpc_terminal_cost``,
+        "A greedy cold start"): off by default.
     max_defect : float, default 1e-4
         A solve counts if its largest scaled defect is at most this (a share of the domain's span), even
         when the solver stopped short of its tolerance: near a stop or a clip the model's kinks can keep
