@@ -90,7 +90,7 @@ def main(argv=None) -> int:
                 if time.perf_counter() - t_start > args.budget:
                     skipped.append(f"{name} {terminal} N={N}")
                     continue
-                options = {"solver": args.solver, **({"greedy_guess": True} if args.greedy_guess else {})}
+                options = {"solver": args.solver, "greedy_guess": args.greedy_guess}
                 label = (f"MPC {terminal} N={N}" + (" (sqp)" if args.solver == "sqpmethod" else "")
                          + (" greedy" if args.greedy_guess else ""))
                 t0 = time.perf_counter()

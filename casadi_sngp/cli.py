@@ -388,7 +388,7 @@ def _mpc(args) -> int:
                          "MODULE:FACTORY") from None
     # built here even with --jobs: its checks (horizon, a non-finite terminal) fail before any worker starts,
     # and --codegen generates this one
-    options = {"solver": solver, **({"greedy_guess": True} if args.greedy_guess else {})}
+    options = {"solver": solver, "greedy_guess": args.greedy_guess}
     policy = run_mpc_policy(run, args.horizon, args.terminal, **options)
     label = f"MPC {args.terminal} N={args.horizon}" + (" greedy" if args.greedy_guess else "")
     if args.jobs > 1:
